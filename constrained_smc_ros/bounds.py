@@ -1,0 +1,200 @@
+"""Velocity bounds from several sources, merged into the bound the controller obeys.
+
+Message layout (``std_msgs/Float64MultiArray.data``, joint order, rad/s, positive magnitudes):
+``N`` values: one symmetric bound per joint; ``2N``: upper bounds then lower-bound magnitudes;
+``4N``: upper, lower, then their time derivatives (rad/s^2); empty: clear the source.
+
+The effective bound per joint and side is the minimum over the active sources and
+``max_velocity``.  Its rate goes with it:
+
+* a rate carried by the message is used as is;
+* a message without rates gets a finite-difference estimate from the previous message of the
+  same source, limited to ``+-eta_dot_max`` and reset to zero once the source has been quiet for
+  twice its last interval (a held bound is constant);
+* a rise of the effective bound is limited to ``rise_rate`` (rad/s^2, at most ``etadot_M``) so
+  ``eta`` rises no faster than eq. (11) allows; a fall is passed through at once (the
+  constraint law recovers from it in finite time, proof of Theorem III.4);
+* a source silent for longer than its timeout (``0`` = never) counts as ``fallback`` (a silent
+  safety monitor must not unlock full speed).
+
+No ROS and no I/O in this module; times are seconds on any monotonic clock.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Dict, List, Optional, Sequence, Tuple
+
+BoundSet = Tuple[List[float], List[float], Optional[List[float]], Optional[List[float]]]
+
+
+def parse_bounds(data: Sequence[float], n_joints: int) -> Optional[BoundSet]:
+    """Decode a bound message; ``None`` means clear.  Raises ``ValueError`` with the reason."""
+    n = len(data)
+    if n == 0:
+        return None
+    if n not in (n_joints, 2 * n_joints, 4 * n_joints):
+        raise ValueError(
+            f"bound message has {n} values; expected 0, {n_joints}, {2 * n_joints} or {4 * n_joints}"
+        )
+    values = [float(v) for v in data]
+    for i, v in enumerate(values):
+        if not math.isfinite(v):
+            raise ValueError(f"bound message value {i} is not finite ({v})")
+    if n == n_joints:
+        upper = values
+        lower = list(values)
+    else:
+        upper = values[:n_joints]
+        lower = values[n_joints:2 * n_joints]
+    for i, v in enumerate(upper + lower):
+        if v <= 0.0:
+            raise ValueError(f"bound magnitude {i} must be > 0 rad/s, got {v}")
+    if n == 4 * n_joints:
+        return upper, lower, values[2 * n_joints:3 * n_joints], values[3 * n_joints:]
+    return upper, lower, None, None
+
+
+class _Source:
+    __slots__ = ("name", "timeout_s", "bounds", "rates", "t_last", "t_prev", "estimated", "received")
+
+    def __init__(self, name: str, timeout_s: float) -> None:
+        self.name = name
+        self.timeout_s = timeout_s
+        self.bounds: Optional[List[float]] = None  # upper then lower, 2N
+        self.rates: List[float] = []
+        self.t_last = -math.inf
+        self.t_prev = -math.inf
+        self.estimated = False
+        self.received = 0
+
+
+class BoundArbiter:
+    """Merges bound sources into per-joint ``(upper, lower, upper_dot, lower_dot)``.
+
+    Args:
+        n_joints: number of joints.
+        max_velocity: the always-active ceiling per joint (rad/s), > 0.
+        eta_dot_max: ``etadot_M`` of eq. (11), caps estimated rates (rad/s^2).
+        rise_rate: largest rise of the effective bound (rad/s^2); default ``eta_dot_max``.
+        fallback: bound a timed-out source counts as (rad/s), > 0.
+        sources: name -> timeout in s (0 = holds until replaced).
+    """
+
+    def __init__(
+        self,
+        n_joints: int,
+        max_velocity: Sequence[float],
+        eta_dot_max: float,
+        sources: Dict[str, float],
+        fallback: float,
+        rise_rate: Optional[float] = None,
+    ) -> None:
+        if n_joints < 1:
+            raise ValueError("n_joints must be >= 1")
+        maxv = [float(v) for v in max_velocity]
+        if len(maxv) != n_joints or not all(math.isfinite(v) and v > 0.0 for v in maxv):
+            raise ValueError(f"max_velocity must be {n_joints} positive numbers, got {list(max_velocity)}")
+        if not (math.isfinite(eta_dot_max) and eta_dot_max > 0.0):
+            raise ValueError(f"eta_dot_max must be > 0, got {eta_dot_max!r}")
+        if not (math.isfinite(fallback) and fallback > 0.0):
+            raise ValueError(f"fallback velocity bound must be > 0, got {fallback!r}")
+        if rise_rate is None:
+            rise_rate = eta_dot_max
+        if not (math.isfinite(rise_rate) and 0.0 < rise_rate <= eta_dot_max):
+            raise ValueError(f"rise_rate must be in (0, eta_dot_max={eta_dot_max}], got {rise_rate!r}")
+        for name, timeout in sources.items():
+            if not (math.isfinite(timeout) and timeout >= 0.0):
+                raise ValueError(f"timeout of bound source {name!r} must be >= 0 s, got {timeout!r}")
+        self.n = n_joints
+        self.ceiling = maxv + list(maxv)
+        self.eta_dot_max = float(eta_dot_max)
+        self.rise_rate = float(rise_rate)
+        self.fallback = float(fallback)
+        self.sources = {name: _Source(name, float(t)) for name, t in sources.items()}
+        self._out: Optional[List[float]] = None
+        self._t_out = 0.0
+        self.rejected = {name: 0 for name in sources}
+        #: name of the source that sets each of the 2N effective bounds ("max_velocity" for the ceiling)
+        self.limiting: List[str] = ["max_velocity"] * (2 * n_joints)
+
+    def update(self, name: str, t_s: float, data: Sequence[float]) -> None:
+        """Take a message of source ``name`` received at ``t_s``; bad messages raise ``ValueError``
+        (and are counted) and leave the source's last valid bound in place."""
+        src = self.sources[name]
+        try:
+            parsed = parse_bounds(data, self.n)
+        except ValueError:
+            self.rejected[name] += 1
+            raise
+        src.received += 1
+        if parsed is None:
+            src.bounds = None
+            src.rates = []
+            src.t_last = t_s
+            src.t_prev = -math.inf
+            return
+        upper, lower, upper_dot, lower_dot = parsed
+        new = upper + lower
+        if upper_dot is not None:
+            src.rates = upper_dot + lower_dot
+            src.estimated = False
+        elif src.bounds is not None and t_s > src.t_last:
+            dt = t_s - src.t_last
+            cap = self.eta_dot_max
+            src.rates = [max(-cap, min(cap, (a - b) / dt)) for a, b in zip(new, src.bounds)]
+            src.estimated = True
+        else:
+            src.rates = [0.0] * (2 * self.n)
+            src.estimated = True
+        src.bounds = new
+        src.t_prev = src.t_last
+        src.t_last = t_s
+
+    def age_s(self, name: str, t_s: float) -> float:
+        """Seconds since the source's last message (inf if none)."""
+        return t_s - self.sources[name].t_last
+
+    def timed_out(self, name: str, t_s: float) -> bool:
+        """True if the source has bounds and has been silent longer than its timeout."""
+        src = self.sources[name]
+        return src.bounds is not None and src.timeout_s > 0.0 and t_s - src.t_last > src.timeout_s
+
+    def effective(self, t_s: float) -> Tuple[List[float], List[float], List[float], List[float]]:
+        """The bounds to obey at ``t_s``: ``(upper, lower, upper_dot, lower_dot)`` per joint."""
+        m = 2 * self.n
+        target = list(self.ceiling)
+        rate = [0.0] * m
+        limiting = ["max_velocity"] * m
+        for src in self.sources.values():
+            if src.bounds is None:
+                continue
+            age = t_s - src.t_last
+            if src.timeout_s > 0.0 and age > src.timeout_s:
+                for i in range(m):
+                    if self.fallback < target[i]:
+                        target[i] = self.fallback
+                        rate[i] = 0.0
+                        limiting[i] = src.name + " (timed out)"
+                continue
+            hold = src.estimated and src.t_prev > -math.inf and age > 2.0 * (src.t_last - src.t_prev)
+            for i in range(m):
+                b = src.bounds[i]
+                if b < target[i]:
+                    target[i] = b
+                    rate[i] = 0.0 if hold else src.rates[i]
+                    limiting[i] = src.name
+        out = self._out
+        if out is not None:
+            dt = max(0.0, t_s - self._t_out)
+            step = self.rise_rate * dt
+            for i in range(m):
+                if target[i] > out[i] + step:  # limit the rise (eq. 11)
+                    target[i] = out[i] + step
+                    rate[i] = self.rise_rate
+                    limiting[i] += " (rising)"
+        self._out = target
+        self._t_out = t_s
+        self.limiting = limiting
+        n = self.n
+        return target[:n], target[n:], rate[:n], rate[n:]

@@ -1,0 +1,131 @@
+"""The true two-link plant of eq. (58): nominal model plus friction (67) and payload (71).
+
+``B(q) q_ddot + C(q, q_dot) q_dot + f_v q_dot + f_s sgn(q_dot) + g(q) = tau + xi(q, F_y)``
+
+integrated with classical RK4 at a fixed step.  The controller does not know ``f_v``, ``f_s``
+or ``F_y``.  The payload term ``xi`` is implemented with the sign printed in eq. (71); with the
+paper's ``g(q)`` on the left-hand side, a positive ``F_y`` pushes the end effector up (+y), so
+the 80 kg "pick-up" acts as a force of 784.8 N along +y; ``payload_sign=-1`` makes it pull down.
+
+Brake: while engaged (before the first command, and after a command timeout) the joints are
+driven by an ideal holding brake, not by the torques: each velocity falls to zero at the brake's
+deceleration (rad/s^2), then the joint stays locked.  The brake is assumed strong enough to
+hold the arm against gravity and payload.  Units: rad, rad/s, N m, N, s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Tuple
+
+from constrained_smc_ros.two_link import TwoLinkParams
+
+
+@dataclass(frozen=True)
+class FrictionParams:
+    """Friction of eq. (67): viscous ``f_v`` (N m s/rad) and static ``f_s`` (N m), Table II."""
+
+    f_v: float = 0.2
+    f_s: float = 0.4
+
+    def scaled(self, scale: float) -> "FrictionParams":
+        """Both coefficients times ``scale``."""
+        return FrictionParams(self.f_v * scale, self.f_s * scale)
+
+
+def payload_torque(q1: float, q2: float, force_n: float, p: TwoLinkParams) -> Tuple[float, float]:
+    """``xi(q, F_y)`` of eq. (71), sign as printed, N m."""
+    c12 = math.cos(q1 + q2)
+    return force_n * (p.d1 * math.cos(q1) + p.d2 * c12), force_n * p.d2 * c12
+
+
+class TwoLinkPlant:
+    """State ``(q1, q2, qd1, qd2)`` of the true robot and its fixed-step RK4 integration."""
+
+    def __init__(
+        self,
+        q0: Tuple[float, float],
+        model: TwoLinkParams | None = None,
+        friction: FrictionParams | None = None,
+        brake_decel_rad_s2: float = 20.0,
+        payload_sign: float = 1.0,
+    ) -> None:
+        if not all(math.isfinite(v) for v in q0):
+            raise ValueError(f"initial angles must be finite, got {q0!r}")
+        if not (math.isfinite(brake_decel_rad_s2) and brake_decel_rad_s2 > 0.0):
+            raise ValueError(f"brake_decel_rad_s2 must be > 0, got {brake_decel_rad_s2!r}")
+        if payload_sign not in (1.0, -1.0):
+            raise ValueError(f"payload_sign must be +1 or -1, got {payload_sign!r}")
+        self.model = model if model is not None else TwoLinkParams()
+        self.friction = friction if friction is not None else FrictionParams()
+        for name in ("f_v", "f_s"):
+            v = getattr(self.friction, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"friction {name} must be >= 0, got {v!r}")
+        self.q1, self.q2 = float(q0[0]), float(q0[1])
+        self.qd1 = 0.0
+        self.qd2 = 0.0
+        self.payload_force_n = 0.0
+        self.payload_sign = payload_sign
+        self.brake_engaged = True
+        self.brake_decel = float(brake_decel_rad_s2)
+        self.t = 0.0
+
+    @property
+    def state(self) -> Tuple[float, float, float, float]:
+        """``(q1, q2, qd1, qd2)`` in rad and rad/s."""
+        return self.q1, self.q2, self.qd1, self.qd2
+
+    def accel(self, q1: float, q2: float, qd1: float, qd2: float, tau1: float, tau2: float) -> Tuple[float, float]:
+        """Joint accelerations of eq. (58) for a given torque, rad/s^2."""
+        p = self.model
+        c2 = math.cos(q2)
+        h = -p.c1 * math.sin(q2)
+        b11 = p.b1 + p.b2 * c2
+        b12 = p.b3 + p.b4 * c2
+        b22 = p.b5
+        c1 = math.cos(q1)
+        c12 = math.cos(q1 + q2)
+        fy = self.payload_force_n * self.payload_sign
+        fv = self.friction.f_v
+        fs = self.friction.f_s
+        s1 = (qd1 > 0.0) - (qd1 < 0.0)
+        s2 = (qd2 > 0.0) - (qd2 < 0.0)
+        # right-hand side: tau + xi - C qdot - f_v qdot - f_s sgn(qdot) - g      eqs. (58), (59), (67)-(71)
+        r1 = (tau1 + fy * (p.d1 * c1 + p.d2 * c12) - h * qd1 * qd1 - h * (qd1 + qd2) * qd2
+              - fv * qd1 - fs * s1 - p.g1 * c1 - p.g2 * c12)
+        r2 = tau2 + fy * p.d2 * c12 + h * qd1 * qd1 - fv * qd2 - fs * s2 - p.g2 * c12
+        det = b11 * b22 - b12 * b12
+        return (b22 * r1 - b12 * r2) / det, (b11 * r2 - b12 * r1) / det
+
+    def step(self, tau1: float, tau2: float, h: float) -> None:
+        """Advance by ``h`` seconds with constant torque (zero-order hold), RK4; or brake."""
+        if self.brake_engaged:
+            self._brake_step(h)
+            return
+        q1, q2, v1, v2 = self.q1, self.q2, self.qd1, self.qd2
+        acc = self.accel
+        a1, b1 = acc(q1, q2, v1, v2, tau1, tau2)
+        hh = 0.5 * h
+        k2q1, k2q2 = v1 + hh * a1, v2 + hh * b1
+        a2, b2 = acc(q1 + hh * v1, q2 + hh * v2, k2q1, k2q2, tau1, tau2)
+        k3q1, k3q2 = v1 + hh * a2, v2 + hh * b2
+        a3, b3 = acc(q1 + hh * k2q1, q2 + hh * k2q2, k3q1, k3q2, tau1, tau2)
+        k4q1, k4q2 = v1 + h * a3, v2 + h * b3
+        a4, b4 = acc(q1 + h * k3q1, q2 + h * k3q2, k4q1, k4q2, tau1, tau2)
+        h6 = h / 6.0
+        self.q1 = q1 + h6 * (v1 + 2.0 * k2q1 + 2.0 * k3q1 + k4q1)
+        self.q2 = q2 + h6 * (v2 + 2.0 * k2q2 + 2.0 * k3q2 + k4q2)
+        self.qd1 = v1 + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        self.qd2 = v2 + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+        self.t += h
+
+    def _brake_step(self, h: float) -> None:
+        dv = self.brake_decel * h
+        for j in (1, 2):
+            v = getattr(self, f"qd{j}")
+            v_new = v - dv if v > dv else (v + dv if v < -dv else 0.0)
+            setattr(self, f"q{j}", getattr(self, f"q{j}") + 0.5 * (v + v_new) * h)
+            setattr(self, f"qd{j}", v_new)
+        self.t += h
