@@ -18,7 +18,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 from constrained_smc_ros.bounds import BoundArbiter
 from constrained_smc_ros.controller import TwoLinkConstrainedController
-from constrained_smc_ros.smc import SmcParams
+from constrained_smc_ros.smc import DEFAULT_EPS, SmcParams
 from constrained_smc_ros.trace import Trace
 from constrained_smc_ros.two_link import TwoLinkParams, forward_kinematics
 from constrained_smc_ros.waypoints import (
@@ -33,8 +33,6 @@ from constrained_smc_ros.waypoints import (
 )
 from sim_node.plant import FrictionParams, TwoLinkPlant
 
-#: Boundary layers chosen by the sweep in docs/eps_sweep.md.
-DEFAULT_EPS = {"eps_r": 0.05, "eps_b": 0.01, "eps_c": 0.01, "eps_q": 0.01}
 GRAVITY_M_S2 = 9.81
 
 
