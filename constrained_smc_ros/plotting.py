@@ -1,0 +1,276 @@
+"""Figures of a run: the paper's Fig. 2 and the sliding-variable / mode figure.
+
+Both figures are drawn from a :class:`~constrained_smc_ros.trace.Trace` (offline run or a bag read
+back by :mod:`constrained_smc_ros.bag_io`).  Each figure has a pure data function
+(:func:`fig2_data`, :func:`modes_data`) returning every array a panel draws, in the units of the
+axis labels; the plot functions draw exactly those arrays, so tests compare figure data with the
+trace without reading pixels.
+
+Matplotlib is used through the object API with the Agg canvas (no ``pyplot``, no global state);
+the output format follows the file extension (``.png``, ``.svg``, ``.pdf``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from .trace import Trace
+from .two_link import TwoLinkParams
+
+RAD2DEG = 180.0 / math.pi
+
+#: file extensions :func:`save_figure` accepts, mapped to the matplotlib format name
+FORMATS = {".png": "png", ".svg": "svg", ".pdf": "pdf"}
+
+#: mode values of ``controller_state`` / :class:`Trace` and their labels
+MODE_LABELS = {0: "tracking", 1: "upper c1", 2: "lower c2"}
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+_EVENT_STYLE = {"color": "0.45", "linestyle": ":", "linewidth": 1.0}
+_PAYLOAD_STYLE = {"color": "tab:red", "linestyle": "-.", "linewidth": 1.0}
+
+
+def _pairs(values: Sequence[Sequence[float]], n: int) -> np.ndarray:
+    """A list of per-joint tuples as an ``(n, 2)`` float array (empty lists give zero rows)."""
+    a = np.asarray(values, dtype=float)
+    if a.size == 0:
+        return np.zeros((n, 2))
+    return a.reshape(n, 2)
+
+
+def _check(trace: Trace) -> int:
+    n = len(trace.t)
+    if n == 0:
+        raise ValueError("the trace has no samples")
+    return n
+
+
+def event_times(trace: Trace) -> Dict[str, float]:
+    """Instants to mark on the time axes (s): ``{"WP-B": 5.05, ..., "payload": 5.05}``."""
+    out = {f"WP-{name}": float(t) for name, t in sorted(trace.t_waypoints.items(), key=lambda kv: kv[1])}
+    if trace.t_payload is not None:
+        out["payload"] = float(trace.t_payload)
+    return out
+
+
+def arm_configurations(trace: Trace, model: TwoLinkParams = TwoLinkParams()) -> Dict[str, np.ndarray]:
+    """Arm drawn at each waypoint: ``{name: 3x2 array of (x, y) m}`` for base, elbow, end effector.
+
+    The configuration is the measured joint angle at the instant the waypoint was reached
+    (the first waypoint: the first sample).  Unreached waypoints are left out.
+    """
+    t = np.asarray(trace.t, dtype=float)
+    q = _pairs(trace.q, len(t))
+    instants: Dict[str, float] = {}
+    if trace.waypoint_names:
+        instants[trace.waypoint_names[0]] = float(t[0])
+    for name in trace.waypoint_names[1:]:
+        if name in trace.t_waypoints:
+            instants[name] = float(trace.t_waypoints[name])
+    arms: Dict[str, np.ndarray] = {}
+    for name, tw in instants.items():
+        k = int(np.clip(np.searchsorted(t, tw, side="left"), 0, len(t) - 1))
+        q1, q2 = q[k]
+        elbow = (model.d1 * math.cos(q1), model.d1 * math.sin(q1))
+        tip = (elbow[0] + model.d2 * math.cos(q1 + q2), elbow[1] + model.d2 * math.sin(q1 + q2))
+        arms[name] = np.array([(0.0, 0.0), elbow, tip])
+    return arms
+
+
+def fig2_data(trace: Trace, model: TwoLinkParams = TwoLinkParams()) -> Dict[str, np.ndarray]:
+    """Every array Fig. 2 draws, keyed by name with the unit as suffix.
+
+    Keys: ``t_s``; panel (a): ``ee_x_m``, ``ee_y_m``, ``waypoint_x_m``, ``waypoint_y_m``,
+    ``arm_<name>_xy_m`` (3x2: base, elbow, tip); panels (b)/(c) for joint ``j`` in 1, 2:
+    ``q<j>_deg``, ``w<j>_deg``, ``q_dot<j>_deg_s``, ``l_upper<j>_deg_s``, ``l_lower<j>_deg_s``
+    (drawn at ``-l_lower``), ``eta_upper<j>_deg_s``, ``eta_lower<j>_deg_s`` (drawn at ``-eta_lower``);
+    panel (d): ``tau<j>_nm``; events: ``event_t_s`` (waypoint instants, then the payload).
+    Bounds and manifolds are positive magnitudes: the velocity must stay in ``[-l_lower, l_upper]``.
+    """
+    n = _check(trace)
+    d: Dict[str, np.ndarray] = {"t_s": np.asarray(trace.t, dtype=float)}
+    ee = _pairs(trace.ee, n)
+    d["ee_x_m"], d["ee_y_m"] = ee[:, 0].copy(), ee[:, 1].copy()
+    wp = np.asarray(trace.waypoint_xy, dtype=float).reshape(-1, 2)
+    d["waypoint_x_m"], d["waypoint_y_m"] = wp[:, 0].copy(), wp[:, 1].copy()
+    for name, xy in arm_configurations(trace, model).items():
+        d[f"arm_{name}_xy_m"] = xy
+    per_joint = {
+        "q": ("_deg", trace.q, RAD2DEG), "w": ("_deg", trace.w, RAD2DEG),
+        "q_dot": ("_deg_s", trace.q_dot, RAD2DEG),
+        "l_upper": ("_deg_s", trace.l_upper, RAD2DEG), "l_lower": ("_deg_s", trace.l_lower, RAD2DEG),
+        "eta_upper": ("_deg_s", trace.eta_upper, RAD2DEG), "eta_lower": ("_deg_s", trace.eta_lower, RAD2DEG),
+        "tau": ("_nm", trace.tau, 1.0),
+    }
+    for key, (unit, values, scale) in per_joint.items():
+        a = _pairs(values, n) * scale
+        for j in range(2):
+            d[f"{key}{j + 1}{unit}"] = a[:, j].copy()
+    d["event_t_s"] = np.array(list(event_times(trace).values()), dtype=float)
+    return d
+
+
+def modes_data(trace: Trace) -> Dict[str, np.ndarray]:
+    """Every array the mode figure draws: ``t_s``, ``sigma_r<j>_rad_s``, ``sigma_c1<j>_rad_s``,
+    ``sigma_c2<j>_rad_s``, ``mode<j>`` (0 tracking, 1 upper c1, 2 lower c2, -1 unknown), ``event_t_s``."""
+    n = _check(trace)
+    d: Dict[str, np.ndarray] = {"t_s": np.asarray(trace.t, dtype=float)}
+    for key in ("sigma_r", "sigma_c1", "sigma_c2"):
+        a = _pairs(getattr(trace, key), n)
+        for j in range(2):
+            d[f"{key}{j + 1}_rad_s"] = a[:, j].copy()
+    m = np.asarray(trace.mode, dtype=int).reshape(n, 2)
+    for j in range(2):
+        d[f"mode{j + 1}"] = m[:, j].copy()
+    d["event_t_s"] = np.array(list(event_times(trace).values()), dtype=float)
+    return d
+
+
+def _mark_events(ax, trace: Trace, label: bool = False) -> None:
+    for name, t in event_times(trace).items():
+        style = _PAYLOAD_STYLE if name == "payload" else _EVENT_STYLE
+        ax.axvline(t, **style, label=(name if label else None))
+
+
+def save_figure(fig: Figure, path: PathLike) -> str:
+    """Write ``fig`` in the format of the extension of ``path`` (png, svg, pdf); return the path."""
+    path = os.fspath(path)
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in FORMATS:
+        raise ValueError(f"unsupported figure format {ext!r} for {path!r}; use one of {sorted(FORMATS)}")
+    parent = os.path.dirname(path)
+    if parent:
+        os.makedirs(parent, exist_ok=True)
+    FigureCanvasAgg(fig)  # attach an Agg canvas: no pyplot, no global figure manager
+    fig.savefig(path, format=FORMATS[ext], dpi=150)
+    return path
+
+
+def make_fig2(trace: Trace, model: TwoLinkParams = TwoLinkParams(), title: Optional[str] = None) -> Figure:
+    """Build the Fig. 2 figure from :func:`fig2_data` (not saved)."""
+    d = fig2_data(trace, model)
+    t = d["t_s"]
+    fig = Figure(figsize=(13.0, 11.0), layout="constrained")
+    gs = fig.add_gridspec(3, 2)
+    if title:
+        fig.suptitle(title)
+
+    # (a) end-effector path, waypoints, arm configurations
+    ax = fig.add_subplot(gs[0, 0])
+    ax.plot(d["ee_x_m"], d["ee_y_m"], color="tab:blue", linewidth=1.5, label="end effector")
+    for k, name in enumerate(trace.waypoint_names):
+        arm = d.get(f"arm_{name}_xy_m")
+        if arm is not None:
+            ax.plot(arm[:, 0], arm[:, 1], "-o", color="0.35", linewidth=2.5, markersize=4,
+                    label="arm at waypoint" if k == 0 else None)
+        ax.plot(d["waypoint_x_m"][k], d["waypoint_y_m"][k], "x", color="tab:red", markersize=10,
+                markeredgewidth=2, label="waypoint" if k == 0 else None)
+        ax.annotate(f"WP-{name}", (d["waypoint_x_m"][k], d["waypoint_y_m"][k]), textcoords="offset points",
+                    xytext=(6, 6))
+    ax.plot([0.0], [0.0], "s", color="k", markersize=6)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title("(a) end-effector path")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+
+    # (d) torques
+    ax = fig.add_subplot(gs[0, 1])
+    ax.plot(t, d["tau1_nm"], label=r"$\tau_1$")
+    ax.plot(t, d["tau2_nm"], label=r"$\tau_2$")
+    _mark_events(ax, trace, label=True)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("torque (N m)")
+    ax.set_title("(d) torques")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+
+    # (b), (c): angle with reference, velocity with +-l (bounds) and +-eta (manifolds), dashed
+    for j, panel in ((1, "b"), (2, "c")):
+        row = j
+        ax = fig.add_subplot(gs[row, 0])
+        ax.plot(t, d[f"q{j}_deg"], label=f"$q_{j}$")
+        ax.plot(t, d[f"w{j}_deg"], "--", color="k", linewidth=1.0, label=f"reference $w_{j}$")
+        _mark_events(ax, trace, label=(j == 1))
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(f"$q_{j}$ (deg)")
+        ax.set_title(f"({panel}) joint {j}: angle")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize="small")
+
+        ax = fig.add_subplot(gs[row, 1])
+        ax.plot(t, d[f"q_dot{j}_deg_s"], color="tab:blue", label=rf"$\dot q_{j}$")
+        ax.plot(t, d[f"l_upper{j}_deg_s"], "--", color="tab:red", linewidth=1.0, label=r"$\pm l$ (bound)")
+        ax.plot(t, -d[f"l_lower{j}_deg_s"], "--", color="tab:red", linewidth=1.0)
+        ax.plot(t, d[f"eta_upper{j}_deg_s"], "--", color="tab:orange", linewidth=1.0,
+                label=r"$\pm\eta$ (manifold)")
+        ax.plot(t, -d[f"eta_lower{j}_deg_s"], "--", color="tab:orange", linewidth=1.0)
+        _mark_events(ax, trace)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(rf"$\dot q_{j}$ (deg/s)")
+        ax.set_title(f"({panel}) joint {j}: angular velocity")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize="small")
+    return fig
+
+
+def make_modes(trace: Trace, title: Optional[str] = None) -> Figure:
+    """Build the sliding-variable / active-mode figure from :func:`modes_data` (not saved)."""
+    d = modes_data(trace)
+    t = d["t_s"]
+    fig = Figure(figsize=(13.0, 7.5), layout="constrained")
+    axes = fig.subplots(2, 2, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    if title:
+        fig.suptitle(title)
+    for j in (1, 2):
+        ax = axes[0, j - 1]
+        ax.plot(t, d[f"sigma_r{j}_rad_s"], label=r"$\sigma_r$ (tracking)")
+        ax.plot(t, d[f"sigma_c1{j}_rad_s"], label=r"$\sigma_{c1}$ (upper)")
+        ax.plot(t, d[f"sigma_c2{j}_rad_s"], label=r"$\sigma_{c2}$ (lower)")
+        ax.axhline(0.0, color="k", linewidth=0.6)
+        _mark_events(ax, trace, label=(j == 1))
+        ax.set_yscale("symlog", linthresh=0.01)
+        ax.set_ylabel("sliding variable (rad/s)")
+        ax.set_title(f"joint {j}: sliding variables (symlog)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize="small")
+
+        ax = axes[1, j - 1]
+        ax.step(t, d[f"mode{j}"], where="post", color="tab:purple")
+        _mark_events(ax, trace)
+        ax.set_yticks(sorted(MODE_LABELS), [MODE_LABELS[k] for k in sorted(MODE_LABELS)])
+        ax.set_ylim(-0.5, 2.5)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("active mode")
+        ax.set_title(f"joint {j}: active mode")
+        ax.grid(True, alpha=0.3)
+    return fig
+
+
+def plot_fig2(trace: Trace, path: PathLike, model: TwoLinkParams = TwoLinkParams(),
+              title: Optional[str] = None) -> str:
+    """Draw the paper's Fig. 2 from ``trace`` into ``path`` (png/svg/pdf by extension); return the path."""
+    return save_figure(make_fig2(trace, model, title), path)
+
+
+def plot_modes(trace: Trace, path: PathLike, title: Optional[str] = None) -> str:
+    """Draw sigma_r, sigma_c1, sigma_c2 and the active mode per joint into ``path``; return the path."""
+    return save_figure(make_modes(trace, title), path)
+
+
+def plotted_lines(fig: Figure) -> List[Tuple[str, np.ndarray, np.ndarray]]:
+    """``(axes title, x, y)`` of every line in ``fig``: lets tests check what was actually drawn."""
+    out: List[Tuple[str, np.ndarray, np.ndarray]] = []
+    for ax in fig.axes:
+        for line in ax.get_lines():
+            x, y = line.get_data()
+            out.append((ax.get_title(), np.asarray(x, dtype=float), np.asarray(y, dtype=float)))
+    return out
