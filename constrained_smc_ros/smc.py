@@ -174,7 +174,8 @@ def control_law_detail(
     prod = y_dot * sigma_r
     gamma_b = params.gamma_min if prod >= 0.0 else params.gamma_max  # b = sgn(y_dot sigma_r) >= 0
     den = abs(prod) + params.eps_b
-    b_term = a0 * prod * abs(y_dot) / (den * gamma_b) if den > 0.0 else 0.0
+    # sat_b = prod / den first: den * gamma_b can underflow to 0 for subnormal prod (eps_b = 0)
+    b_term = a0 * (prod / den) * abs(y_dot) / gamma_b if den > 0.0 else 0.0
     den = abs(sigma_r) + params.eps_r
     sat_r = sigma_r / den if den > 0.0 else 0.0
     u_sr = -sat_r * (params.k_r + b_term)
