@@ -14,7 +14,7 @@ import math
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Protocol, Sequence, Tuple
 
 from constrained_smc_ros.bounds import BoundArbiter
 from constrained_smc_ros.controller import TwoLinkConstrainedController
@@ -31,7 +31,7 @@ from constrained_smc_ros.waypoints import (
     WaypointSequencer,
     make_waypoints,
 )
-from sim_node.plant import FrictionParams, TwoLinkPlant
+from sim_node.plant import FrictionParams, TwoLinkPlant, computed_torque_uncertainty
 
 GRAVITY_M_S2 = 9.81
 
@@ -76,79 +76,141 @@ class ScenarioConfig:
         return n_sub
 
 
-def run_scenario(cfg: ScenarioConfig) -> Tuple[Dict[str, object], Optional[Trace]]:
-    """Run the closed loop; return the metrics and, if ``cfg.record``, the trace at the controller rate."""
+class Controller(Protocol):
+    """What :func:`run_scenario` needs of a controller (``TwoLinkConstrainedController`` is one).
+
+    ``step`` gets the state, the set-points and the effective bounds and returns the torques;
+    ``last`` (two ``LawOutput``) and ``last_eta`` are read only when the run is recorded.
+    """
+
+    def step(self, q: Sequence[float], q_dot: Sequence[float], w: Sequence[float], upper: Sequence[float],
+             lower: Sequence[float], upper_dot: Sequence[float],
+             lower_dot: Sequence[float]) -> Tuple[float, float]: ...
+
+
+#: Builds the controller of a run from its config and the nominal model.
+ControllerFactory = Callable[[ScenarioConfig, TwoLinkParams], Controller]
+
+
+def run_scenario(
+    cfg: ScenarioConfig,
+    controller_factory: Optional[ControllerFactory] = None,
+    measure_psi: bool = False,
+) -> Tuple[Dict[str, object], Optional[Trace]]:
+    """Run the closed loop; return the metrics and, if ``cfg.record``, the trace at the controller rate.
+
+    Args:
+        cfg: the scenario.
+        controller_factory: builds another controller to run through the same loop and monitor
+            (baselines); default the paper's :class:`TwoLinkConstrainedController`.
+        measure_psi: also record ``max_abs_psi``, the largest ``|Psi_j|`` of eqs. (64)-(65)
+            (:func:`sim_node.plant.computed_torque_uncertainty`) over every plant step.
+    """
     n_sub = cfg.validate()
     model = TwoLinkParams()
     waypoints = make_waypoints(cfg.waypoints, model)
     seq = WaypointSequencer(waypoints, model, cfg.switch_distance_m, cfg.payload_at)
-    plant = TwoLinkPlant(waypoints[0].q, model, FrictionParams().scaled(cfg.friction_scale))
+    friction = FrictionParams().scaled(cfg.friction_scale)
+    plant = TwoLinkPlant(waypoints[0].q, model, friction)
     plant.brake_engaged = False  # the offline controller commands from t = 0
-    ctrl = TwoLinkConstrainedController(cfg.smc, model, cfg.margin_rad_s)
+    if controller_factory is None:
+        ctrl: Controller = TwoLinkConstrainedController(cfg.smc, model, cfg.margin_rad_s)
+    else:
+        ctrl = controller_factory(cfg, model)
     arbiter = BoundArbiter(2, [100.0, 100.0], cfg.smc.eta_dot_max, {"velocity_bounds": 0.0}, fallback=1.0)
     trace = Trace.empty([w.name for w in waypoints], [(w.x, w.y) for w in waypoints]) if cfg.record else None
 
     h = cfg.plant_step_s
     period = 1.0 / cfg.rate_hz
+    duration_end = cfg.duration_s + 1e-12
     a_c, b_c = cfg.funnel_a_c, cfg.funnel_b_c
-    max_ratio = [0.0, 0.0]
+    deg = DEG
+    mr1 = mr2 = 0.0  # max |qdot_j| / l_j
     max_violation = 0.0
     violation_steps = 0
-    peak_tau = [0.0, 0.0]
+    peak1 = peak2 = 0.0
+    psi1 = psi2 = 0.0  # max |Psi_j|
     sum_dtau2 = 0.0
     n_steps = 0
-    prev_tau: Optional[Tuple[float, float]] = None
+    prev1 = prev2 = 0.0
     t_payload: Optional[float] = None
+    payload_at = cfg.payload_at
+    payload_force = cfg.payload_kg * GRAVITY_M_S2 if cfg.payload_kg > 0.0 else 0.0
+    isfinite = math.isfinite
+    seq_update = seq.update
+    seq_funnel = seq.funnel
+    arb_update = arbiter.update
+    arb_effective = arbiter.effective
+    ctrl_step = ctrl.step
+    advance = plant.advance
+    states: List[Tuple[float, float, float, float]] = []
+    clear = states.clear
     k = 0
     wall0 = time.perf_counter()
     while True:
         t = k * period
-        if t > cfg.duration_s + 1e-12:
+        if t > duration_end:
             break
-        q1, q2, v1, v2 = plant.state
-        reached = seq.update(t, (q1, q2))  # manager: switch at 5 mm (Section IV)
-        if reached is not None and reached == cfg.payload_at and cfg.payload_kg > 0.0:
-            plant.payload_force_n = cfg.payload_kg * GRAVITY_M_S2  # eq. (71), F_y at WP-B
+        q1, q2, v1, v2 = plant.q1, plant.q2, plant.qd1, plant.qd2
+        reached = seq_update(t, (q1, q2))  # manager: switch at 5 mm (Section IV)
+        if reached is not None and reached == payload_at and cfg.payload_kg > 0.0:
+            plant.payload_force_n = payload_force  # eq. (71), F_y at WP-B
             t_payload = t
         if seq.done:
             break
         w1, w2 = seq.target.q
-        bounds, rates = seq.funnel((q1, q2), (v1, v2), a_c, b_c)  # eq. (61)
-        arbiter.update("velocity_bounds", t, bounds + bounds + rates + rates)
-        up, lo, upd, lod = arbiter.effective(t)
-        tau1, tau2 = ctrl.step((q1, q2), (v1, v2), (w1, w2), up, lo, upd, lod)
-        if not (math.isfinite(tau1) and math.isfinite(tau2)):
+        bounds, rates = seq_funnel((q1, q2), (v1, v2), a_c, b_c)  # eq. (61)
+        arb_update("velocity_bounds", t, bounds + bounds + rates + rates)
+        up, lo, upd, lod = arb_effective(t)
+        tau1, tau2 = ctrl_step((q1, q2), (v1, v2), (w1, w2), up, lo, upd, lod)
+        if not (isfinite(tau1) and isfinite(tau2)):
             raise FloatingPointError(f"non-finite torque at t={t:.4f} s: ({tau1}, {tau2})")
-        if prev_tau is not None:
-            sum_dtau2 += (tau1 - prev_tau[0]) ** 2 + (tau2 - prev_tau[1]) ** 2
-        prev_tau = (tau1, tau2)
+        if n_steps:
+            sum_dtau2 += (tau1 - prev1) ** 2 + (tau2 - prev2) ** 2
+        prev1 = tau1
+        prev2 = tau2
         n_steps += 1
-        peak_tau[0] = max(peak_tau[0], abs(tau1))
-        peak_tau[1] = max(peak_tau[1], abs(tau2))
+        a1 = abs(tau1)
+        if a1 > peak1:
+            peak1 = a1
+        a2 = abs(tau2)
+        if a2 > peak2:
+            peak2 = a2
         if trace is not None:
-            r1, r2 = ctrl.last
-            e = ctrl.last_eta
+            r1, r2 = ctrl.last  # type: ignore[attr-defined]
+            e = ctrl.last_eta  # type: ignore[attr-defined]
             x, y = forward_kinematics(q1, q2, model)
             trace.append(t, (q1, q2), (v1, v2), (w1, w2), up, lo, (e[0], e[2]), (e[1], e[3]), (tau1, tau2),
                          (r1.mode, r2.mode), (r1.sigma_r, r2.sigma_r), (r1.sigma_c1, r2.sigma_c1),
                          (r1.sigma_c2, r2.sigma_c2), (x, y))
-        for _ in range(n_sub):
-            plant.step(tau1, tau2, h)
-            # monitor |qdot_j| / l_j at every plant step with the active waypoint's bound (eq. 61)
-            e1 = w1 - plant.q1
-            e2 = w2 - plant.q2
-            l1 = (a_c * e1 * e1 + b_c) * DEG
-            l2 = (a_c * e2 * e2 + b_c) * DEG
-            a1 = abs(plant.qd1)
-            a2 = abs(plant.qd2)
-            if a1 > max_ratio[0] * l1:
-                max_ratio[0] = a1 / l1
-            if a2 > max_ratio[1] * l2:
-                max_ratio[1] = a2 / l2
+        clear()
+        advance(tau1, tau2, h, n_sub, states)
+        # monitor |qdot_j| / l_j at every plant step with the active waypoint's bound (eq. 61)
+        for s1, s2, s3, s4 in states:
+            e1 = w1 - s1
+            e2 = w2 - s2
+            l1 = (a_c * e1 * e1 + b_c) * deg
+            l2 = (a_c * e2 * e2 + b_c) * deg
+            a1 = abs(s3)
+            a2 = abs(s4)
+            if a1 > mr1 * l1:
+                mr1 = a1 / l1
+            if a2 > mr2 * l2:
+                mr2 = a2 / l2
             if a1 >= l1 or a2 >= l2:
                 violation_steps += 1
                 max_violation = max(max_violation, a1 - l1, a2 - l2)
+        if measure_psi:
+            fy = plant.payload_force_n * plant.payload_sign
+            for s1, s2, s3, s4 in states:
+                p1, p2 = computed_torque_uncertainty(s1, s2, s3, s4, fy, model, friction)
+                if abs(p1) > psi1:
+                    psi1 = abs(p1)
+                if abs(p2) > psi2:
+                    psi2 = abs(p2)
         k += 1
+    max_ratio = [mr1, mr2]
+    peak_tau = [peak1, peak2]
     wall = time.perf_counter() - wall0
     names = [w.name for w in waypoints]
     reached_names = [n for n, _ in seq.reached]
@@ -173,6 +235,8 @@ def run_scenario(cfg: ScenarioConfig) -> Tuple[Dict[str, object], Optional[Trace
         "payload_kg": cfg.payload_kg,
         "friction_scale": cfg.friction_scale,
     }
+    if measure_psi:
+        metrics["max_abs_psi"] = [round(psi1, 6), round(psi2, 6)]
     if trace is not None:
         trace.t_payload = t_payload
         trace.t_waypoints = dict(seq.reached)
