@@ -1,0 +1,425 @@
+"""``controller_node``: Algorithm 1 with computed torque, as a ROS 2 lifecycle node.
+
+Node name ``constrained_smc_controller``.  Subscribes ``joint_states``, ``joint_reference``,
+``velocity_bounds`` and ``velocity_bounds_override``; publishes torques on
+``effort_controller/commands`` (Float64MultiArray in ``joints`` order, as ros2_control's effort
+forward controllers expect) from a timer at ``rate_hz`` using the newest state, its internal
+state on ``controller_state`` and health on ``/diagnostics``.
+
+Lifecycle: configure reads and checks the parameters, activate starts commanding, deactivate
+sends the safe command and stops; ``autostart`` (default true) goes to active by itself.
+
+Safe command (deactivate, shutdown, no valid state for ``state_timeout``): gravity compensation
+``tau = g(q_last)`` of the nominal model at the last valid pose.  Without feedback no velocity
+can be controlled; zero torque would let the arm fall; a held gravity torque keeps it where it
+is (up to the unknown payload and friction) while the drive's brake or command timeout engages.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from array import array
+from typing import Dict, List, Optional, Tuple
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.lifecycle import Node as LifecycleNode
+from rclpy.lifecycle import State, TransitionCallbackReturn
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from .bounds import BoundArbiter
+from .controller import TwoLinkConstrainedController
+from .node_common import (
+    QOS_COMMAND,
+    QOS_LATCHED,
+    QOS_STREAM,
+    ParameterError,
+    check_array,
+    check_joints,
+    check_non_negative,
+    check_positive,
+    declare,
+    run_node,
+)
+from .params import MODEL_DEFAULTS, SMC_DEFAULTS, SMC_DESCRIPTIONS, model_from_values, smc_from_values
+from .smc import MODE_NAMES
+from .two_link import gravity
+from .waypoints import PAPER_MARGIN_RAD_S
+
+STATE_FIELDS = ("mode", "sigma_r", "sigma_c1", "sigma_c2", "l_upper", "l_lower", "eta_upper", "eta_lower",
+                "nu", "tau")
+SOURCES = ("velocity_bounds", "velocity_bounds_override")
+#: parameters that may change while running (validated, applied at the next control step)
+RUNTIME = tuple(SMC_DEFAULTS) + ("bound_margin", "max_velocity", "fallback_velocity_bound")
+
+
+class ConstrainedSmcController(LifecycleNode):
+    """Thin ROS shell around :class:`TwoLinkConstrainedController` and :class:`BoundArbiter`."""
+
+    def __init__(self) -> None:
+        super().__init__("constrained_smc_controller")
+        d = self._declare_all()
+        self.executor_kind = str(d["executor"])
+        self.stop_requested = False
+        self.exit_code = 0
+        self.ctrl: Optional[TwoLinkConstrainedController] = None
+        self.arbiter: Optional[BoundArbiter] = None
+        self._active = False
+        self._timer = None
+        self._diag_timer = None
+        # newest accepted inputs
+        self._q: Optional[Tuple[float, float]] = None
+        self._qd: Tuple[float, float] = (0.0, 0.0)
+        self._t_state = -math.inf
+        self._stamp_state = -math.inf
+        self._w: Optional[Tuple[float, float]] = None
+        self._stamp_ref = -math.inf
+        self._name_cache: Dict[Tuple[str, ...], Tuple[int, ...]] = {}
+        self.rejected = {"joint_states": 0, "joint_reference": 0, "velocity_bounds": 0,
+                         "velocity_bounds_override": 0}
+        self._stale = False
+        self._tick_count = 0
+        self._ticks = array("d", [0.0] * 4096)
+        self._pending_params = None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._starting = bool(d["autostart"])
+        if d["autostart"]:
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise ParameterError(self._config_error)
+            self.trigger_activate()
+        self._starting = False
+
+    # -- parameters ---------------------------------------------------------------------------
+    def _declare_all(self) -> Dict[str, object]:
+        d: Dict[str, object] = {}
+        d["joints"] = declare(self, "joints", ["joint1", "joint2"], "joint names, command order", True)
+        d["rate_hz"] = declare(self, "rate_hz", 1000.0, "control rate (Hz), > 0", True)
+        d["executor"] = declare(self, "executor", "events", "events (EventsExecutor) or single", True)
+        d["autostart"] = declare(self, "autostart", True, "configure and activate at start-up", True)
+        for name, default in SMC_DEFAULTS.items():
+            d[name] = declare(self, name, default, SMC_DESCRIPTIONS[name])
+        d["bound_margin"] = declare(self, "bound_margin", PAPER_MARGIN_RAD_S,
+                                    "l - eta of eq. (66) (rad/s), > 0")
+        d["max_velocity"] = declare(self, "max_velocity", [math.pi, math.pi],
+                                    "always-active velocity ceiling per joint (rad/s)")
+        d["fallback_velocity_bound"] = declare(self, "fallback_velocity_bound", 0.2,
+                                               "bound a timed-out source counts as (rad/s), > 0")
+        d["velocity_bounds_timeout"] = declare(self, "velocity_bounds_timeout", 0.1,
+                                               "timeout of velocity_bounds (s); 0 = holds", True)
+        d["velocity_bounds_override_timeout"] = declare(self, "velocity_bounds_override_timeout", 0.0,
+                                                        "timeout of velocity_bounds_override (s); 0 = holds", True)
+        d["state_timeout"] = declare(self, "state_timeout", 0.05, "no valid joint state for this long (s) -> safe hold", True)
+        d["effort_limits"] = declare(self, "effort_limits", [0.0, 0.0],
+                                     "per-joint torque saturation (N m); 0 = none", True)
+        d["state_publish_divider"] = declare(self, "state_publish_divider", 10,
+                                             "publish controller_state every n-th step", True)
+        for name, default in MODEL_DEFAULTS.items():
+            d["model." + name] = declare(self, "model." + name, default, f"nominal model {name}, Table II", True)
+        return d
+
+    def _values(self, overrides: Optional[Dict[str, object]] = None) -> Dict[str, object]:
+        values = {name: self.get_parameter(name).value for name in self._parameters}
+        if overrides:
+            values.update(overrides)
+        return values
+
+    def _check(self, v: Dict[str, object]):
+        """Validate a complete parameter set; return the core objects or raise ParameterError."""
+        joints = check_joints("joints", v["joints"], expected=2)
+        rate = check_positive("rate_hz", v["rate_hz"])
+        try:
+            smc = smc_from_values(v)
+        except ValueError as exc:
+            raise ParameterError(f"parameter '{str(exc).split()[0]}': {exc}") from None
+        margin = check_positive("bound_margin", v["bound_margin"])
+        maxv = check_array("max_velocity", v["max_velocity"], 2)
+        fallback = check_positive("fallback_velocity_bound", v["fallback_velocity_bound"])
+        t_funnel = check_non_negative("velocity_bounds_timeout", v["velocity_bounds_timeout"])
+        t_override = check_non_negative("velocity_bounds_override_timeout", v["velocity_bounds_override_timeout"])
+        state_timeout = check_positive("state_timeout", v["state_timeout"])
+        limits = check_array("effort_limits", v["effort_limits"], 2, positive=False)
+        if any(x < 0.0 for x in limits):
+            raise ParameterError(f"parameter 'effort_limits' must be >= 0 (0 = none), got {limits}")
+        divider = int(v["state_publish_divider"])
+        if divider < 1:
+            raise ParameterError(f"parameter 'state_publish_divider' must be >= 1, got {divider}")
+        try:
+            model = model_from_values({k: v["model." + k] for k in MODEL_DEFAULTS})
+        except ValueError as exc:
+            raise ParameterError(f"parameter 'model.{str(exc).split()[0]}': {exc}") from None
+        return dict(joints=joints, rate=rate, smc=smc, margin=margin, maxv=maxv, fallback=fallback,
+                    t_funnel=t_funnel, t_override=t_override, state_timeout=state_timeout,
+                    limits=limits, divider=divider, model=model)
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        changes = {p.name: p.value for p in params}
+        if self.ctrl is None:  # not configured yet: configure will check them
+            return SetParametersResult(successful=True)
+        bad = [n for n in changes if n not in RUNTIME]
+        if bad:
+            return SetParametersResult(successful=False, reason=f"parameter(s) {bad} can only be set at start-up")
+        try:
+            cfg = self._check(self._values(changes))
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self._pending_params = cfg  # applied at the next control step
+        return SetParametersResult(successful=True)
+
+    def _apply_runtime(self, cfg) -> None:
+        self.ctrl.set_params(cfg["smc"])
+        self.ctrl.margin_rad_s = cfg["margin"]
+        self.ctrl.eta_floor = (1.02 * cfg["smc"].eta_min,) * 2
+        a = self.arbiter
+        a.ceiling = cfg["maxv"] + list(cfg["maxv"])
+        a.fallback = cfg["fallback"]
+        a.eta_dot_max = cfg["smc"].eta_dot_max
+        a.rise_rate = cfg["smc"].eta_dot_max
+        self.cfg = cfg
+
+    # -- lifecycle ----------------------------------------------------------------------------
+    def on_configure(self, state: State) -> TransitionCallbackReturn:
+        """Read and check every parameter; build the controller, the bound arbiter and the I/O."""
+        try:
+            cfg = self._check(self._values())
+        except ParameterError as exc:
+            self._config_error = str(exc)
+            if not self._starting:  # at start-up, run_node prints the one error line
+                self.get_logger().error(str(exc))
+            return TransitionCallbackReturn.FAILURE
+        self.cfg = cfg
+        self.joints = cfg["joints"]
+        limits = cfg["limits"]
+        effort_limits = limits if all(x > 0.0 for x in limits) else None
+        if any(x > 0.0 for x in limits) and effort_limits is None:
+            self._config_error = f"parameter 'effort_limits' must be all > 0 or all 0, got {limits}"
+            if not self._starting:
+                self.get_logger().error(self._config_error)
+            return TransitionCallbackReturn.FAILURE
+        if effort_limits is not None:
+            self.get_logger().warn(
+                f"effort limits {effort_limits} N m: the velocity guarantee holds only while the "
+                "law's torque demand stays inside them")
+        self.ctrl = TwoLinkConstrainedController(cfg["smc"], cfg["model"], cfg["margin"],
+                                                 effort_limits_nm=effort_limits)
+        self.arbiter = BoundArbiter(2, cfg["maxv"], cfg["smc"].eta_dot_max,
+                                    {"velocity_bounds": cfg["t_funnel"], "velocity_bounds_override": cfg["t_override"]},
+                                    fallback=cfg["fallback"])
+        self._cmd_pub = self.create_publisher(Float64MultiArray, "effort_controller/commands", QOS_COMMAND)
+        self._state_pub = self.create_publisher(Float64MultiArray, "controller_state", QOS_STREAM)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", QOS_STREAM)
+        self.create_subscription(JointState, "joint_states", self._on_state, QOS_STREAM)
+        self.create_subscription(JointState, "joint_reference", self._on_reference, QOS_LATCHED)
+        self.create_subscription(Float64MultiArray, "velocity_bounds",
+                                 lambda m: self._on_bounds("velocity_bounds", m), QOS_STREAM)
+        self.create_subscription(Float64MultiArray, "velocity_bounds_override",
+                                 lambda m: self._on_bounds("velocity_bounds_override", m), QOS_LATCHED)
+        self._cmd = Float64MultiArray()
+        self._state_msg = Float64MultiArray()
+        k = len(STATE_FIELDS)
+        self._state_msg.layout.dim = [MultiArrayDimension(label="joint", size=2, stride=2 * k),
+                                      MultiArrayDimension(label=",".join(STATE_FIELDS), size=k, stride=1)]
+        self.get_logger().info(
+            f"configured: joints {self.joints}, {cfg['rate']:g} Hz, a0 = {cfg['smc'].a0:.4g} 1/s, "
+            f"margin {cfg['margin']:.4f} rad/s")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: State) -> TransitionCallbackReturn:
+        """Start the control timer and diagnostics."""
+        self._active = True
+        self._timer = self.create_timer(1.0 / self.cfg["rate"], self._tick)
+        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+        self.get_logger().info("active: commanding torques")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: State) -> TransitionCallbackReturn:
+        """Stop commanding; send the safe command once."""
+        self._stop_timers()
+        self.send_safe_command()
+        self.get_logger().info("inactive: safe command sent")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _stop_timers(self) -> None:
+        self._active = False
+        for t in (self._timer, self._diag_timer):
+            if t is not None:
+                self.destroy_timer(t)
+        self._timer = self._diag_timer = None
+
+    def on_exit(self) -> None:
+        """Shutdown: a last safe command while the context is still valid."""
+        if self._active:
+            self._stop_timers()
+            self.send_safe_command()
+
+    def send_safe_command(self) -> None:
+        """Gravity compensation at the last valid pose (nothing if no state was ever received)."""
+        if self._q is None or self.ctrl is None:
+            return
+        g1, g2 = gravity(self._q[0], self._q[1], self.ctrl.model)
+        self._cmd.data = [g1, g2]
+        self._cmd_pub.publish(self._cmd)
+
+    # -- inputs -------------------------------------------------------------------------------
+    def _index(self, names) -> Optional[Tuple[int, ...]]:
+        key = tuple(names)
+        idx = self._name_cache.get(key)
+        if idx is None:
+            if len(set(key)) != len(key) or any(n not in self.joints for n in key):
+                return None
+            try:
+                idx = tuple(key.index(j) for j in self.joints)
+            except ValueError:
+                return None
+            if len(self._name_cache) < 16:
+                self._name_cache[key] = idx
+        return idx
+
+    def _reject(self, topic: str, why: str) -> None:
+        self.rejected[topic] += 1
+        self.get_logger().warn(f"rejected {topic}: {why} ({self.rejected[topic]} so far)",
+                               throttle_duration_sec=1.0)
+
+    def _on_state(self, msg: JointState) -> None:
+        idx = self._index(msg.name)
+        if idx is None:
+            return self._reject("joint_states", f"names {list(msg.name)} do not match joints {self.joints}")
+        n = len(msg.name)
+        pos, vel = msg.position, msg.velocity
+        if len(pos) != n or len(vel) != n:
+            return self._reject("joint_states", f"{n} names but {len(pos)} positions, {len(vel)} velocities")
+        q1, q2, v1, v2 = pos[idx[0]], pos[idx[1]], vel[idx[0]], vel[idx[1]]
+        if not (math.isfinite(q1) and math.isfinite(q2) and math.isfinite(v1) and math.isfinite(v2)):
+            return self._reject("joint_states", "non-finite position or velocity")
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        if stamp < self._stamp_state:
+            return self._reject("joint_states", f"stamp {stamp:.6f} older than the last accepted one")
+        self._stamp_state = stamp
+        self._q = (q1, q2)
+        self._qd = (v1, v2)
+        self._t_state = time.monotonic()
+
+    def _on_reference(self, msg: JointState) -> None:
+        idx = self._index(msg.name)
+        if idx is None:
+            return self._reject("joint_reference", f"names {list(msg.name)} do not match joints {self.joints}")
+        if len(msg.position) != len(msg.name):
+            return self._reject("joint_reference", f"{len(msg.name)} names but {len(msg.position)} positions")
+        w1, w2 = msg.position[idx[0]], msg.position[idx[1]]
+        if not (math.isfinite(w1) and math.isfinite(w2)):
+            return self._reject("joint_reference", "non-finite set-point")
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        if stamp < self._stamp_ref:
+            return self._reject("joint_reference", "stamp older than the last accepted one")
+        self._stamp_ref = stamp
+        self._w = (w1, w2)
+
+    def _on_bounds(self, source: str, msg: Float64MultiArray) -> None:
+        try:
+            self.arbiter.update(source, time.monotonic(), msg.data)
+        except ValueError as exc:
+            self.rejected[source] += 1
+            self.get_logger().warn(f"rejected {source}: {exc} ({self.rejected[source]} so far)",
+                                   throttle_duration_sec=1.0)
+
+    # -- control loop (hot path) --------------------------------------------------------------
+    def _tick(self) -> None:
+        now = time.monotonic()
+        self._ticks[self._tick_count & 4095] = now
+        self._tick_count += 1
+        if self._pending_params is not None:
+            self._apply_runtime(self._pending_params)
+            self._pending_params = None
+        if self._q is None or self._w is None:
+            return
+        if now - self._t_state > self.cfg["state_timeout"]:
+            if not self._stale:
+                self._stale = True
+                self.get_logger().error(
+                    f"no valid joint state for {self.cfg['state_timeout']} s: holding gravity compensation")
+            self.send_safe_command()
+            return
+        if self._stale:
+            self._stale = False
+            self.get_logger().info("joint states are back: control resumed")
+        up, lo, upd, lod = self.arbiter.effective(now)
+        tau1, tau2 = self.ctrl.step(self._q, self._qd, self._w, up, lo, upd, lod)
+        if not (math.isfinite(tau1) and math.isfinite(tau2)):  # cannot happen with finite inputs
+            self.get_logger().error("non-finite torque computed: safe command instead",
+                                    throttle_duration_sec=1.0)
+            self.send_safe_command()
+            return
+        self._cmd.data = [tau1, tau2]
+        self._cmd_pub.publish(self._cmd)
+        if self._tick_count % self.cfg["divider"] == 0:
+            r1, r2 = self.ctrl.last
+            e = self.ctrl.last_eta
+            self._state_msg.data = [
+                float(r1.mode), r1.sigma_r, r1.sigma_c1, r1.sigma_c2, up[0], lo[0], e[0], e[1], r1.u, tau1,
+                float(r2.mode), r2.sigma_r, r2.sigma_c1, r2.sigma_c2, up[1], lo[1], e[2], e[3], r2.u, tau2,
+            ]
+            self._state_pub.publish(self._state_msg)
+
+    # -- diagnostics --------------------------------------------------------------------------
+    def _loop_stats(self) -> Tuple[float, float, int]:
+        n = min(self._tick_count, 4096)
+        if n < 3:
+            return math.nan, math.nan, 0
+        last = (self._tick_count - 1) & 4095
+        now = self._ticks[last]
+        times = sorted(self._ticks[i] for i in range(4096) if i < n and now - self._ticks[i] <= 1.0)
+        periods = sorted(b - a for a, b in zip(times, times[1:]))
+        if not periods:
+            return math.nan, math.nan, 0
+        return periods[len(periods) // 2], periods[-1], len(periods)
+
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        level = DiagnosticStatus.OK
+        messages: List[str] = []
+        if self._q is None:
+            level = DiagnosticStatus.WARN
+            messages.append("waiting for joint_states")
+        elif now - self._t_state > self.cfg["state_timeout"]:
+            level = DiagnosticStatus.ERROR
+            messages.append("joint_states stale: safe hold")
+        if self._w is None:
+            level = max(level, DiagnosticStatus.WARN)
+            messages.append("waiting for joint_reference")
+        for name in SOURCES:
+            if self.arbiter.timed_out(name, now):
+                level = max(level, DiagnosticStatus.WARN)
+                messages.append(f"{name} timed out: fallback bound")
+        median, worst, n = self._loop_stats()
+        r1, r2 = self.ctrl.last
+        values = [
+            KeyValue(key="mode." + self.joints[0], value=MODE_NAMES[r1.mode]),
+            KeyValue(key="mode." + self.joints[1], value=MODE_NAMES[r2.mode]),
+            KeyValue(key="state_age_s", value=f"{now - self._t_state:.4f}"),
+            KeyValue(key="loop_period_median_ms", value=f"{median * 1e3:.4f}"),
+            KeyValue(key="loop_period_max_ms", value=f"{worst * 1e3:.4f}"),
+            KeyValue(key="loop_steps_last_s", value=str(n)),
+            KeyValue(key="saturation_count", value=str(self.ctrl.saturation_count)),
+            KeyValue(key="eta_clamp_count", value=str(self.ctrl.clamp_count)),
+        ]
+        for name in SOURCES:
+            values.append(KeyValue(key=f"{name}.age_s", value=f"{self.arbiter.age_s(name, now):.4f}"))
+        for topic, count in self.rejected.items():
+            values.append(KeyValue(key=f"rejected.{topic}", value=str(count)))
+        status = DiagnosticStatus(level=level, name=f"{self.get_name()}: constrained SMC",
+                                  hardware_id=self.get_namespace(),
+                                  message="; ".join(messages) or "ok", values=values)
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """``ros2 run constrained_smc_ros controller_node``."""
+    return run_node(ConstrainedSmcController, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,66 @@
+"""Parameter sets shared by the nodes: names, defaults, and conversion to core objects.
+
+Kept free of rclpy so that it can be unit-tested; the nodes declare these names with these
+defaults and hand the values back here for checking.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Dict, Mapping
+
+from .smc import DEFAULT_EPS, SmcParams
+from .two_link import TwoLinkParams
+
+#: Algorithm 1 parameters (Section IV values) and the boundary layers of docs/eps_sweep.md.
+SMC_DEFAULTS: Dict[str, float] = {
+    "mu_r": 3.0,
+    "mu_c": 2.0,
+    "psi_max": 1.0,
+    "gamma_min": 0.2,
+    "gamma_max": 2.0,
+    "eta_dot_max": 6.0,
+    "eta_min": 0.1,
+    "mu_a": 0.01,
+    "a0": 0.0,  # 0 = etadot_M / eta_m + mu_a (eq. 15)
+    **DEFAULT_EPS,
+}
+
+SMC_DESCRIPTIONS: Dict[str, str] = {
+    "mu_r": "reaching rate of the tracking manifold, eq. (17), > 0",
+    "mu_c": "reaching rate of the constraint manifolds, eq. (23), > 0",
+    "psi_max": "Psi_M: bound of the unknown drift |Psi| (rad/s^2), eq. (8), >= 0",
+    "gamma_min": "Gamma_m: lower bound of the input gain, eq. (8), > 0",
+    "gamma_max": "Gamma_M: upper bound of the input gain, eq. (8), >= gamma_min",
+    "eta_dot_max": "etadot_M: bound of |d eta/dt| (rad/s^2), eq. (11), > 0",
+    "eta_min": "eta_m: lower bound of eta (rad/s), eq. (12), > 0",
+    "mu_a": "margin of a0 (1/s), eq. (15), > 0",
+    "a0": "slope of the tracking manifold (1/s), eq. (13); 0 = eta_dot_max/eta_min + mu_a",
+    "eps_r": "boundary layer of sgn(sigma_r), eq. (32), >= 0",
+    "eps_b": "boundary layer of sgn(y_dot sigma_r), eq. (32), >= 0",
+    "eps_c": "boundary layer of sgn(sigma_c), eq. (33), >= 0",
+    "eps_q": "boundary layer of sgn(eta_dot sigma_c), eq. (35), >= 0",
+}
+
+MODEL_DEFAULTS: Dict[str, float] = {
+    name: getattr(TwoLinkParams(), name) for name in ("b1", "b2", "b3", "b4", "b5", "c1", "g1", "g2", "d1", "d2")
+}
+
+
+def smc_from_values(values: Mapping[str, Any]) -> SmcParams:
+    """Build :class:`SmcParams` from parameter values; ``ValueError`` names the bad one."""
+    kwargs = {}
+    for name in SMC_DEFAULTS:
+        v = values[name]
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"{name} must be a number, got {v!r}")
+        kwargs[name] = float(v)
+    a0 = kwargs.pop("a0")
+    if not math.isfinite(a0) or a0 < 0.0:
+        raise ValueError(f"a0 must be 0 (automatic) or >= eta_dot_max/eta_min + mu_a, got {a0!r}")
+    return SmcParams(a0=None if a0 == 0.0 else a0, **kwargs)
+
+
+def model_from_values(values: Mapping[str, Any]) -> TwoLinkParams:
+    """Build :class:`TwoLinkParams` from ``model.*`` parameter values."""
+    return TwoLinkParams(**{name: float(values[name]) for name in MODEL_DEFAULTS})

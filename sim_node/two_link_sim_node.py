@@ -1,0 +1,146 @@
+"""``sim_node``: the true two-link plant in real time, as a ROS 2 node (``two_link_sim``).
+
+Integrates eq. (58) with friction (67) and payload (71) by RK4 substeps of ``plant_step``
+(<= 0.1 ms) against the wall clock, applies the newest ``effort_controller/commands`` with a
+zero-order hold, and publishes ``joint_states`` (position, velocity, effort = applied torque,
+stamped) at ``publish_rate_hz``.  Until the first command, and whenever no command arrived for
+``command_timeout``, the holding brake of :mod:`sim_node.plant` is engaged (state on ``brake``).
+A ``payload`` Wrench sets ``F_y`` = ``force.y`` (N).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import List, Optional
+
+from geometry_msgs.msg import Wrench
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64MultiArray
+
+from constrained_smc_ros.node_common import (
+    QOS_COMMAND,
+    QOS_LATCHED,
+    QOS_STREAM,
+    ParameterError,
+    check_array,
+    check_joints,
+    check_non_negative,
+    check_positive,
+    declare,
+    run_node,
+)
+from constrained_smc_ros.params import MODEL_DEFAULTS, model_from_values
+from constrained_smc_ros.waypoints import PAPER_WAYPOINTS, make_waypoints
+from constrained_smc_ros.two_link import TwoLinkParams
+from sim_node.plant import FrictionParams, TwoLinkPlant
+
+_WP_A = make_waypoints(PAPER_WAYPOINTS, TwoLinkParams())[0].q
+MAX_STEPS_PER_TICK = 200  # 20 ms of simulated time; beyond that the simulator drops time and warns
+
+
+class TwoLinkSimNode(Node):
+    """Real-time simulator of the paper's robot."""
+
+    def __init__(self) -> None:
+        super().__init__("two_link_sim")
+        self.executor_kind = declare(self, "executor", "events", "events or single", True)
+        joints = check_joints("joints", declare(self, "joints", ["joint1", "joint2"], "joint names", True), 2)
+        q0 = check_array("initial_positions", declare(self, "initial_positions", list(_WP_A),
+                                                      "initial joint angles (rad); default WP-A", True),
+                         2, positive=False)
+        fv = check_non_negative("friction.f_v", declare(self, "friction.f_v", 0.2, "viscous friction (N m s/rad), eq. (67)", True))
+        fs = check_non_negative("friction.f_s", declare(self, "friction.f_s", 0.4, "static friction (N m), eq. (67)", True))
+        h = check_positive("plant_step", declare(self, "plant_step", 1e-4, "RK4 step (s), <= 1e-4", True))
+        if h > 1e-4 + 1e-15:
+            raise ParameterError(f"parameter 'plant_step' must be <= 1e-4 s, got {h}")
+        rate = check_positive("publish_rate_hz", declare(self, "publish_rate_hz", 1000.0, "joint_states rate (Hz)", True))
+        self.command_timeout = check_positive(
+            "command_timeout", declare(self, "command_timeout", 0.1, "brake after this long without a command (s)", True))
+        brake = check_positive("brake_deceleration", declare(self, "brake_deceleration", 20.0,
+                                                             "holding brake deceleration (rad/s^2)", True))
+        sign = declare(self, "payload_sign", 1.0, "+1: eq. (71) as printed (F_y up), -1: down", True)
+        if sign not in (1.0, -1.0):
+            raise ParameterError(f"parameter 'payload_sign' must be 1.0 or -1.0, got {sign}")
+        values = {k: declare(self, "model." + k, v, f"true model {k}, Table II", True) for k, v in MODEL_DEFAULTS.items()}
+        try:
+            model = model_from_values(values)
+        except ValueError as exc:
+            raise ParameterError(f"parameter 'model.{str(exc).split()[0]}': {exc}") from None
+        self.plant = TwoLinkPlant((q0[0], q0[1]), model, FrictionParams(fv, fs), brake, sign)
+        self.h = h
+        self.joints = joints
+        self.tau = (0.0, 0.0)
+        self._t_cmd = -math.inf
+        self._got_command = False
+        self._t_wall = time.monotonic()
+        self._rest = 0.0
+        self._js = JointState()
+        self._js.name = list(joints)
+        self._pub = self.create_publisher(JointState, "joint_states", QOS_STREAM)
+        self._brake_pub = self.create_publisher(Bool, "brake", QOS_LATCHED)
+        self.create_subscription(Float64MultiArray, "effort_controller/commands", self._on_command, QOS_COMMAND)
+        self.create_subscription(Wrench, "payload", self._on_payload, QOS_LATCHED)
+        self._publish_brake()
+        self.create_timer(1.0 / rate, self._tick)
+        self.get_logger().info(f"simulating from q = ({q0[0]:.4f}, {q0[1]:.4f}) rad, step {h:g} s, "
+                               f"brake engaged until the first command")
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        d = msg.data
+        if len(d) != 2 or not (math.isfinite(d[0]) and math.isfinite(d[1])):
+            self.get_logger().warn(f"ignored command {list(d)}: need 2 finite torques",
+                                   throttle_duration_sec=1.0)
+            return
+        self.tau = (d[0], d[1])
+        self._t_cmd = time.monotonic()
+        if self.plant.brake_engaged:
+            self.plant.brake_engaged = False
+            self._publish_brake()
+            self.get_logger().info("command received: brake released")
+
+    def _on_payload(self, msg: Wrench) -> None:
+        if not math.isfinite(msg.force.y):
+            self.get_logger().warn("ignored non-finite payload force")
+            return
+        self.plant.payload_force_n = float(msg.force.y)
+        self.get_logger().info(f"payload force F_y = {msg.force.y:.1f} N applied")
+
+    def _publish_brake(self) -> None:
+        self._brake_pub.publish(Bool(data=self.plant.brake_engaged))
+
+    def _tick(self) -> None:
+        now = time.monotonic()
+        plant = self.plant
+        if not plant.brake_engaged and now - self._t_cmd > self.command_timeout:
+            plant.brake_engaged = True
+            self._publish_brake()
+            self.get_logger().warn(f"no command for {self.command_timeout} s: brake engaged")
+        self._rest += now - self._t_wall
+        self._t_wall = now
+        n = int(self._rest / self.h)
+        if n > MAX_STEPS_PER_TICK:
+            self.get_logger().warn(f"simulator fell {self._rest * 1e3:.1f} ms behind; dropping time",
+                                   throttle_duration_sec=1.0)
+            n = MAX_STEPS_PER_TICK
+            self._rest = n * self.h
+        self._rest -= n * self.h
+        tau1, tau2 = self.tau
+        for _ in range(n):
+            plant.step(tau1, tau2, self.h)
+        js = self._js
+        js.header.stamp = self.get_clock().now().to_msg()
+        js.position = [plant.q1, plant.q2]
+        js.velocity = [plant.qd1, plant.qd2]
+        js.effort = [0.0, 0.0] if plant.brake_engaged else [tau1, tau2]
+        self._pub.publish(js)
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """``ros2 run constrained_smc_ros sim_node``."""
+    return run_node(TwoLinkSimNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
