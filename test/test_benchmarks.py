@@ -1,0 +1,54 @@
+"""Smoke test of benchmarks/run.py: the quick report runs and its JSON is complete (no speed asserts)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from typing import Any, Iterator
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+SECTIONS = ("control_law", "offline", "time_to_finish", "baselines", "robustness")
+
+
+def _numbers(obj: Any) -> Iterator[float]:
+    if isinstance(obj, bool):
+        return
+    if isinstance(obj, (int, float)):
+        yield float(obj)
+    elif isinstance(obj, dict):
+        for v in obj.values():
+            yield from _numbers(v)
+    elif isinstance(obj, (list, tuple)):
+        for v in obj:
+            yield from _numbers(v)
+
+
+def test_quick_report_json(tmp_path: Any) -> None:
+    out = tmp_path / "bench.json"
+    proc = subprocess.run(
+        [sys.executable, os.path.join(ROOT, "benchmarks", "run.py"), "--quick", "--json", str(out)],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "## 1. Cost of the control law" in proc.stdout
+    doc = json.loads(out.read_text())
+    assert doc["meta"]["quick"] is True
+    for key in SECTIONS:
+        assert key in doc["sections"], key
+        nums = list(_numbers(doc["sections"][key]))
+        assert nums, key
+        assert all(math.isfinite(v) for v in nums), key
+    s = doc["sections"]
+    for row in s["control_law"]["rows"].values():
+        assert row["median_us"] > 0.0 and row["p99_us"] >= row["median_us"]
+    assert s["offline"]["real_time_factor_median"] > 0.0
+    tm = s["time_to_finish"]["t_min"]
+    assert 0.0 < tm["t_min_switch_s"] <= tm["t_min_zero_s"]
+    assert set(s["time_to_finish"]["runs"]) == {"paper", "tuned"}
+    assert len(s["baselines"]["rows"]) >= 3
+    cells = s["robustness"]["cells"]
+    assert cells and all("outside_assumptions" in c and c["max_abs_psi"] >= 0.0 for c in cells)
