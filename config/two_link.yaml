@@ -20,9 +20,9 @@
     a0: 0.0                     # 0 = eta_dot_max / eta_min + mu_a = 60.01 1/s (eq. 15)
     # boundary layers (docs/eps_sweep.md)
     eps_r: 0.05
-    eps_b: 0.01
-    eps_c: 0.01
-    eps_q: 0.01
+    eps_b: 0.1
+    eps_c: 0.005
+    eps_q: 0.1
     bound_margin: 0.06981317007977318   # 4 deg/s, eq. (66)
     max_velocity: [3.141592653589793, 3.141592653589793]
     fallback_velocity_bound: 0.2
@@ -51,6 +51,7 @@
     plant_step: 0.0001
     publish_rate_hz: 1000.0
     command_timeout: 0.1
+    max_catch_up: 0.003         # longer scheduling gaps pause the simulated world
     brake_deceleration: 20.0
     payload_sign: 1.0
     friction:
