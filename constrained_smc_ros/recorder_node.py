@@ -45,14 +45,16 @@ class RecordedTopic(NamedTuple):
     depth: int
 
 
-#: what is recorded, with the QoS of docs/topics.md (depth is the recorder's own queue)
+#: what is recorded, with the QoS of docs/topics.md.  depth is the recorder's own reader queue: 1000 =
+#: 1 s at 1 kHz of slack when the recorder is starved of CPU (keep-last, so a stalled recorder never
+#: blocks a reliable publisher as keep-all would)
 RECORDED_TOPICS: List[RecordedTopic] = [
-    RecordedTopic("joint_states", "sensor_msgs/msg/JointState", False, 200),
+    RecordedTopic("joint_states", "sensor_msgs/msg/JointState", False, 1000),
     RecordedTopic("joint_reference", "sensor_msgs/msg/JointState", True, 1),
-    RecordedTopic("velocity_bounds", "std_msgs/msg/Float64MultiArray", False, 200),
+    RecordedTopic("velocity_bounds", "std_msgs/msg/Float64MultiArray", False, 1000),
     RecordedTopic("velocity_bounds_override", "std_msgs/msg/Float64MultiArray", True, 1),
-    RecordedTopic("effort_controller/commands", "std_msgs/msg/Float64MultiArray", False, 200),
-    RecordedTopic("controller_state", "std_msgs/msg/Float64MultiArray", False, 200),
+    RecordedTopic("effort_controller/commands", "std_msgs/msg/Float64MultiArray", False, 1000),
+    RecordedTopic("controller_state", "std_msgs/msg/Float64MultiArray", False, 1000),
     RecordedTopic("payload", "geometry_msgs/msg/Wrench", True, 1),
     RecordedTopic("brake", "std_msgs/msg/Bool", True, 1),
     RecordedTopic("manager_status", "std_msgs/msg/String", True, 1),
