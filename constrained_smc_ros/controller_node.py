@@ -81,6 +81,7 @@ class ConstrainedSmcController(LifecycleNode):
         self.rejected = {"joint_states": 0, "joint_reference": 0, "velocity_bounds": 0,
                          "velocity_bounds_override": 0}
         self._stale = False
+        self._steps_without_state = 0
         self._tick_count = 0
         self._ticks = array("d", [0.0] * 4096)
         self._pending_params = None
@@ -150,7 +151,8 @@ class ConstrainedSmcController(LifecycleNode):
             model = model_from_values({k: v["model." + k] for k in MODEL_DEFAULTS})
         except ValueError as exc:
             raise ParameterError(f"parameter 'model.{str(exc).split()[0]}': {exc}") from None
-        return dict(joints=joints, rate=rate, smc=smc, margin=margin, maxv=maxv, fallback=fallback,
+        stale_steps = max(1, int(math.ceil(state_timeout * rate)))
+        return dict(joints=joints, rate=rate, stale_steps=stale_steps, smc=smc, margin=margin, maxv=maxv, fallback=fallback,
                     t_funnel=t_funnel, t_override=t_override, state_timeout=state_timeout,
                     limits=limits, divider=divider, model=model)
 
@@ -300,6 +302,7 @@ class ConstrainedSmcController(LifecycleNode):
         self._q = (q1, q2)
         self._qd = (v1, v2)
         self._t_state = time.monotonic()
+        self._steps_without_state = 0
 
     def _on_reference(self, msg: JointState) -> None:
         idx = self._index(msg.name)
@@ -334,7 +337,10 @@ class ConstrainedSmcController(LifecycleNode):
             self._pending_params = None
         if self._q is None or self._w is None:
             return
-        if now - self._t_state > self.cfg["state_timeout"]:
+        # Staleness counts control steps, so a pause of the whole machine (which also pauses the
+        # publisher) is not mistaken for lost feedback.
+        self._steps_without_state += 1
+        if self._steps_without_state > self.cfg["stale_steps"]:
             if not self._stale:
                 self._stale = True
                 self.get_logger().error(
@@ -382,7 +388,7 @@ class ConstrainedSmcController(LifecycleNode):
         if self._q is None:
             level = DiagnosticStatus.WARN
             messages.append("waiting for joint_states")
-        elif now - self._t_state > self.cfg["state_timeout"]:
+        elif self._stale:
             level = DiagnosticStatus.ERROR
             messages.append("joint_states stale: safe hold")
         if self._w is None:

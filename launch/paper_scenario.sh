@@ -2,6 +2,7 @@
 # Run the paper's scenario (Section IV) as three ROS 2 nodes: simulator, controller, manager.
 #
 #   launch/paper_scenario.sh [--namespace NS] [--domain-id N] [--rate-hz HZ] [--params FILE]
+#   (--rate-hz sets the controller rate and the simulator's joint-state rate; default 1000)
 #                            [--bag DIR | --no-bag] [--any-host] [--timeout S]
 #
 # Starts the nodes with config/two_link.yaml, limits discovery to localhost (unless --any-host),
@@ -68,7 +69,11 @@ rm -f "$summary"
 ros_args=(--ros-args --params-file "$config")
 [ -n "$ns" ] && ros_args+=(-r "__ns:=$ns")
 ctrl_args=()
-[ -n "$rate" ] && ctrl_args+=(-p "rate_hz:=$rate")
+sim_args=()
+if [ -n "$rate" ]; then  # controller rate and joint-state rate together
+  ctrl_args+=(-p "rate_hz:=$rate")
+  sim_args+=(-p "publish_rate_hz:=$rate")
+fi
 
 # Real-time priority for the loop when allowed (root or CAP_SYS_NICE), as ros2_control does;
 # otherwise normal scheduling.
@@ -101,7 +106,7 @@ if [ "$record" = 1 ]; then
   if [ -e "$bag" ]; then echo "error: bag folder $bag exists already" >&2; exit 2; fi
   start recorder constrained_smc_ros.recorder_node "${ros_args[@]}" -p "bag_path:=$bag"
 fi
-start sim sim_node.two_link_sim_node "${ros_args[@]}"
+start sim sim_node.two_link_sim_node "${ros_args[@]}" "${sim_args[@]}"
 start controller constrained_smc_ros.controller_node "${ros_args[@]}" "${ctrl_args[@]}"
 start manager constrained_smc_ros.manager_node "${ros_args[@]}" -p "summary_path:=$summary"
 manager_pid="${pids[-1]}"

@@ -6,6 +6,14 @@ zero-order hold, and publishes ``joint_states`` (position, velocity, effort = ap
 stamped) at ``publish_rate_hz``.  Until the first command, and whenever no command arrived for
 ``command_timeout``, the holding brake of :mod:`sim_node.plant` is engaged (state on ``brake``).
 A ``payload`` Wrench sets ``F_y`` = ``force.y`` (N).
+
+Stalls: when the process (or the whole machine) was not scheduled for longer than
+``max_catch_up`` the simulator integrates only ``max_catch_up`` and drops the rest, counted in
+``dropped_time``: the simulated world pauses with the controller instead of running on
+for tens of milliseconds with a stale torque, which no real-time robot would see.  Joint
+states are stamped ``start time + simulated time`` (ROS clock at start-up): in step with the
+system clock, lagging it by the dropped time, so that durations computed from stamps are
+simulated durations.
 """
 
 from __future__ import annotations
@@ -37,7 +45,6 @@ from constrained_smc_ros.two_link import TwoLinkParams
 from sim_node.plant import FrictionParams, TwoLinkPlant
 
 _WP_A = make_waypoints(PAPER_WAYPOINTS, TwoLinkParams())[0].q
-MAX_STEPS_PER_TICK = 200  # 20 ms of simulated time; beyond that the simulator drops time and warns
 
 
 class TwoLinkSimNode(Node):
@@ -56,6 +63,8 @@ class TwoLinkSimNode(Node):
         if h > 1e-4 + 1e-15:
             raise ParameterError(f"parameter 'plant_step' must be <= 1e-4 s, got {h}")
         rate = check_positive("publish_rate_hz", declare(self, "publish_rate_hz", 1000.0, "joint_states rate (Hz)", True))
+        self.max_catch_up = check_positive("max_catch_up", declare(
+            self, "max_catch_up", 0.003, "longest wall-clock gap integrated at once (s); the rest is dropped", True))
         self.command_timeout = check_positive(
             "command_timeout", declare(self, "command_timeout", 0.1, "brake after this long without a command (s)", True))
         brake = check_positive("brake_deceleration", declare(self, "brake_deceleration", 20.0,
@@ -76,6 +85,9 @@ class TwoLinkSimNode(Node):
         self._got_command = False
         self._t_wall = time.monotonic()
         self._rest = 0.0
+        self._max_steps = max(1, int(round(self.max_catch_up / h)))
+        self.dropped_time = 0.0
+        self._stamp0_ns = self.get_clock().now().nanoseconds
         self._js = JointState()
         self._js.name = list(joints)
         self._pub = self.create_publisher(JointState, "joint_states", QOS_STREAM)
@@ -94,7 +106,7 @@ class TwoLinkSimNode(Node):
                                    throttle_duration_sec=1.0)
             return
         self.tau = (d[0], d[1])
-        self._t_cmd = time.monotonic()
+        self._t_cmd = self.plant.t  # command age counts in simulated (not paused) time
         if self.plant.brake_engaged:
             self.plant.brake_engaged = False
             self._publish_brake()
@@ -113,24 +125,29 @@ class TwoLinkSimNode(Node):
     def _tick(self) -> None:
         now = time.monotonic()
         plant = self.plant
-        if not plant.brake_engaged and now - self._t_cmd > self.command_timeout:
+        if not plant.brake_engaged and plant.t - self._t_cmd > self.command_timeout:
             plant.brake_engaged = True
             self._publish_brake()
             self.get_logger().warn(f"no command for {self.command_timeout} s: brake engaged")
         self._rest += now - self._t_wall
         self._t_wall = now
         n = int(self._rest / self.h)
-        if n > MAX_STEPS_PER_TICK:
-            self.get_logger().warn(f"simulator fell {self._rest * 1e3:.1f} ms behind; dropping time",
+        if n > self._max_steps:
+            lost = self._rest - self._max_steps * self.h
+            self.dropped_time += lost
+            self.get_logger().warn(f"simulator was not scheduled for {self._rest * 1e3:.1f} ms: paused the "
+                                   f"simulated world ({self.dropped_time * 1e3:.0f} ms dropped in all)",
                                    throttle_duration_sec=1.0)
-            n = MAX_STEPS_PER_TICK
+            n = self._max_steps
             self._rest = n * self.h
         self._rest -= n * self.h
         tau1, tau2 = self.tau
         for _ in range(n):
             plant.step(tau1, tau2, self.h)
         js = self._js
-        js.header.stamp = self.get_clock().now().to_msg()
+        stamp_ns = self._stamp0_ns + int(plant.t * 1e9)
+        js.header.stamp.sec = stamp_ns // 1_000_000_000
+        js.header.stamp.nanosec = stamp_ns % 1_000_000_000
         js.position = [plant.q1, plant.q2]
         js.velocity = [plant.qd1, plant.qd2]
         js.effort = [0.0, 0.0] if plant.brake_engaged else [tau1, tau2]

@@ -95,7 +95,7 @@ class NodeProcess:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
-    def signal(self, sig: int = signal.SIGINT) -> None:
+    def send(self, sig: int = signal.SIGINT) -> None:
         if self.alive():
             self.proc.send_signal(sig)
 
@@ -104,7 +104,7 @@ class NodeProcess:
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 5.0) -> int:
         """Signal, wait; SIGKILL the whole session if it does not exit in time."""
-        self.signal(sig)
+        self.send(sig)
         try:
             return self.proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:

@@ -1,0 +1,136 @@
+"""Integration tests of the three-node system (real processes, one ROS domain per test)."""
+
+from __future__ import annotations
+
+import math
+import signal
+import subprocess
+
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from constrained_smc_ros.node_common import QOS_LATCHED
+from rosutil import REPO, NodeProcess, Probe, wait_for
+from sim_node.offline import ScenarioConfig, run_scenario
+from system_util import all_finite, funnel_ratios, joint_state_row, read_summary, start_system
+
+pytestmark = pytest.mark.ros
+
+LAUNCH = REPO / "launch" / "paper_scenario.sh"
+
+
+@pytest.fixture(scope="module")
+def offline_1khz():
+    metrics, _ = run_scenario(ScenarioConfig())
+    assert metrics["completed"]
+    return metrics
+
+
+def _launch(node_env, tmp_path, *args: str) -> NodeProcess:
+    env = dict(node_env)
+    env["CSMC_PYTHON"] = env.get("CSMC_PYTHON", "") or __import__("sys").executable
+    env["CSMC_RUN_DIR"] = str(tmp_path / ("run" + "_".join(a.strip("/") for a in args if a.startswith("/"))))
+    return NodeProcess("launch" + "_".join(a.strip("/") for a in args if a.startswith("/")),
+                       ["bash", str(LAUNCH), "--no-bag", "--domain-id", env["ROS_DOMAIN_ID"], *args],
+                       env, tmp_path)
+
+
+def test_launch_script_completes_the_paper_scenario(node_env, domain_id, tmp_path, offline_1khz):
+    probe = Probe(domain_id)
+    try:
+        states = probe.collect(JointState, "joint_states", 100, joint_state_row)
+        commands = probe.collect(Float64MultiArray, "effort_controller/commands", 100, lambda m: tuple(m.data))
+        launch = _launch(node_env, tmp_path)
+        rc = launch.wait(timeout=90)
+        out = launch.output()
+        assert rc == 0, out[-4000:]
+        assert "C: reached at" in out and "completed without bound violation" in out
+        summary = read_summary(tmp_path / "run" / "summary.json")
+        assert summary["reached"].keys() == {"B", "C"}
+        with probe.lock:
+            rows = list(states)
+            cmds = list(commands)
+        assert len(rows) > 5000, f"only {len(rows)} joint states received"
+        worst, reached, _ = funnel_ratios(rows)
+        assert reached == ["B", "C"]
+        assert max(worst) < 1.0, f"max |qdot_j|/l_j = {worst}"
+        assert cmds and all(len(c) == 2 and all_finite(c) for c in cmds)
+        t_c = summary["reached"]["C"]
+        t_off = offline_1khz["t_waypoints"]["C"]
+        assert abs(t_c - t_off) <= 0.10 * t_off, f"ROS run {t_c} s vs offline {t_off} s"
+    finally:
+        probe.close()
+
+
+def test_two_namespaces_in_one_domain_complete_without_crosstalk(node_env, domain_id, tmp_path):
+    probe = Probe(domain_id)
+    try:
+        seen = {ns: probe.collect(JointState, f"/{ns}/joint_states", 100, joint_state_row) for ns in ("robot1", "robot2")}
+        # Two systems share two cores: run both at 500 Hz (offline-verified rate) to keep CPU headroom.
+        a = _launch(node_env, tmp_path, "--namespace", "/robot1", "--rate-hz", "500")
+        b = _launch(node_env, tmp_path, "--namespace", "/robot2", "--rate-hz", "500")
+        # Each topic of one robot has exactly that robot's endpoints.
+        node = probe.node
+        wait_for(lambda: node.count_publishers("/robot1/effort_controller/commands") == 1
+                 and node.count_publishers("/robot2/effort_controller/commands") == 1, 30, "both controllers",
+                 procs=[a, b])
+        for ns in ("robot1", "robot2"):
+            assert node.count_subscribers(f"/{ns}/effort_controller/commands") == 1
+            assert node.count_publishers(f"/{ns}/joint_states") == 1
+            assert node.count_publishers(f"/{ns}/velocity_bounds") == 1
+        assert node.count_publishers("/effort_controller/commands") == 0
+        ra, rb = a.wait(timeout=120), b.wait(timeout=120)
+        assert ra == 0, a.output()[-3000:]
+        assert rb == 0, b.output()[-3000:]
+        for ns in ("robot1", "robot2"):
+            with probe.lock:
+                rows = list(seen[ns])
+            worst, reached, _ = funnel_ratios(rows)
+            assert reached == ["B", "C"], ns
+            assert max(worst) < 1.0, (ns, worst)
+    finally:
+        probe.close()
+
+
+def test_override_bound_is_obeyed_quickly_and_held_until_cleared(node_env, domain_id, tmp_path):
+    bound = 0.5
+    probe = Probe(domain_id)
+    procs = {}
+    try:
+        rows = probe.collect(JointState, "joint_states", 100, joint_state_row)
+        pub = probe.node.create_publisher(Float64MultiArray, "velocity_bounds_override", QOS_LATCHED)
+        summary = tmp_path / "summary.json"
+        procs = start_system(node_env, tmp_path, summary=summary)
+        plist = list(procs.values())
+        # during the motion: joint 1 well above the override bound
+        wait_for(lambda: rows and abs(rows[-1][3]) > 2.0, 30, "joint 1 faster than 2 rad/s", procs=plist)
+        wait_for(lambda: pub.get_subscription_count() >= 1, 10, "override subscriber", procs=plist)
+        with probe.lock:
+            t_set = rows[-1][0]
+        pub.publish(Float64MultiArray(data=[bound, bound]))
+        hold_s = 2.0
+        wait_for(lambda: rows[-1][0] > t_set + hold_s, 20, "2 s of motion under the override", procs=plist)
+        with probe.lock:
+            t_clear = rows[-1][0]
+        pub.publish(Float64MultiArray(data=[]))
+        assert procs["manager"].wait(timeout=60) == 0, procs["manager"].output()[-3000:]
+        with probe.lock:
+            data = list(rows)
+        during = [r for r in data if t_set <= r[0] <= t_clear]
+        over = [r[0] for r in during if abs(r[3]) >= bound or abs(r[4]) >= bound]
+        transient = (max(over) - t_set) if over else 0.0
+        print(f"override transient: {transient * 1e3:.1f} ms")
+        assert transient < 0.5, f"velocity above {bound} rad/s until {transient:.3f} s after the override"
+        # held: every state after the transient and before the clear is under the bound
+        after = [r for r in during if r[0] > t_set + transient]
+        assert len(after) > 1000 and all(abs(r[3]) < bound and abs(r[4]) < bound for r in after)
+        # cleared: faster than the override again, and the scenario completes
+        assert max(abs(r[3]) for r in data if r[0] > t_clear) > bound
+        s = read_summary(summary)
+        assert s["completed"] and set(s["reached"]) == {"B", "C"}
+    finally:
+        for p in procs.values():
+            p.stop(signal.SIGINT)
+            p.close()
+        probe.close()
