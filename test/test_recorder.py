@@ -173,7 +173,7 @@ def test_recorder_writes_what_was_published(domain_id: int, node_env, tmp_path: 
             raise AssertionError(f"{exc}; sent {sent}, last stats {stats[-1] if stats else None}") from None
 
         t0 = time.monotonic()
-        rec.signal(signal.SIGINT)
+        rec.send(signal.SIGINT)
         rc = rec.wait(timeout=10.0)
         stop_s = time.monotonic() - t0
         assert rc == 0, rec.output()
@@ -227,7 +227,7 @@ def test_recorder_sigterm_finalizes_an_empty_bag(domain_id: int, node_env, tmp_p
         wait_for(lambda: len(stats) > 0, 20.0, "recorder stats", procs=[rec])
         assert stats[0]["bag_path"] == str(bag) and stats[0]["total"] == 0
         t0 = time.monotonic()
-        rec.signal(signal.SIGTERM)
+        rec.send(signal.SIGTERM)
         assert rec.wait(timeout=10.0) == 0, rec.output()
         assert time.monotonic() - t0 < 1.0
     finally:
