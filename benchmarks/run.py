@@ -171,31 +171,38 @@ def bench_offline(quick: bool) -> Section:
     """Section 2: wall time and real-time factor of the default offline scenario."""
     runs = 2 if quick else 7
     walls = []
+    cpus = []
     metrics: Dict[str, Any] = {}
     load0 = _load()
     for _ in range(runs):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         metrics, _ = run_scenario(paper_config())
         walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
     sim = float(metrics["sim_time_s"])
     med = statistics.median(walls)
     rtf = sim / med
+    cpu_med = statistics.median(cpus)
     s = Section(2, "offline", "Offline scenario at 1 kHz, 0.1 ms RK4")
     s.data = {"runs": runs, "sim_time_s": sim, "wall_median_s": med, "wall_min_s": min(walls),
               "wall_max_s": max(walls), "real_time_factor_median": rtf, "real_time_factor_best": sim / min(walls),
+              "cpu_median_s": cpu_med, "real_time_factor_cpu_median": sim / cpu_med,
               "target_rtf": 20.0, "target_met": rtf >= 20.0, "load_avg_1min_before": load0,
               "load_avg_1min_after": _load(), "completed": bool(metrics["completed"])}
     s.lines = [
         f"`run_scenario(ScenarioConfig())` (A -> B -> C, friction, 80 kg at B, {metrics['rate_hz']:g} Hz "
         f"controller, {metrics['plant_step_s']:g} s RK4 step, {sim:g} s simulated), {runs} runs.",
         "",
-        "| wall median (s) | min (s) | max (s) | real-time factor (median) | best | load avg (1 min) |",
-        "|---|---|---|---|---|---|",
+        "| wall median (s) | min (s) | max (s) | real-time factor (median wall) | best | CPU time median (s) | "
+        "real-time factor (CPU time) | load avg (1 min) |",
+        "|---|---|---|---|---|---|---|---|",
         f"| {med:.4f} | {min(walls):.4f} | {max(walls):.4f} | {rtf:.1f}x | {sim / min(walls):.1f}x | "
-        f"{load0} -> {s.data['load_avg_1min_after']} |",
+        f"{cpu_med:.4f} | {sim / cpu_med:.1f}x | {load0} -> {s.data['load_avg_1min_after']} |",
         "",
-        f"Target >= 20x: **{'met' if s.data['target_met'] else 'not met'}** on this run "
-        "(a load average near or above the core count means other processes shared the CPU).",
+        f"Target >= 20x (median wall time): **{'met' if s.data['target_met'] else 'not met'}** on this run.  A load "
+        "average near or above the core count means other processes shared the CPU; the CPU-time factor "
+        "(`time.process_time`) is what an idle core would give, up to cache and clock effects.",
     ]
     return s
 
@@ -340,6 +347,11 @@ def bench_time_to_finish(quick: bool) -> Section:
                  f"{p['eta_min']:g} | {p['eps_r']:g}/{p['eps_b']:g}/{p['eps_c']:g}/{p['eps_q']:g} | "
                  f"{r['min_eta']:.4f} | {r['max_eta_dot']:.3f} | {r['max_abs_psi'][0]:.3f}, "
                  f"{r['max_abs_psi'][1]:.3f} | {'all hold' if not bad else 'violated: ' + ', '.join(bad)} |")
+    eq = [n for n, r in res.items() if r["max_eta_dot"] >= r["params"]["eta_dot_max"] * (1.0 - 1e-9)]
+    if eq:
+        L += ["", f"max |eta_dot| = etadot_M in {', '.join(eq)}: at the waypoint switch the bound toward the next "
+              "waypoint jumps up and the arbiter raises it at exactly etadot_M, so eq. (11) holds as <=, not as "
+              "the strict < the paper writes (the funnel rates of eq. 61 do not exceed it either)."]
     L += ["", f"Target T / T_min <= 1.10 with zero violations (tuned set): **{'met' if met else 'not met'}**.",
           "",
           "What remains between T and T_min: the velocity rides on eta = l - margin plus the boundary-layer "

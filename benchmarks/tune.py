@@ -13,6 +13,8 @@ only if, in the offline run at 1 kHz with the paper's plant, friction and 80 kg 
   nominal model gives ``Gamma = 1``).
 
 Free: the margin ``l - eta`` of eq. (66), the boundary layers and the reaching gains ``mu``.
+Selection: among the admissible points whose ``T / T_min`` is within ``T_TOL`` of the best, the one
+with the least chattering (RMS torque change per control step).
 ``Psi_M`` is raised to cover the measured drift (the paper's ``Psi_M = 1`` does not: see
 section 7 of the report).  Usage: ``.venv/bin/python benchmarks/tune.py [--jobs 2]``.
 """
@@ -52,6 +54,7 @@ TUNED: Dict[str, float] = {
 }
 
 RATIO_CAP = 0.995  # keep at least 0.5 % of the bound as distance
+T_TOL = 0.005  # admissible points this close to the best T / T_min count as equally fast
 
 GRID: Dict[str, Tuple[float, ...]] = {
     "margin_deg_s": (2.0, 2.5, 3.0, 3.5),
@@ -122,13 +125,24 @@ def search(jobs: int = 2, grid: Optional[Dict[str, Tuple[float, ...]]] = None) -
     return res
 
 
+def select(results: List[Dict[str, object]]) -> Dict[str, object]:
+    """The chosen point: admissible, ``T / T_min`` within :data:`T_TOL` of the best, least chattering."""
+    ok = [r for r in results if r["admissible"]]
+    if not ok:
+        raise RuntimeError("no admissible parameter set in the grid")
+    best = min(r["t_over_t_min"] for r in ok)  # type: ignore[type-var]
+    near = [r for r in ok if r["t_over_t_min"] <= best + T_TOL]  # type: ignore[operator]
+    return min(near, key=lambda r: r["metrics"]["chattering_rms_dtau_nm"])  # type: ignore[index]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--jobs", type=int, default=2, help="processes (at most 2)")
     args = ap.parse_args()
     print("| " + " | ".join(GRID) + " | admissible | T/T_min | max qdot/l | violation steps | chattering (N m) |")
     print("|" + "---|" * (len(GRID) + 5))
-    for r in search(args.jobs):
+    results = search(args.jobs)
+    for r in results:
         v, m = r["values"], r["metrics"]
         tt = r["t_over_t_min"]
         cols = [f"{v[n]:g}" for n in GRID]  # type: ignore[index]
@@ -136,6 +150,9 @@ def main() -> int:
                  f"{max(m['max_velocity_ratio']):.4f}", str(m["violation_plant_steps"]),  # type: ignore[index]
                  str(m["chattering_rms_dtau_nm"])]  # type: ignore[index]
         print("| " + " | ".join(cols) + " |")
+    chosen = select(results)["values"]
+    print("\nselected: " + ", ".join(f"{n}={chosen[n]:g}" for n in GRID)  # type: ignore[index]
+          + ("  (= TUNED)" if chosen == TUNED else "  (differs from TUNED: update it)"))
     return 0
 
 
