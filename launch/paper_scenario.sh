@@ -83,7 +83,7 @@ pids=()
 names=()
 start() {  # name module args...
   local name="$1" module="$2"; shift 2
-  $prio "$py" -m "$module" "$@" > >(sed -u "s/^/[$name] /") 2>&1 &
+  $prio "$py" -m "$module" "$@" > >(tee -a "$run_dir/$name.log" | sed -u "s/^/[$name] /") 2>&1 &
   pids+=($!)
   names+=("$name")
 }
@@ -105,6 +105,16 @@ if [ "$record" = 1 ]; then
   bag="${bag:-$run_dir/bag}"
   if [ -e "$bag" ]; then echo "error: bag folder $bag exists already" >&2; exit 2; fi
   start recorder constrained_smc_ros.recorder_node "${ros_args[@]}" -p "bag_path:=$bag"
+  # the recorder subscribes before anything moves, so the bag holds the whole run
+  ready_deadline=$((SECONDS + 30))
+  until grep -q "recording .* topics into" "$run_dir/recorder.log" 2>/dev/null; do
+    if ! kill -0 "${pids[0]}" 2>/dev/null || [ $SECONDS -ge $ready_deadline ] || [ "$interrupted" = 1 ]; then
+      echo "error: the recorder did not start (see $run_dir/recorder.log)" >&2
+      stop_all
+      exit 1
+    fi
+    sleep 0.05
+  done
 fi
 start sim sim_node.two_link_sim_node "${ros_args[@]}" "${sim_args[@]}"
 start controller constrained_smc_ros.controller_node "${ros_args[@]}" "${ctrl_args[@]}"
@@ -133,7 +143,7 @@ trap - INT TERM
 
 echo "---------------------------------------------------------------------------"
 echo "stopped: $reason"
-[ "$record" = 1 ] && echo "bag: $bag"
+[ "$record" = 1 ] && echo "bag: $bag  (open the .mcap in Foxglove or PlotJuggler; figure: $py -m constrained_smc_ros.plot_run $bag --out fig2.png)"
 if [ -f "$summary" ]; then
   "$py" - "$summary" <<'EOF'
 import json, sys
@@ -147,6 +157,9 @@ print("  result: " + ("completed without bound violation" if d["completed"] else
 sys.exit(0 if d["completed"] else 1)
 EOF
   ok=$?
+  if [ "$record" = 1 ] && [ "$(dirname "$bag")" != "$run_dir" ]; then
+    cp "$summary" "${bag%/}_summary.json" && summary="${bag%/}_summary.json"
+  fi
   echo "summary: $summary"
 else
   echo "  no summary: the scenario did not finish"

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import math
+import os
 import signal
 import subprocess
+import sys
 
 import pytest
 from sensor_msgs.msg import JointState
@@ -27,12 +29,13 @@ def offline_1khz():
     return metrics
 
 
-def _launch(node_env, tmp_path, *args: str) -> NodeProcess:
+def _launch(node_env, tmp_path, *args: str, bag: bool = False) -> NodeProcess:
+    tag = "_".join(a.strip("/") for a in args if a.startswith("/"))
     env = dict(node_env)
-    env["CSMC_PYTHON"] = env.get("CSMC_PYTHON", "") or __import__("sys").executable
-    env["CSMC_RUN_DIR"] = str(tmp_path / ("run" + "_".join(a.strip("/") for a in args if a.startswith("/"))))
-    return NodeProcess("launch" + "_".join(a.strip("/") for a in args if a.startswith("/")),
-                       ["bash", str(LAUNCH), "--no-bag", "--domain-id", env["ROS_DOMAIN_ID"], *args],
+    env["CSMC_PYTHON"] = sys.executable
+    env["CSMC_RUN_DIR"] = str(tmp_path / ("run" + tag))
+    rec = [] if bag else ["--no-bag"]
+    return NodeProcess("launch" + tag, ["bash", str(LAUNCH), *rec, "--domain-id", env["ROS_DOMAIN_ID"], *args],
                        env, tmp_path)
 
 
@@ -40,8 +43,7 @@ def test_launch_script_completes_the_paper_scenario(node_env, domain_id, tmp_pat
     probe = Probe(domain_id)
     try:
         states = probe.collect(JointState, "joint_states", 100, joint_state_row)
-        commands = probe.collect(Float64MultiArray, "effort_controller/commands", 100, lambda m: tuple(m.data))
-        launch = _launch(node_env, tmp_path)
+        launch = _launch(node_env, tmp_path, bag=True)
         rc = launch.wait(timeout=90)
         out = launch.output()
         assert rc == 0, out[-4000:]
@@ -50,17 +52,51 @@ def test_launch_script_completes_the_paper_scenario(node_env, domain_id, tmp_pat
         assert summary["reached"].keys() == {"B", "C"}
         with probe.lock:
             rows = list(states)
-            cmds = list(commands)
         assert len(rows) > 5000, f"only {len(rows)} joint states received"
         worst, reached, _ = funnel_ratios(rows)
         assert reached == ["B", "C"]
         assert max(worst) < 1.0, f"max |qdot_j|/l_j = {worst}"
-        assert cmds and all(len(c) == 2 and all_finite(c) for c in cmds)
         t_c = summary["reached"]["C"]
         t_off = offline_1khz["t_waypoints"]["C"]
         assert abs(t_c - t_off) <= 0.10 * t_off, f"ROS run {t_c} s vs offline {t_off} s"
+        _check_bag(tmp_path / "run" / "bag", tmp_path)
     finally:
         probe.close()
+
+
+def _check_bag(bag, tmp_path):
+    """Issue 5: the run's bag reopens, has the topics and ~rate x duration joint states; the
+    plot command draws it and the figure data match the bag."""
+    from rosbags.highlevel import AnyReader
+
+    from constrained_smc_ros import plotting
+    from constrained_smc_ros.bag_io import read_trace, topic_counts
+
+    counts = topic_counts(bag)
+    expected = {"/joint_states", "/joint_reference", "/velocity_bounds", "/effort_controller/commands",
+                "/controller_state", "/payload", "/brake", "/manager_status", "/diagnostics"}
+    assert expected <= set(counts), sorted(counts)
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic == "/joint_states"]
+        stamps = [t for _, t, _ in reader.messages(connections=conns)]
+        conns = [c for c in reader.connections if c.topic == "/effort_controller/commands"]
+        commands = [reader.deserialize(raw, c.msgtype).data for c, _, raw in reader.messages(connections=conns)]
+    # every command the controller sent is two finite torques
+    assert len(commands) > 5000 and all(len(c) == 2 and all_finite(c) for c in commands)
+    duration = (stamps[-1] - stamps[0]) * 1e-9
+    n = counts["/joint_states"]
+    assert abs(n - 1000.0 * duration) <= 0.05 * 1000.0 * duration, (n, duration)
+    png = tmp_path / "fig2.png"
+    res = subprocess.run([sys.executable, "-m", "constrained_smc_ros.plot_run", str(bag), "--out", str(png)],
+                         capture_output=True, text=True, timeout=120, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert png.stat().st_size > 10_000
+    trace = read_trace(bag)
+    data = plotting.fig2_data(trace)
+    q1 = [q[0] for q in trace.q]
+    assert len(data["q1_deg"]) == len(q1) > 5000
+    assert max(abs(a - math.degrees(b)) for a, b in zip(data["q1_deg"], q1)) < 1e-9
+    assert set(trace.t_waypoints) == {"B", "C"}
 
 
 def test_two_namespaces_in_one_domain_complete_without_crosstalk(node_env, domain_id, tmp_path):
