@@ -85,6 +85,9 @@ class ConstrainedSmcController(LifecycleNode):
         self._tick_count = 0
         self._ticks = array("d", [0.0] * 4096)
         self._pending_params = None
+        self._eff = None  # newest effective (upper, lower, upper_dot, lower_dot), for diagnostics
+        self._diag_prev = (0, 0, 0)  # (tick, saturation, clamp) counts at the previous report
+        self._io = []  # publishers and subscriptions made by configure, destroyed by cleanup
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._starting = bool(d["autostart"])
         if d["autostart"]:
@@ -212,12 +215,14 @@ class ConstrainedSmcController(LifecycleNode):
         self._cmd_pub = self.create_publisher(Float64MultiArray, "effort_controller/commands", QOS_COMMAND)
         self._state_pub = self.create_publisher(Float64MultiArray, "controller_state", QOS_STREAM)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", QOS_STREAM)
-        self.create_subscription(JointState, "joint_states", self._on_state, QOS_STREAM)
-        self.create_subscription(JointState, "joint_reference", self._on_reference, QOS_LATCHED)
-        self.create_subscription(Float64MultiArray, "velocity_bounds",
-                                 lambda m: self._on_bounds("velocity_bounds", m), QOS_STREAM)
-        self.create_subscription(Float64MultiArray, "velocity_bounds_override",
-                                 lambda m: self._on_bounds("velocity_bounds_override", m), QOS_LATCHED)
+        self._io = [self._cmd_pub, self._state_pub, self._diag_pub,
+                    self.create_subscription(JointState, "joint_states", self._on_state, QOS_STREAM),
+                    self.create_subscription(JointState, "joint_reference", self._on_reference, QOS_LATCHED),
+                    self.create_subscription(Float64MultiArray, "velocity_bounds",
+                                             lambda m: self._on_bounds("velocity_bounds", m), QOS_STREAM),
+                    self.create_subscription(Float64MultiArray, "velocity_bounds_override",
+                                             lambda m: self._on_bounds("velocity_bounds_override", m),
+                                             QOS_LATCHED)]
         self._cmd = Float64MultiArray()
         self._state_msg = Float64MultiArray()
         k = len(STATE_FIELDS)
@@ -241,6 +246,22 @@ class ConstrainedSmcController(LifecycleNode):
         self._stop_timers()
         self.send_safe_command()
         self.get_logger().info("inactive: safe command sent")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: State) -> TransitionCallbackReturn:
+        """Forget the configuration: destroy the I/O and the core objects (configure builds them again)."""
+        for entity in self._io:
+            if hasattr(entity, "publish"):
+                self.destroy_publisher(entity)
+            else:
+                self.destroy_subscription(entity)
+        self._io = []
+        self.ctrl = self.arbiter = None
+        self._q, self._w, self._eff = None, None, None
+        self._t_state = self._stamp_state = self._stamp_ref = -math.inf
+        self._stale = False
+        self._steps_without_state = 0
+        self.get_logger().info("unconfigured")
         return TransitionCallbackReturn.SUCCESS
 
     def _stop_timers(self) -> None:
@@ -350,7 +371,9 @@ class ConstrainedSmcController(LifecycleNode):
         if self._stale:
             self._stale = False
             self.get_logger().info("joint states are back: control resumed")
-        up, lo, upd, lod = self.arbiter.effective(now)
+        eff = self.arbiter.effective(now)
+        self._eff = eff
+        up, lo, upd, lod = eff
         tau1, tau2 = self.ctrl.step(self._q, self._qd, self._w, up, lo, upd, lod)
         if not (math.isfinite(tau1) and math.isfinite(tau2)):  # cannot happen with finite inputs
             self.get_logger().error("non-finite torque computed: safe command instead",
@@ -398,6 +421,18 @@ class ConstrainedSmcController(LifecycleNode):
             if self.arbiter.timed_out(name, now):
                 level = max(level, DiagnosticStatus.WARN)
                 messages.append(f"{name} timed out: fallback bound")
+        ticks, sat, clamp = self._tick_count, self.ctrl.saturation_count, self.ctrl.clamp_count
+        t0, s0, c0 = self._diag_prev
+        self._diag_prev = (ticks, sat, clamp)
+        if sat > s0:
+            level = max(level, DiagnosticStatus.WARN)
+            messages.append(f"effort saturated in {sat - s0} of {ticks - t0} steps: guarantee void meanwhile")
+        if clamp > c0:
+            level = max(level, DiagnosticStatus.WARN)
+            messages.append(f"bound too small for the margin: eta clamped in {clamp - c0} steps")
+            self.get_logger().warn(
+                f"eta clamped in {clamp - c0} steps: l - bound_margin <= eta_min; the manifold is held "
+                "above eta_min (eq. 10)")
         median, worst, n = self._loop_stats()
         r1, r2 = self.ctrl.last
         values = [
@@ -407,9 +442,20 @@ class ConstrainedSmcController(LifecycleNode):
             KeyValue(key="loop_period_median_ms", value=f"{median * 1e3:.4f}"),
             KeyValue(key="loop_period_max_ms", value=f"{worst * 1e3:.4f}"),
             KeyValue(key="loop_steps_last_s", value=str(n)),
-            KeyValue(key="saturation_count", value=str(self.ctrl.saturation_count)),
-            KeyValue(key="eta_clamp_count", value=str(self.ctrl.clamp_count)),
+            KeyValue(key="saturation_count", value=str(sat)),
+            KeyValue(key="saturation_steps_last_period", value=str(sat - s0)),
+            KeyValue(key="eta_clamp_count", value=str(clamp)),
         ]
+        if self._eff is not None:  # effective bounds and their rates (rad/s, rad/s^2)
+            e = self.ctrl.last_eta
+            for j, joint in enumerate(self.joints):
+                values += [KeyValue(key=f"bound.{joint}.upper", value=f"{self._eff[0][j]:.6g}"),
+                           KeyValue(key=f"bound.{joint}.lower", value=f"{self._eff[1][j]:.6g}"),
+                           KeyValue(key=f"bound.{joint}.upper_dot", value=f"{self._eff[2][j]:.6g}"),
+                           KeyValue(key=f"bound.{joint}.lower_dot", value=f"{self._eff[3][j]:.6g}"),
+                           KeyValue(key=f"eta.{joint}.upper", value=f"{e[2 * j]:.6g}"),
+                           KeyValue(key=f"eta.{joint}.lower", value=f"{e[2 * j + 1]:.6g}")]
+            values.append(KeyValue(key="bound.limiting", value=",".join(self.arbiter.limiting)))
         for name in SOURCES:
             values.append(KeyValue(key=f"{name}.age_s", value=f"{self.arbiter.age_s(name, now):.4f}"))
         for topic, count in self.rejected.items():
