@@ -80,6 +80,7 @@ class ConstrainedSmcController(LifecycleNode):
         self._name_cache: Dict[Tuple[str, ...], Tuple[int, ...]] = {}
         self.rejected = {"joint_states": 0, "joint_reference": 0, "velocity_bounds": 0,
                          "velocity_bounds_override": 0}
+        self._reject_logged: Dict[str, float] = {}
         self._stale = False
         self._steps_without_state = 0
         self._tick_count = 0
@@ -301,9 +302,13 @@ class ConstrainedSmcController(LifecycleNode):
         return idx
 
     def _reject(self, topic: str, why: str) -> None:
+        """Count a rejected message; log at most one line per second per topic (rclpy's own
+        throttling is per call site, so one topic's burst would hide another topic's rejections)."""
         self.rejected[topic] += 1
-        self.get_logger().warn(f"rejected {topic}: {why} ({self.rejected[topic]} so far)",
-                               throttle_duration_sec=1.0)
+        now = time.monotonic()
+        if now - self._reject_logged.get(topic, -math.inf) >= 1.0:
+            self._reject_logged[topic] = now
+            self.get_logger().warn(f"rejected {topic}: {why} ({self.rejected[topic]} so far)")
 
     def _on_state(self, msg: JointState) -> None:
         idx = self._index(msg.name)
@@ -344,9 +349,7 @@ class ConstrainedSmcController(LifecycleNode):
         try:
             self.arbiter.update(source, time.monotonic(), msg.data)
         except ValueError as exc:
-            self.rejected[source] += 1
-            self.get_logger().warn(f"rejected {source}: {exc} ({self.rejected[source]} so far)",
-                                   throttle_duration_sec=1.0)
+            self._reject(source, str(exc))
 
     # -- control loop (hot path) --------------------------------------------------------------
     def _tick(self) -> None:
