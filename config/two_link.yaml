@@ -50,7 +50,7 @@
     initial_positions: [0.4627067204584885, -0.8956647938578648]   # WP-A
     plant_step: 0.0001
     publish_rate_hz: 1000.0
-    command_timeout: 0.1
+    command_timeout: 0.01        # watchdog: brake after 10 ms without a command (10 periods at 1 kHz)
     max_catch_up: 0.003         # longer scheduling gaps pause the simulated world
     brake_deceleration: 20.0
     payload_sign: 1.0

@@ -75,10 +75,14 @@ if [ -n "$rate" ]; then  # controller rate and joint-state rate together
   sim_args+=(-p "publish_rate_hz:=$rate")
 fi
 
-# Real-time priority for the loop when allowed (root or CAP_SYS_NICE), as ros2_control does;
-# otherwise normal scheduling.
+# CSMC_RT=1: real-time priority (SCHED_FIFO 10) for the nodes, as ros2_control's loops use on an
+# RT kernel (needs root or CAP_SYS_NICE).  Off by default: on a machine without spare cores a
+# FIFO node that falls behind its timer starves everything else.
 prio=""
-if [ "${CSMC_NO_RT:-0}" != 1 ] && command -v chrt >/dev/null && chrt -f 10 true 2>/dev/null; then prio="chrt -f 10"; fi
+if [ "${CSMC_RT:-0}" = 1 ]; then
+  if command -v chrt >/dev/null && chrt -f 10 true 2>/dev/null; then prio="chrt -f 10"
+  else echo "warning: CSMC_RT=1 but real-time priority is not allowed here; normal scheduling" >&2; fi
+fi
 pids=()
 names=()
 start() {  # name module args...

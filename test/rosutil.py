@@ -112,7 +112,8 @@ class NodeProcess:
             return self.proc.wait(timeout=5.0)
 
     def output(self) -> str:
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         return self.log_path.read_text(errors="replace")
 
     def close(self) -> None:

@@ -44,7 +44,11 @@ def test_launch_script_completes_the_paper_scenario(node_env, domain_id, tmp_pat
     try:
         states = probe.collect(JointState, "joint_states", 100, joint_state_row)
         launch = _launch(node_env, tmp_path, bag=True)
-        rc = launch.wait(timeout=90)
+        try:
+            rc = launch.wait(timeout=90)
+        finally:
+            launch.stop(signal.SIGINT, timeout=10)
+            launch.close()
         out = launch.output()
         assert rc == 0, out[-4000:]
         assert "C: reached at" in out and "completed without bound violation" in out
@@ -101,21 +105,29 @@ def _check_bag(bag, tmp_path):
 
 def test_two_namespaces_in_one_domain_complete_without_crosstalk(node_env, domain_id, tmp_path):
     probe = Probe(domain_id)
+    launched = []
     try:
         seen = {ns: probe.collect(JointState, f"/{ns}/joint_states", 100, joint_state_row) for ns in ("robot1", "robot2")}
         # Two systems share two cores: run both at 500 Hz (offline-verified rate) to keep CPU headroom.
         a = _launch(node_env, tmp_path, "--namespace", "/robot1", "--rate-hz", "500")
+        launched.append(a)
         b = _launch(node_env, tmp_path, "--namespace", "/robot2", "--rate-hz", "500")
-        # Each topic of one robot has exactly that robot's endpoints.
+        launched.append(b)
         node = probe.node
-        wait_for(lambda: node.count_publishers("/robot1/effort_controller/commands") == 1
-                 and node.count_publishers("/robot2/effort_controller/commands") == 1, 30, "both controllers",
-                 procs=[a, b])
+
+        def graph_complete() -> bool:
+            return all(node.count_publishers(f"/{ns}/{topic}") >= 1 for ns in ("robot1", "robot2")
+                       for topic in ("effort_controller/commands", "joint_states", "velocity_bounds"))
+
+        wait_for(graph_complete, 30, "both systems in the graph", procs=[a, b])
+        # Each topic of one robot has exactly that robot's endpoints: no crosstalk.
         for ns in ("robot1", "robot2"):
+            assert node.count_publishers(f"/{ns}/effort_controller/commands") == 1
             assert node.count_subscribers(f"/{ns}/effort_controller/commands") == 1
             assert node.count_publishers(f"/{ns}/joint_states") == 1
             assert node.count_publishers(f"/{ns}/velocity_bounds") == 1
-        assert node.count_publishers("/effort_controller/commands") == 0
+        for topic in ("/effort_controller/commands", "/joint_states", "/velocity_bounds"):
+            assert node.count_publishers(topic) == 0 and node.count_subscribers(topic) == 0
         ra, rb = a.wait(timeout=120), b.wait(timeout=120)
         assert ra == 0, a.output()[-3000:]
         assert rb == 0, b.output()[-3000:]
@@ -126,6 +138,9 @@ def test_two_namespaces_in_one_domain_complete_without_crosstalk(node_env, domai
             assert reached == ["B", "C"], ns
             assert max(worst) < 1.0, (ns, worst)
     finally:
+        for p in launched:
+            p.stop(signal.SIGINT, timeout=10)
+            p.close()
         probe.close()
 
 
@@ -139,8 +154,8 @@ def test_override_bound_is_obeyed_quickly_and_held_until_cleared(node_env, domai
         summary = tmp_path / "summary.json"
         procs = start_system(node_env, tmp_path, summary=summary)
         plist = list(procs.values())
-        # during the motion: joint 1 well above the override bound
-        wait_for(lambda: rows and abs(rows[-1][3]) > 2.0, 30, "joint 1 faster than 2 rad/s", procs=plist)
+        # during the motion: joint 1 well above the override bound (it cruises at ~1.5 rad/s)
+        wait_for(lambda: rows and abs(rows[-1][3]) > 1.2, 30, "joint 1 faster than 1.2 rad/s", procs=plist)
         wait_for(lambda: pub.get_subscription_count() >= 1, 10, "override subscriber", procs=plist)
         with probe.lock:
             t_set = rows[-1][0]
