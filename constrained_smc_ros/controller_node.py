@@ -81,6 +81,7 @@ class ConstrainedSmcController(LifecycleNode):
         self.rejected = {"joint_states": 0, "joint_reference": 0, "velocity_bounds": 0,
                          "velocity_bounds_override": 0}
         self._reject_logged: Dict[str, float] = {}
+        self._gate_until: Optional[float] = None  # start-up gate, see _gate_open
         self._stale = False
         self._steps_without_state = 0
         self._tick_count = 0
@@ -237,6 +238,7 @@ class ConstrainedSmcController(LifecycleNode):
     def on_activate(self, state: State) -> TransitionCallbackReturn:
         """Start the control timer and diagnostics."""
         self._active = True
+        self._gate_until = time.monotonic() + 1.0
         self._timer = self.create_timer(1.0 / self.cfg["rate"], self._tick)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info("active: commanding torques")
@@ -361,6 +363,8 @@ class ConstrainedSmcController(LifecycleNode):
             self._pending_params = None
         if self._q is None or self._w is None:
             return
+        if self._gate_until is not None and not self._gate_open(now):
+            return
         # Staleness counts control steps, so a pause of the whole machine (which also pauses the
         # publisher) is not mistaken for lost feedback.
         self._steps_without_state += 1
@@ -394,6 +398,19 @@ class ConstrainedSmcController(LifecycleNode):
             ]
             self._state_pub.publish(self._state_msg)
 
+    def _gate_open(self, now: float) -> bool:
+        """Start-up gate (once per activation, off the hot path afterwards): do not command on the
+        ceiling alone while a velocity_bounds publisher exists whose first bound has not arrived
+        (the latched reference can come before the first funnel message, e.g. after a restart)."""
+        if self.arbiter.sources["velocity_bounds"].received > 0 or self.count_publishers("velocity_bounds") == 0:
+            self._gate_until = None
+            return True
+        if now > self._gate_until:
+            self._gate_until = None
+            self.get_logger().warn("velocity_bounds has a publisher but sent nothing for 1 s: commanding without it")
+            return True
+        return False
+
     # -- diagnostics --------------------------------------------------------------------------
     def _loop_stats(self) -> Tuple[float, float, int]:
         n = min(self._tick_count, 4096)
@@ -420,6 +437,9 @@ class ConstrainedSmcController(LifecycleNode):
         if self._w is None:
             level = max(level, DiagnosticStatus.WARN)
             messages.append("waiting for joint_reference")
+        if self._gate_until is not None and self._q is not None and self._w is not None:
+            level = max(level, DiagnosticStatus.WARN)
+            messages.append("waiting for the first velocity_bounds message")
         for name in SOURCES:
             if self.arbiter.timed_out(name, now):
                 level = max(level, DiagnosticStatus.WARN)
