@@ -187,9 +187,11 @@ def test_bad_bound_messages_are_rejected_counted_logged_and_the_last_valid_bound
         bad_override = [[math.nan, 0.5], [math.inf, 0.5], [0.5, -0.1], [0.0, 0.5], [0.5, 0.5, 0.5],
                         [0.5, 0.5, 0.5, 0.5, math.nan, 0.0, 0.0, 0.0]]
         bad_funnel = [[math.nan, 1.0], [1.0, 1.0, 1.0, 1.0, 1.0], [-1.0, -1.0]]
-        for data in bad_override:
+        for i, data in enumerate(bad_override):
+            # one at a time: the latched reader keeps one sample, a burst would be merged
             robot.override_pub.publish(Float64MultiArray(data=data))
-            time.sleep(0.05)  # spacing only: the latched reader keeps one sample
+            wait_diag(robot, lambda lv, msg, v: v.get("rejected.velocity_bounds_override") == str(i + 1), 10,
+                      f"bad override {i + 1} counted", procs=[ctrl])
         for data in bad_funnel:
             robot.bounds_pub.publish(Float64MultiArray(data=data))
         wait_diag(robot, lambda lv, msg, v: v.get("rejected.velocity_bounds_override") == str(len(bad_override))
@@ -203,8 +205,8 @@ def test_bad_bound_messages_are_rejected_counted_logged_and_the_last_valid_bound
         out = ctrl.output()
         lines = [ln for ln in out.splitlines() if "rejected velocity_bounds" in ln]
         assert lines and "not finite" in out.split("rejected velocity_bounds", 1)[1].splitlines()[0]
-        assert len(lines) <= 4, f"{len(lines)} log lines for 9 rejections: not throttled"
-        assert any("rejected velocity_bounds:" in ln for ln in lines)  # throttled per topic
+        # throttled per topic: the burst of 3 on velocity_bounds gives one line
+        assert len([ln for ln in lines if "rejected velocity_bounds:" in ln]) == 1, lines
     finally:
         close_all(robot, ctrl)
 
@@ -557,8 +559,10 @@ def test_sigkill_of_the_controller_brakes_the_simulator_and_a_restart_completes_
         # On this shared 2-core machine a controller stall of > 10 ms (watchdog) leaves the last
         # torque applied for 10 ms; such blips are test_system's business, not this test's.
         assert len(after) > 1000
-        assert sum(r < 1.0 for r in after) >= 0.99 * len(after), max(after)
-        assert sum(r < 1.0 for r in before) >= 0.99 * len(before), max(before)
+        viol = [round(t - stamp_release, 3) for t, r in zip(stamps, per_row) if t >= stamp_release + 0.2 and max(r) >= 1.0]
+        assert sum(r < 1.0 for r in after) >= 0.99 * len(after), (max(after), viol[:10], viol[-10:], len(viol))
+        viol0 = [round(t - stamps[0], 3) for t, r in zip(stamps, per_row) if t <= stamp_kill and max(r) >= 1.0]
+        assert sum(r < 1.0 for r in before) >= 0.99 * len(before), (max(before), viol0[:10], viol0[-10:], len(viol0))
         assert "brake engaged" in procs["sim"].output()
     finally:
         for p in list(procs.values()) + ([restarted] if restarted else []):
