@@ -1,4 +1,4 @@
-"""Performance and behaviour benchmarks of the constrained SMC (issue 6); all offline, no ROS.
+"""Performance and behaviour benchmarks of the constrained SMC (issue 6).
 
 Prints a Markdown report; ``--json FILE`` writes the same figures, ``--markdown FILE`` the same
 text, ``--quick`` a short version for smoke tests.  Sections (numbers as in the issue):
@@ -10,9 +10,16 @@ text, ``--quick`` a short version for smoke tests.  Sections (numbers as in the 
    this controller, on the same plant, scenario and payload.
 7. ``robustness``: payload x friction grid, with the true uncertainty against the assumed one.
 
-Sections 3 (controller-node loop timing at 1 kHz, default executor vs EventsExecutor) and 4
-(state-to-command latency) need the ROS nodes; they plug in as further entries of
-:data:`SECTIONS` (a function ``(quick) -> Section``).
+3. ``node_loop``: the controller node's 1 kHz loop (achieved rate, periods, missed periods, CPU of
+   the controller and of the whole sim + manager + controller system), SingleThreadedExecutor vs
+   rclpy.experimental.EventsExecutor, while it controls the simulator.
+4. ``latency``: joint state published -> command built from it received back, decomposed into
+   transport, wait for the controller's tick, compute; timer design vs a state-triggered variant.
+
+Sections 3 and 4 start ROS processes (``benchmarks/node_timing.py`` helpers, the simulator and the
+manager) in their own ``ROS_DOMAIN_ID`` (``test/rosutil.DomainLease``); this process never imports
+rclpy, so the robustness grid's process pool forks a ROS-free process.  Each section is a
+function ``(quick) -> Section`` listed in :data:`SECTIONS`.
 
 Usage: ``.venv/bin/python benchmarks/run.py [--quick] [--json FILE] [--markdown FILE] [--jobs 2]``.
 The machine is assumed shared and noisy: timings are medians of repeats within one run, and the
@@ -480,11 +487,411 @@ def bench_robustness(quick: bool, jobs: int = 2) -> Section:
     return s
 
 
-#: The report, in order: (number, function(quick) -> Section).  Sections 3 and 4 (ROS node loop
-#: timing, state-to-command latency) are added here once the nodes exist.
+# ----------------------------------------------------------------------------- sections 3 and 4 (ROS)
+
+NODE_TIMING = os.path.join(os.path.dirname(os.path.abspath(__file__)), "node_timing.py")
+NOMINAL_PERIOD_MS = 1.0
+MISSED_FACTOR = 1.5
+
+
+def _rosutil():
+    """test/rosutil.py (DomainLease, ros_env, NodeProcess), imported lazily: sections 1-2, 5-7 need no ROS."""
+    tdir = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "test")
+    if tdir not in sys.path:
+        sys.path.insert(0, tdir)
+    import rosutil  # noqa: E402
+
+    return rosutil
+
+
+def _stats_ms(values_ns: Sequence[float]) -> Dict[str, Any]:
+    if not values_ns:
+        return {"n": 0, "median_ms": None, "p99_ms": None, "max_ms": None, "min_ms": None, "mean_ms": None}
+    v = [x / 1e6 for x in values_ns]
+    return {"n": len(v), "median_ms": statistics.median(v), "p99_ms": _pct(v, 0.99), "max_ms": max(v),
+            "min_ms": min(v), "mean_ms": statistics.fmean(v)}
+
+
+def _f(x: Optional[float], fmt: str = ".3f") -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+def _read_json(path: str) -> Optional[Dict[str, Any]]:
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, ValueError):
+        return None
+
+
+def _run_helpers(specs: Sequence[Tuple[str, List[str]]], nodes: Sequence[Tuple[str, str, List[str]]],
+                 timeout_s: float) -> Tuple[Dict[str, Optional[Dict[str, Any]]], Dict[str, str], float]:
+    """Start ROS node modules ``nodes`` (name, module, ros args) and node_timing.py helpers ``specs``
+    (name, argv; ``{pid:NAME}`` in argv is replaced by that node's pid) in one fresh domain; wait
+    for the helpers, stop everything; return each helper's JSON, each process's output, the load."""
+    import tempfile
+
+    ru = _rosutil()
+    lease = ru.DomainLease()
+    log_dir = tempfile.mkdtemp(prefix="csmc_bench_")
+    from pathlib import Path
+
+    env = ru.ros_env(lease.domain_id, Path(log_dir))
+    procs: Dict[str, Any] = {}
+    results: Dict[str, Optional[Dict[str, Any]]] = {}
+    outputs: Dict[str, str] = {}
+    try:
+        for name, module, ros_args in nodes:
+            procs[name] = ru.NodeProcess.module(name, module, env, Path(log_dir), ros_args)
+        helpers = {}
+        for name, argv in specs:
+            argv = [str(procs[a[5:-1]].proc.pid) if a.startswith("{pid:") else a for a in argv]
+            out = os.path.join(log_dir, name + ".json")
+            helpers[name] = (ru.NodeProcess(name, [ru.PYTHON, NODE_TIMING] + argv + ["--out", out], env,
+                                            Path(log_dir)), out)
+            procs[name] = helpers[name][0]
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end and any(h.alive() for h, _ in helpers.values()):
+            time.sleep(0.1)
+        load = _load()
+        for name, (h, out) in helpers.items():
+            results[name] = _read_json(out)
+    finally:
+        for p in reversed(list(procs.values())):
+            try:
+                p.stop(timeout=5.0)
+            except Exception:
+                pass
+        for name, p in procs.items():
+            try:
+                outputs[name] = p.output()
+            except Exception:
+                outputs[name] = ""
+            p.close()
+        lease.release()
+        import shutil
+
+        shutil.rmtree(log_dir, ignore_errors=True)
+    return results, outputs, load  # type: ignore[return-value]
+
+
+def _loop_figures(r: Dict[str, Any]) -> Dict[str, Any]:
+    pc = r["tick_pc_ns"]
+    periods = [b - a for a, b in zip(pc, pc[1:])]
+    st = _stats_ms(periods)
+    span = (pc[-1] - pc[0]) / 1e9 if len(pc) > 1 else 0.0
+    missed = sum(1 for p in periods if p > MISSED_FACTOR * NOMINAL_PERIOD_MS * 1e6)
+    return {"ticks": len(pc), "achieved_hz": (len(pc) - 1) / span if span > 0 else 0.0,
+            "period": st, "missed_periods": missed,
+            "ticks_publishing": sum(1 for t in r["pub_wall_ns"] if t >= 0)}
+
+
+def _one_loop_run(kind: str, duration: float, config: str) -> Dict[str, Any]:
+    nodes = [("sim", "sim_node.two_link_sim_node", ["--params-file", config, "-p", f"executor:={kind}",
+                                                      "--disable-external-lib-logs"]),
+             ("manager", "constrained_smc_ros.manager_node",
+              ["--params-file", config, "-p", f"executor:={kind}", "-p", "keep_running:=true",
+               "--disable-external-lib-logs"])]
+    spec = [("controller", ["controller", "--executor", kind, "--trigger", "timer", "--duration", str(duration),
+                            "--warmup", "0.5", "--params-file", config,
+                            "--peer-pids", "{pid:sim}", "{pid:manager}"])]
+    res, outs, load = _run_helpers(spec, nodes, duration + 60.0)
+    r = res.get("controller")
+    row: Dict[str, Any] = {"executor": kind, "load_avg_1min": load}
+    if not r or "tick_pc_ns" not in r:
+        row["error"] = (r or {}).get("error", "controller helper wrote no result") + ": " + \
+            outs.get("controller", "")[-500:]
+        return row
+    row.update(_loop_figures(r))
+    pc = r["tick_pc_ns"]
+    row["_periods_ns"] = [b - a for a, b in zip(pc, pc[1:])]
+    w = r["window_s"]
+    peers = list(r["peer_cpu_s"].values())
+    row["window_s"] = w
+    row["cpu_controller_pct"] = 100.0 * r["cpu_s"] / w
+    row["cpu_sim_pct"] = 100.0 * peers[0] / w if peers[0] is not None else None
+    row["cpu_manager_pct"] = 100.0 * peers[1] / w if peers[1] is not None else None
+    row["cpu_system_pct"] = sum(x for x in (row["cpu_controller_pct"], row["cpu_sim_pct"],
+                                            row["cpu_manager_pct"]) if x is not None)
+    row["reached"] = [ln.split("reached ")[1].split()[0] for ln in outs.get("manager", "").splitlines()
+                      if "reached " in ln and " at t = " in ln]
+    row["q_start"], row["q_end"] = r["q_start"], r["q_end"]
+    row["stale_at_end"] = r["stale"]
+    return row
+
+
+def bench_node_loop(quick: bool) -> Section:
+    """Section 3: the controller node's 1 kHz loop, SingleThreadedExecutor vs EventsExecutor, while controlling.
+
+    Full mode runs the two executors in the order single, events, events, single (drift in the
+    machine's load over the section then weighs on both alike) and pools the two runs of each."""
+    duration = 2.0 if quick else 10.0
+    config = str(_rosutil().CONFIG)
+    order = ["single", "events"] if quick else ["single", "events", "events", "single"]
+    runs = [_one_loop_run(kind, duration, config) for kind in order]
+    agg: Dict[str, Dict[str, Any]] = {}
+    for kind in ("single", "events"):
+        good = [r for r in runs if r["executor"] == kind and "error" not in r]
+        if not good:
+            continue
+        periods = [p for r in good for p in r["_periods_ns"]]
+        agg[kind] = {
+            "runs": len(good), "achieved_hz": statistics.fmean(r["achieved_hz"] for r in good),
+            "period": _stats_ms(periods),
+            "missed_periods": sum(r["missed_periods"] for r in good),
+            "missed_fraction": sum(r["missed_periods"] for r in good) / max(1, len(periods)),
+            **{k: statistics.fmean(r[k] for r in good if r[k] is not None)
+               for k in ("cpu_controller_pct", "cpu_sim_pct", "cpu_manager_pct", "cpu_system_pct")},
+            "load_avg_1min": [r["load_avg_1min"] for r in good],
+        }
+    for r in runs:
+        r.pop("_periods_ns", None)
+    s = Section(3, "node_loop", "Controller node loop at 1 kHz: SingleThreadedExecutor vs EventsExecutor")
+    verdict: Dict[str, Any] = {}
+    if len(agg) == 2:
+        a, b = agg["single"], agg["events"]
+        cpu_better = b["cpu_system_pct"] < a["cpu_system_pct"]
+        timing_better = b["missed_fraction"] <= a["missed_fraction"]
+        verdict = {"cpu_controller_ratio_events_over_single": b["cpu_controller_pct"] / a["cpu_controller_pct"],
+                   "cpu_system_ratio_events_over_single": b["cpu_system_pct"] / a["cpu_system_pct"],
+                   "p99_ratio_events_over_single": b["period"]["p99_ms"] / a["period"]["p99_ms"],
+                   "missed_ratio_events_over_single": (b["missed_fraction"] / a["missed_fraction"]
+                                                       if a["missed_fraction"] > 0 else None),
+                   "better": "events" if cpu_better and timing_better else
+                   ("single" if not cpu_better and not timing_better else "mixed")}
+    s.data = {"duration_s": duration, "nominal_period_ms": NOMINAL_PERIOD_MS, "missed_factor": MISSED_FACTOR,
+              "order": order, "runs": runs, "per_executor": agg, "verdict": verdict}
+    L = [
+        f"The real `ConstrainedSmcController` (subclassed only to timestamp each `_tick`, "
+        f"`benchmarks/node_timing.py controller`) in its own process, spun by a `spin_once(timeout_sec=0.1)` loop "
+        f"on the executor named, while it controls the simulator (`sim_node.two_link_sim_node`) with the waypoint "
+        f"manager (`keep_running: true`) for the bounds: A -> B -> C of `config/two_link.yaml`, all three nodes on the "
+        f"same executor, each its own process, own `ROS_DOMAIN_ID`, localhost discovery.  Recording starts 0.5 s "
+        f"after the controller first has state and reference and is publishing commands, and lasts {duration:g} s "
+        f"per run; runs in the order {', '.join(order)}.  "
+        f"Period = time between consecutive tick starts (`perf_counter_ns`); **missed** = periods > "
+        f"{MISSED_FACTOR:g} x the nominal {NOMINAL_PERIOD_MS:g} ms.  CPU = process CPU time (all threads; "
+        f"`time.process_time` in the controller, utime + stime of `/proc/<pid>/stat` for the others) over the "
+        f"recording window, in % of one core (2 cores = 200 %).  The timestamps cost about 1 us per tick "
+        f"(0.1 % of a core).",
+        "",
+        "| run | executor | achieved (Hz) | period median / p99 / max (ms) | missed (> 1.5 ms) | CPU controller | "
+        "CPU sim | CPU manager | CPU system | waypoints reached in the run | load avg (1 min) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for i, r in enumerate(runs, 1):
+        if "error" in r:
+            L.append(f"| {i} | {r['executor']} | error: {r['error'][:200]!r} | | | | | | | | {r['load_avg_1min']} |")
+            continue
+        p = r["period"]
+        L.append(f"| {i} | {r['executor']} | {r['achieved_hz']:.1f} | {p['median_ms']:.3f} / {p['p99_ms']:.3f} / "
+                 f"{p['max_ms']:.2f} | {r['missed_periods']} of {p['n']} | {r['cpu_controller_pct']:.0f} % | "
+                 f"{_f(r['cpu_sim_pct'], '.0f')} % | {_f(r['cpu_manager_pct'], '.0f')} % | "
+                 f"{r['cpu_system_pct']:.0f} % | {', '.join(r['reached']) or '-'} | {r['load_avg_1min']} |")
+    if agg:
+        L += ["", "Per executor (runs pooled: periods together, CPU averaged):", "",
+              "| executor | achieved (Hz) | period median / p99 / max (ms) | missed | CPU controller | CPU system |",
+              "|---|---|---|---|---|---|"]
+        for kind, r in agg.items():
+            p = r["period"]
+            L.append(f"| {kind} | {r['achieved_hz']:.1f} | {p['median_ms']:.3f} / {p['p99_ms']:.3f} / "
+                     f"{p['max_ms']:.2f} | {r['missed_periods']} of {p['n']} ({100 * r['missed_fraction']:.2f} %) | "
+                     f"{r['cpu_controller_pct']:.0f} % | {r['cpu_system_pct']:.0f} % |")
+    if verdict:
+        mr = verdict["missed_ratio_events_over_single"]
+        L += ["", f"Events / single in this run: controller CPU x{verdict['cpu_controller_ratio_events_over_single']:.2f}, "
+              f"system CPU x{verdict['cpu_system_ratio_events_over_single']:.2f}, period p99 "
+              f"x{verdict['p99_ratio_events_over_single']:.2f}, missed periods x{_f(mr, '.2f')}.  "
+              f"Better here: **{verdict['better']}**.  "
+              "The EventsExecutor dispatches from a C++ event queue instead of rebuilding a wait set and "
+              "walking every entity in Python on each `spin_once`, so each callback costs less CPU; with "
+              "three 1 kHz nodes on 2 shared cores that CPU is what decides whether ticks come late.  "
+              "Runs are sequential, so a load change between them shows in the load column; compare ratios "
+              "from one report, not absolute values across reports."]
+    s.lines = L
+    return s
+
+
+def _latency_figures(c: Dict[str, Any], p: Dict[str, Any]) -> Dict[str, Any]:
+    """Match every command the probe received with the controller tick that published it (exact
+    torque pair) and that tick's state (its stamp = the probe's publication time)."""
+    cb = {}
+    for st, w in zip(c["cb_stamp_ns"], c["cb_wall_ns"]):
+        cb.setdefault(st, w)
+    ticks: Dict[Tuple[float, float], List[int]] = {}
+    for i, tau in enumerate(c["pub_tau"]):
+        if tau is not None:
+            ticks.setdefault((tau[0], tau[1]), []).append(i)
+    total, s_tr, wait, comp, c_tr = [], [], [], [], []
+    used = set()
+    matched_pairs: List[Tuple[int, int]] = []
+    unmatched = 0
+    for t_recv, tau in zip(p["recv_wall_ns"], p["recv_tau"]):
+        lst = ticks.get((tau[0], tau[1]))
+        if not lst:
+            unmatched += 1
+            continue
+        i = lst.pop(0)
+        stamp = c["tick_stamp_ns"][i]
+        if stamp < 0 or stamp not in cb:
+            unmatched += 1
+            continue
+        used.add(stamp)
+        matched_pairs.append((stamp, t_recv))
+        total.append(t_recv - stamp)
+        s_tr.append(cb[stamp] - stamp)
+        wait.append(max(0, c["tick_wall_ns"][i] - cb[stamp]))
+        comp.append(c["pub_wall_ns"][i] - max(c["tick_wall_ns"][i], cb[stamp]))
+        c_tr.append(t_recv - c["pub_wall_ns"][i])
+    sent = [x for x in p["sent_stamp_ns"] if c["tick_wall_ns"] and c["tick_wall_ns"][0] <= x <= c["tick_wall_ns"][-1]]
+    # Per state (not per command): a state overwritten by a newer one before the next tick is never
+    # used, and those are the ones that would have waited longest, so the per-command wait is biased
+    # low.  For every state the controller received: time to the next tick start (what sampling costs
+    # that state), and time until the first command computed from it *or a newer state* arrives back.
+    import bisect
+
+    tw = c["tick_wall_ns"]
+    next_tick = []
+    for st, w in zip(c["cb_stamp_ns"], c["cb_wall_ns"]):
+        k = bisect.bisect_left(tw, w)
+        if k < len(tw):
+            next_tick.append(tw[k] - w)
+    got = sorted((st, t) for st, t in matched_pairs)
+    stamps = [g[0] for g in got]
+    suffix_min = [0] * len(got)
+    m = None
+    for i in range(len(got) - 1, -1, -1):
+        m = got[i][1] if m is None or got[i][1] < m else m
+        suffix_min[i] = m
+    reaction = []
+    if got:
+        for st in c["cb_stamp_ns"]:
+            k = bisect.bisect_left(stamps, st)
+            if k < len(got):
+                reaction.append(suffix_min[k] - st)
+    return {"matched": len(total), "unmatched": unmatched, "states_sent_in_window": len(sent),
+            "states_used": len(used), "total": _stats_ms(total), "state_transport": _stats_ms(s_tr),
+            "wait_for_tick": _stats_ms(wait), "compute": _stats_ms(comp), "command_transport": _stats_ms(c_tr),
+            "per_state_wait_to_next_tick": _stats_ms(next_tick), "per_state_reaction": _stats_ms(reaction)}
+
+
+def bench_latency(quick: bool) -> Section:
+    """Section 4: joint state published -> command built from it received back, timer vs state-triggered."""
+    duration = 2.0 if quick else 10.0
+    warmup = 0.5
+    # phase sweep: the probe's period is a little longer than the controller's 1 ms, so the instant of
+    # publication moves through one whole controller period over the run (see the text)
+    period = 1e-3 * (1.0 + 1e-3 / (duration + warmup))
+    configs = ([("timer", "events"), ("state", "events")] if quick else
+               [("timer", "events"), ("state", "events"), ("timer", "single"), ("state", "single")])
+    rows: Dict[str, Dict[str, Any]] = {}
+    for trigger, kind in configs:
+        key = f"{trigger}, {kind}"
+        ready = os.path.join("/tmp", f"csmc_lat_ready_{os.getpid()}_{trigger}_{kind}")
+        if os.path.exists(ready):
+            os.remove(ready)
+        spec = [("controller", ["controller", "--executor", kind, "--trigger", trigger, "--duration", str(duration),
+                                "--warmup", str(warmup), "--params-file", str(_rosutil().CONFIG),
+                                "--ready-file", ready]),
+                ("probe", ["probe", "--executor", "events", "--period", repr(period), "--duration", str(duration),
+                           "--warmup", str(warmup), "--tail", "0.5", "--ready-file", ready])]
+        res, outs, load = _run_helpers(spec, [], duration + 60.0)
+        if os.path.exists(ready):
+            os.remove(ready)
+        c, p = res.get("controller"), res.get("probe")
+        row: Dict[str, Any] = {"trigger": trigger, "executor": kind, "load_avg_1min": load}
+        if not c or "tick_pc_ns" not in c or not p or "recv_wall_ns" not in p:
+            row["error"] = ((c or {}).get("error") or (p or {}).get("error") or "helper wrote no result") + \
+                ": " + (outs.get("controller", "") + outs.get("probe", ""))[-500:]
+        else:
+            row.update(_latency_figures(c, p))
+            row["cpu_controller_pct"] = 100.0 * c["cpu_s"] / c["window_s"]
+        rows[key] = row
+    s = Section(4, "latency", "State-to-command latency at 1 kHz")
+    timer = rows.get("timer, events", {})
+    bound = None
+    if "total" in timer and timer["total"]["n"]:
+        rest = (timer["state_transport"]["median_ms"] + timer["compute"]["median_ms"] +
+                timer["command_transport"]["median_ms"])
+        bound = {"half_period_ms": 0.5 * NOMINAL_PERIOD_MS, "median_rest_ms": rest,
+                 "expected_median_ms": 0.5 * NOMINAL_PERIOD_MS + rest}
+    state = rows.get("state, events", {})
+    target_ms = 0.5
+    s.data = {"duration_s": duration, "probe_period_s": period, "rows": rows, "timer_bound": bound,
+              "target_median_ms": target_ms,
+              "target_met_timer": bool(timer.get("total", {}).get("median_ms") is not None
+                                       and timer["total"]["median_ms"] <= target_ms),
+              "target_met_state_triggered": bool(state.get("total", {}).get("median_ms") is not None
+                                                 and state["total"]["median_ms"] <= target_ms)}
+    L = [
+        "A probe node (`benchmarks/node_timing.py probe`, EventsExecutor) publishes `joint_states` with distinct "
+        "positions and the wall-clock time (`time.time_ns()`, taken right before `publish`) as header stamp, and a "
+        "latched `joint_reference`; the controller runs in its own process as in section 3 and records, per tick, "
+        "the start time, the stamp of the state it used, the time just before `publish` and the torque pair; per "
+        "`joint_states` callback the entry time.  Each command the probe receives is matched to its tick by the "
+        "exact float64 torque pair, hence to the state it was computed from.  **total** = probe receives the "
+        "command - that state's publication; **state transport** = controller callback entry - publication "
+        "(DDS + executor dispatch); **wait** = tick start - callback entry (the timer design samples the newest "
+        "state on its own clock); **compute** = `publish` call - tick start (arbiter, Algorithm 1, computed torque, "
+        "message); **command transport** = probe callback - `publish` call.  Same clock (CLOCK_REALTIME) in both "
+        f"processes.  The probe's period is {period * 1e3:.6f} ms, a little longer than the controller's 1 ms, so "
+        f"the publication instant sweeps one full controller period over the {duration + warmup:g} s run: with "
+        "exactly 1 ms on both sides the phase, hence the wait, would be a constant set by the start-up instant.  "
+        "**state** = state-triggered variant: the timer cancelled and the same `_tick` run inside the "
+        "`joint_states` callback (subclass in the benchmark only).  The columns up to command transport are "
+        "per command (the state it was computed from).  A state overwritten by a newer one before the next "
+        "tick is never used (states used < sent), and those are the ones that would have waited longest, so "
+        "the per-command wait is biased low; the two **per state** columns count every state the controller "
+        "received: the time from its callback to the next tick start, and the **reaction** time from its "
+        "publication to the arrival of the first command computed from it or from a newer state.",
+        "",
+        "| trigger, executor | commands matched | states used / sent | total median / p99 / max (ms) | "
+        "state transport median / p99 | wait for tick median / p99 / max | compute median / p99 | "
+        "command transport median / p99 | per state: wait to next tick median / mean / p99 | per state: reaction "
+        "median / p99 | controller CPU | load avg (1 min) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for key, r in rows.items():
+        if "error" in r:
+            L.append(f"| {key} | error: {r['error'][:200]!r} | | | | | | | | | | {r['load_avg_1min']} |")
+            continue
+        t, a, w, k, b = r["total"], r["state_transport"], r["wait_for_tick"], r["compute"], r["command_transport"]
+        nw, rx = r["per_state_wait_to_next_tick"], r["per_state_reaction"]
+        L.append(f"| {key} | {r['matched']} | {r['states_used']} / {r['states_sent_in_window']} | "
+                 f"{_f(t['median_ms'])} / {_f(t['p99_ms'])} / {_f(t['max_ms'], '.2f')} | "
+                 f"{_f(a['median_ms'])} / {_f(a['p99_ms'])} | {_f(w['median_ms'])} / {_f(w['p99_ms'])} / "
+                 f"{_f(w['max_ms'], '.2f')} | {_f(k['median_ms'])} / {_f(k['p99_ms'])} | "
+                 f"{_f(b['median_ms'])} / {_f(b['p99_ms'])} | {_f(nw['median_ms'])} / {_f(nw['mean_ms'])} / {_f(nw['p99_ms'])} | "
+                 f"{_f(rx['median_ms'])} / {_f(rx['p99_ms'])} | {r['cpu_controller_pct']:.0f} % | {r['load_avg_1min']} |")
+    if bound:
+        nw = timer["per_state_wait_to_next_tick"]
+        L += ["", f"Timer design: a state waits for the controller's next tick, uniform over one period when the "
+              f"phases are unrelated, so that wait alone has a median of T/2 = {bound['half_period_ms']:.3f} ms "
+              f"(measured per state over the sweep: median {_f(nw['median_ms'])} ms, mean {_f(nw['mean_ms'])} ms: "
+              f"the sweep does not dwell equally on every phase; per command {_f(timer['wait_for_tick']['median_ms'])} "
+              f"ms, biased low as said).  In the real system the simulator publishes from its own 1 kHz timer, so "
+              f"the phase, hence this wait, is a constant anywhere in [0, T) fixed at start-up: T/2 on average over "
+              f"start-ups, up to T = 1 ms.  With the measured medians of the other parts "
+              f"({bound['median_rest_ms']:.3f} ms: state transport + compute + command transport) the timer "
+              f"design's median is about {bound['expected_median_ms']:.3f} ms (measured: "
+              f"{_f(timer['total']['median_ms'])} ms per command, {_f(timer['per_state_reaction']['median_ms'])} ms "
+              f"per state).  The issue's target median <= {target_ms} ms is out of reach of a 1 kHz timer "
+              f"controller whatever the transport: T/2 = 0.5 ms is spent before any transport or compute.  "
+              f"Only a higher controller rate (T/2 smaller) or computing on arrival removes that term."]
+    if "total" in state and state["total"]["n"]:
+        L += ["", f"State-triggered (events): median {_f(state['total']['median_ms'])} ms, p99 "
+              f"{_f(state['total']['p99_ms'])} ms: target **{'met' if s.data['target_met_state_triggered'] else 'not met'}** "
+              "in this run; what remains is the two DDS hops and the executor dispatch on both sides."]
+    s.lines = L
+    return s
+
+
+#: The report, in order: (number, function(quick) -> Section).
 SECTIONS: List[Tuple[int, Callable[[bool], Section]]] = [
     (1, bench_control_law),
     (2, bench_offline),
+    (3, bench_node_loop),
+    (4, bench_latency),
     (5, bench_time_to_finish),
     (6, bench_baselines),
     (7, bench_robustness),
@@ -493,11 +900,12 @@ SECTIONS: List[Tuple[int, Callable[[bool], Section]]] = [
 
 def render(sections: Sequence[Section], meta: Dict[str, Any]) -> str:
     """The Markdown report."""
-    out = ["# Benchmarks of the constrained SMC (offline)", "",
+    out = ["# Benchmarks of the constrained SMC", "",
            f"Generated by `{meta['command']}` on {meta['date']} ({meta['python']}, {meta['machine']}, "
            f"{meta['cpus']} CPUs, load average {meta['load_avg_start']} at start); total {meta['wall_s']:.1f} s.",
-           "Sections 3 and 4 (ROS node loop timing and latency) are not part of this report yet: they need the "
-           "ROS nodes.", ""]
+           "Sections 1, 2, 5-7 are offline; 3 and 4 run the ROS 2 nodes (rclpy, Fast DDS) as separate processes "
+           "in their own domain.  The machine is shared: each timing table carries the 1-minute load average "
+           "taken with it (2 cores: above 2 means other processes competed for the CPU).", ""]
     for s in sections:
         out += [f"## {s.number}. {s.title}", ""] + s.lines + [""]
     return "\n".join(out)
@@ -516,7 +924,7 @@ def _check_finite(obj: Any, path: str = "") -> None:
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Run the sections, print the report, write ``--json`` / ``--markdown`` if asked."""
-    ap = argparse.ArgumentParser(description="Offline benchmarks of the constrained SMC (Markdown report).")
+    ap = argparse.ArgumentParser(description="Benchmarks of the constrained SMC (Markdown report).")
     ap.add_argument("--quick", action="store_true", help="short version for a smoke test")
     ap.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     ap.add_argument("--markdown", metavar="FILE", help="write the Markdown report to FILE as well")

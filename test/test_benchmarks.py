@@ -1,4 +1,8 @@
-"""Smoke test of benchmarks/run.py: the quick report runs and its JSON is complete (no speed asserts)."""
+"""Smoke test of benchmarks/run.py: the quick report runs and its JSON is complete (no speed asserts).
+
+The quick report includes sections 3 and 4, which start ROS 2 processes in their own domain for
+about 2 s per configuration; the whole test takes well under a minute.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +15,7 @@ from typing import Any, Iterator
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-SECTIONS = ("control_law", "offline", "time_to_finish", "baselines", "robustness")
+SECTIONS = ("control_law", "offline", "node_loop", "latency", "time_to_finish", "baselines", "robustness")
 
 
 def _numbers(obj: Any) -> Iterator[float]:
@@ -52,3 +56,18 @@ def test_quick_report_json(tmp_path: Any) -> None:
     assert len(s["baselines"]["rows"]) >= 3
     cells = s["robustness"]["cells"]
     assert cells and all("outside_assumptions" in c and c["max_abs_psi"] >= 0.0 for c in cells)
+    # ROS sections: the measurements exist and are consistent (never how fast they are)
+    loop = s["node_loop"]
+    assert loop["runs"] and all("error" not in r for r in loop["runs"]), loop["runs"]
+    assert set(loop["per_executor"]) == {"single", "events"}
+    for r in loop["per_executor"].values():
+        p = r["period"]
+        assert p["n"] > 0 and 0.0 < p["median_ms"] <= p["p99_ms"] <= p["max_ms"]
+        assert 0 <= r["missed_periods"] <= p["n"]
+        assert r["cpu_controller_pct"] > 0.0 and r["cpu_system_pct"] >= r["cpu_controller_pct"]
+    lat = s["latency"]["rows"]
+    assert {"timer, events", "state, events"} <= set(lat)
+    for row in lat.values():
+        assert "error" not in row, row
+        assert row["matched"] > 0 and row["total"]["n"] == row["matched"]
+        assert row["total"]["median_ms"] > 0.0
