@@ -50,8 +50,9 @@
     initial_positions: [0.4627067204584885, -0.8956647938578648]   # WP-A
     plant_step: 0.0001
     publish_rate_hz: 1000.0
-    command_timeout: 0.01        # watchdog: brake after 10 ms without a command (10 periods at 1 kHz)
-    max_catch_up: 0.003         # longer scheduling gaps pause the simulated world
+    command_timeout: 0.5        # watchdog (wall clock): brake after 0.5 s without a command
+    max_command_hold: 0.0       # 0 = 2 periods: a late controller pauses the simulated world
+    max_catch_up: 0.003         # longer scheduling gaps of the simulator pause the simulated world
     brake_deceleration: 20.0
     payload_sign: 1.0
     friction:

@@ -14,8 +14,12 @@ The effective bound per joint and side is the minimum over the active sources an
 * a rise of the effective bound is limited to ``rise_rate`` (rad/s^2, at most ``etadot_M``) so
   ``eta`` rises no faster than eq. (11) allows; a fall is passed through at once (the
   constraint law recovers from it in finite time, proof of Theorem III.4);
-* a source silent for longer than its timeout (``0`` = never) counts as ``fallback`` (a silent
-  safety monitor must not unlock full speed).
+* a source silent for longer than its timeout (``0`` = never) counts as the smaller of
+  ``fallback`` and its own last bound (a silent safety monitor must not unlock full speed, nor
+  may a conservative fallback raise a tighter bound);
+* a falling bound that carries its rate (4N layout) is followed along that rate until the next
+  message (first-order hold, conservative: only downward, at most to half its value), so a late
+  message never leaves the controller with a bound above the true one.
 
 No ROS and no I/O in this module; times are seconds on any monotonic clock.
 """
@@ -172,14 +176,21 @@ class BoundArbiter:
             age = t_s - src.t_last
             if src.timeout_s > 0.0 and age > src.timeout_s:
                 for i in range(m):
-                    if self.fallback < target[i]:
-                        target[i] = self.fallback
+                    # a silent source never raises the bound: min of its last value and the fallback
+                    b = min(self.fallback, src.bounds[i])
+                    if b < target[i]:
+                        target[i] = b
                         rate[i] = 0.0
                         limiting[i] = src.name + " (timed out)"
                 continue
             hold = src.estimated and src.t_prev > -math.inf and age > 2.0 * (src.t_last - src.t_prev)
+            predict = not src.estimated and age > 0.0
             for i in range(m):
                 b = src.bounds[i]
+                if predict and src.rates[i] < 0.0:
+                    # a falling bound whose message is late: follow its own rate (first-order hold),
+                    # never below half the message's value; rising bounds are not extrapolated
+                    b = max(b + src.rates[i] * age, 0.5 * b)
                 if b < target[i]:
                     target[i] = b
                     rate[i] = 0.0 if hold else src.rates[i]

@@ -7,10 +7,12 @@ stamped) at ``publish_rate_hz``.  Until the first command, and whenever no comma
 ``command_timeout``, the holding brake of :mod:`sim_node.plant` is engaged (state on ``brake``).
 A ``payload`` Wrench sets ``F_y`` = ``force.y`` (N).
 
-Stalls: when the process (or the whole machine) was not scheduled for longer than
-``max_catch_up`` the simulator integrates only ``max_catch_up`` and drops the rest, counted in
-``dropped_time``: the simulated world pauses with the controller instead of running on
-for tens of milliseconds with a stale torque, which no real-time robot would see.  Joint
+Stalls (a non-real-time OS, a shared machine): when this process was not scheduled for longer
+than ``max_catch_up`` the simulator integrates only ``max_catch_up``; and it never holds one
+command for more than ``max_command_hold`` of simulated time: if the controller is late, the
+simulated world waits for it (soft lock-step, like a fieldbus that expects a command every
+cycle).  Both pauses are counted in ``dropped_time``.  A controller that is gone for
+``command_timeout`` (wall clock) engages the brake, and the braked world runs on.  Joint
 states are stamped ``start time + simulated time`` (ROS clock at start-up): in step with the
 system clock, lagging it by the dropped time, so that durations computed from stamps are
 simulated durations.
@@ -66,7 +68,12 @@ class TwoLinkSimNode(Node):
         self.max_catch_up = check_positive("max_catch_up", declare(
             self, "max_catch_up", 0.003, "longest wall-clock gap integrated at once (s); the rest is dropped", True))
         self.command_timeout = check_positive(
-            "command_timeout", declare(self, "command_timeout", 0.1, "brake after this long without a command (s)", True))
+            "command_timeout", declare(self, "command_timeout", 0.5, "watchdog: brake after this long without a command (s, wall clock)", True))
+        hold = check_non_negative("max_command_hold", declare(
+            self, "max_command_hold", 0.0,
+            "longest simulated time one command is held, then a late controller pauses the world "
+            "(s); 0 = two joint-state periods", True))
+        self.max_command_hold = hold if hold > 0.0 else 2.0 / rate
         brake = check_positive("brake_deceleration", declare(self, "brake_deceleration", 20.0,
                                                              "holding brake deceleration (rad/s^2)", True))
         sign = declare(self, "payload_sign", 1.0, "+1: eq. (71) as printed (F_y up), -1: down", True)
@@ -81,7 +88,9 @@ class TwoLinkSimNode(Node):
         self.h = h
         self.joints = joints
         self.tau = (0.0, 0.0)
-        self._t_cmd = -math.inf
+        self._t_cmd_wall = -math.inf
+        self._t_cmd_plant = -math.inf
+        self.waited_time = 0.0
         self._got_command = False
         self._t_wall = time.monotonic()
         self._rest = 0.0
@@ -106,7 +115,8 @@ class TwoLinkSimNode(Node):
                                    throttle_duration_sec=1.0)
             return
         self.tau = (d[0], d[1])
-        self._t_cmd = self.plant.t  # command age counts in simulated (not paused) time
+        self._t_cmd_wall = time.monotonic()
+        self._t_cmd_plant = self.plant.t
         if self.plant.brake_engaged:
             self.plant.brake_engaged = False
             self._publish_brake()
@@ -125,25 +135,32 @@ class TwoLinkSimNode(Node):
     def _tick(self) -> None:
         now = time.monotonic()
         plant = self.plant
-        if not plant.brake_engaged and plant.t - self._t_cmd > self.command_timeout:
+        if not plant.brake_engaged and now - self._t_cmd_wall > self.command_timeout:
             plant.brake_engaged = True
             self._publish_brake()
             self.get_logger().warn(f"no command for {self.command_timeout} s: brake engaged")
         self._rest += now - self._t_wall
         self._t_wall = now
         n = int(self._rest / self.h)
-        if n > self._max_steps:
-            lost = self._rest - self._max_steps * self.h
-            self.dropped_time += lost
-            self.get_logger().warn(f"simulator was not scheduled for {self._rest * 1e3:.1f} ms: paused the "
-                                   f"simulated world ({self.dropped_time * 1e3:.0f} ms dropped in all)",
-                                   throttle_duration_sec=1.0)
-            n = self._max_steps
-            self._rest = n * self.h
         self._rest -= n * self.h
+        limit = self._max_steps  # a long scheduling gap of this process: integrate only max_catch_up
+        if not plant.brake_engaged:
+            # soft lock-step: never hold one command for more than max_command_hold of simulated time
+            allowed = int((self._t_cmd_plant + self.max_command_hold - plant.t) / self.h + 1e-9)
+            if allowed < limit:
+                limit = allowed if allowed > 0 else 0
+                if n > limit:
+                    self.waited_time += (n - limit) * self.h
+        if n > limit:
+            self.dropped_time += (n - limit) * self.h
+            if n - limit > self._max_steps:
+                self.get_logger().warn(
+                    f"paused the simulated world for {(n - limit) * self.h * 1e3:.1f} ms (late controller or "
+                    f"scheduling gap; {self.dropped_time * 1e3:.0f} ms in all)", throttle_duration_sec=1.0)
+            n = limit
         tau1, tau2 = self.tau
-        for _ in range(n):
-            plant.step(tau1, tau2, self.h)
+        if n > 0:
+            plant.advance(tau1, tau2, self.h, n)
         js = self._js
         stamp_ns = self._stamp0_ns + int(plant.t * 1e9)
         js.header.stamp.sec = stamp_ns // 1_000_000_000

@@ -178,3 +178,28 @@ def test_zero_timeout_never_times_out() -> None:
 def test_arbiter_validation(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         arb(**kwargs)
+
+
+def test_timed_out_source_never_raises_a_tighter_bound() -> None:
+    # fallback 0.3 is above this source's 0.2: the silent source keeps 0.2, not 0.3
+    a = arb(sources={"a": 0.1})
+    a.update("a", 0.0, [0.2, 0.5])
+    up, lo, _, _ = a.effective(0.5)
+    assert up == [0.2, 0.3] and lo == [0.2, 0.3]
+
+
+def test_falling_bound_with_rate_is_followed_until_the_next_message() -> None:
+    a = arb()
+    a.update("a", 0.0, [1.0, 1.0, 1.0, 1.0, -2.0, 0.5, -2.0, 0.5])
+    up, lo, upd, _ = a.effective(0.05)  # 50 ms late: 1.0 - 2.0 * 0.05 on joint 1; rising joint 2 is held
+    assert up == pytest.approx([0.9, 1.0]) and lo == pytest.approx([0.9, 1.0])
+    assert upd == [-2.0, 0.5]
+    # never below half the message's value
+    assert a.effective(10.0)[0] == pytest.approx([0.5, 1.0])
+
+
+def test_estimated_rates_are_not_extrapolated() -> None:
+    a = arb()
+    a.update("a", 0.0, [1.0, 1.0])
+    a.update("a", 0.01, [0.99, 1.0])  # estimated rate -1 rad/s^2
+    assert a.effective(0.015)[0] == pytest.approx([0.99, 1.0])

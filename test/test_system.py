@@ -82,13 +82,19 @@ def _check_bag(bag, tmp_path):
     assert expected <= set(counts), sorted(counts)
     with AnyReader([bag]) as reader:
         conns = [c for c in reader.connections if c.topic == "/joint_states"]
-        stamps = [t for _, t, _ in reader.messages(connections=conns)]
+        stamps = []
+        for c, _, raw in reader.messages(connections=conns):
+            st = reader.deserialize(raw, c.msgtype).header.stamp
+            stamps.append(st.sec + 1e-9 * st.nanosec)
         conns = [c for c in reader.connections if c.topic == "/effort_controller/commands"]
         commands = [reader.deserialize(raw, c.msgtype).data for c, _, raw in reader.messages(connections=conns)]
     # every command the controller sent is two finite torques
     assert len(commands) > 5000 and all(len(c) == 2 and all_finite(c) for c in commands)
-    duration = (stamps[-1] - stamps[0]) * 1e-9
+    # duration on the run's own clock (the joint-state stamps: simulated time, which pauses with
+    # the simulated world when this shared machine does not schedule the nodes)
+    duration = stamps[-1] - stamps[0]
     n = counts["/joint_states"]
+    print(f"bag: {n} joint states over {duration:.3f} s of stamps ({n / duration:.1f} Hz)")
     assert abs(n - 1000.0 * duration) <= 0.05 * 1000.0 * duration, (n, duration)
     png = tmp_path / "fig2.png"
     res = subprocess.run([sys.executable, "-m", "constrained_smc_ros.plot_run", str(bag), "--out", str(png)],
