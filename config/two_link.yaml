@@ -8,6 +8,10 @@
     rate_hz: 1000.0
     executor: events
     autostart: true
+    # state: a control step on every joint state (the simulator's 1 kHz), so each torque is built
+    # from the newest sample and applied within the same period; the timer at rate_hz then only
+    # watches for a lost state stream.  timer: a step every 1/rate_hz on the newest state.
+    trigger: state
     # Algorithm 1, Section IV values
     mu_r: 3.0
     mu_c: 2.0

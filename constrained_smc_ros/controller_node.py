@@ -35,6 +35,7 @@ from .controller import TwoLinkConstrainedController
 from .node_common import (
     QOS_COMMAND,
     QOS_LATCHED,
+    QOS_LATEST,
     QOS_STREAM,
     ParameterError,
     check_array,
@@ -63,6 +64,9 @@ class ConstrainedSmcController(LifecycleNode):
         super().__init__("constrained_smc_controller")
         d = self._declare_all()
         self.executor_kind = str(d["executor"])
+        if d["trigger"] not in ("timer", "state"):
+            raise ParameterError(f"parameter 'trigger' must be 'timer' or 'state', got {d['trigger']!r}")
+        self._trigger_state = d["trigger"] == "state"
         self.stop_requested = False
         self.exit_code = 0
         self.ctrl: Optional[TwoLinkConstrainedController] = None
@@ -105,6 +109,10 @@ class ConstrainedSmcController(LifecycleNode):
         d["rate_hz"] = declare(self, "rate_hz", 1000.0, "control rate (Hz), > 0", True)
         d["executor"] = declare(self, "executor", "events", "events (EventsExecutor) or single", True)
         d["autostart"] = declare(self, "autostart", True, "configure and activate at start-up", True)
+        d["trigger"] = declare(self, "trigger", "timer",
+                               "timer: a control step every 1/rate_hz on the newest state; state: a step on "
+                               "every accepted joint state (least delay; the timer then only watches for "
+                               "a lost state stream)", True)
         for name, default in SMC_DEFAULTS.items():
             d[name] = declare(self, name, default, SMC_DESCRIPTIONS[name])
         d["bound_margin"] = declare(self, "bound_margin", PAPER_MARGIN_RAD_S,
@@ -218,10 +226,10 @@ class ConstrainedSmcController(LifecycleNode):
         self._state_pub = self.create_publisher(Float64MultiArray, "controller_state", QOS_STREAM)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", QOS_STREAM)
         self._io = [self._cmd_pub, self._state_pub, self._diag_pub,
-                    self.create_subscription(JointState, "joint_states", self._on_state, QOS_STREAM),
+                    self.create_subscription(JointState, "joint_states", self._on_state, QOS_LATEST),
                     self.create_subscription(JointState, "joint_reference", self._on_reference, QOS_LATCHED),
                     self.create_subscription(Float64MultiArray, "velocity_bounds",
-                                             lambda m: self._on_bounds("velocity_bounds", m), QOS_STREAM),
+                                             lambda m: self._on_bounds("velocity_bounds", m), QOS_LATEST),
                     self.create_subscription(Float64MultiArray, "velocity_bounds_override",
                                              lambda m: self._on_bounds("velocity_bounds_override", m),
                                              QOS_LATCHED)]
@@ -331,6 +339,13 @@ class ConstrainedSmcController(LifecycleNode):
         self._qd = (v1, v2)
         self._t_state = time.monotonic()
         self._steps_without_state = 0
+        if self._trigger_state and self._active and self._w is not None:
+            if self._gate_until is not None and not self._gate_open(self._t_state):
+                return
+            if self._stale:
+                self._stale = False
+                self.get_logger().info("joint states are back: control resumed")
+            self._control(self._t_state)
 
     def _on_reference(self, msg: JointState) -> None:
         idx = self._index(msg.name)
@@ -355,9 +370,8 @@ class ConstrainedSmcController(LifecycleNode):
 
     # -- control loop (hot path) --------------------------------------------------------------
     def _tick(self) -> None:
+        """Timer at rate_hz: the control step (trigger 'timer'), or only the watchdog ('state')."""
         now = time.monotonic()
-        self._ticks[self._tick_count & 4095] = now
-        self._tick_count += 1
         if self._pending_params is not None:
             self._apply_runtime(self._pending_params)
             self._pending_params = None
@@ -378,6 +392,13 @@ class ConstrainedSmcController(LifecycleNode):
         if self._stale:
             self._stale = False
             self.get_logger().info("joint states are back: control resumed")
+        if not self._trigger_state:
+            self._control(now)
+
+    def _control(self, now: float) -> None:
+        """One control step from the newest state, reference and bounds; publish the torque."""
+        self._ticks[self._tick_count & 4095] = now
+        self._tick_count += 1
         eff = self.arbiter.effective(now)
         self._eff = eff
         up, lo, upd, lod = eff

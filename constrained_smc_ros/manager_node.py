@@ -24,6 +24,7 @@ from std_msgs.msg import Bool, Float64MultiArray, String
 
 from .node_common import (
     QOS_LATCHED,
+    QOS_LATEST,
     QOS_STREAM,
     ParameterError,
     check_joints,
@@ -84,7 +85,7 @@ class WaypointManager(Node):
         self._bounds_pub = self.create_publisher(Float64MultiArray, "velocity_bounds", QOS_STREAM)
         self._payload_pub = self.create_publisher(Wrench, "payload", QOS_LATCHED)
         self._status_pub = self.create_publisher(String, "manager_status", QOS_LATCHED)
-        self.create_subscription(JointState, "joint_states", self._on_state, QOS_STREAM)
+        self.create_subscription(JointState, "joint_states", self._on_state, QOS_LATEST)
         self.create_subscription(Bool, "brake", self._on_brake, QOS_LATCHED)
         self._braked: Optional[bool] = None
         self._t0: Optional[float] = None

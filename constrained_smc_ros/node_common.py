@@ -21,6 +21,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 #: joint_states, velocity_bounds, controller_state: reliable, keep last 10
 QOS_STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+#: inputs of the control loop (joint_states, velocity_bounds): reliable, keep last 1, so a node
+#: that fell behind computes from the newest sample instead of working through a queue of old ones
+QOS_LATEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 #: commands: reliable, keep last 1 (only the newest torque matters)
 QOS_COMMAND = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 #: joint_reference, velocity_bounds_override, payload, brake, manager_status: latched
