@@ -159,7 +159,9 @@ def run_controller(args: argparse.Namespace) -> Dict[str, Any]:
                 self.pub_tau.append(self._tau_pending if self._pub_pending >= 0 else None)
 
     rclpy.init(args=["--ros-args"] + (["--params-file", args.params_file] if args.params_file else [])
-               + ["-p", f"executor:={args.executor}", "--disable-external-lib-logs"],
+               # the node's own trigger is forced to 'timer': the state-triggered variant is made
+               # here (timer cancelled, the same _tick run from the joint_states callback)
+               + ["-p", f"executor:={args.executor}", "-p", "trigger:=timer", "--disable-external-lib-logs"],
                signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     node = Instrumented()
     ex = _executor(args.executor)
