@@ -59,8 +59,10 @@ def expected_tau(q=Q, qd=QD, w=W, bound: float = PI, smc: Optional[SmcParams] = 
 def start_controller(node_env, tmp_path: Path, *params: str, name: str = "controller",
                      rate_hz: float = 250.0, state_timeout: float = 1.0) -> NodeProcess:
     """The controller from the config file, slower than 1 kHz to spare the 2 cores, with a
-    state timeout long enough that a scheduling hiccup of the probe is not a lost robot."""
-    args: List[str] = ["-p", f"rate_hz:={rate_hz}", "-p", f"state_timeout:={state_timeout}"]
+    state timeout long enough that a scheduling hiccup of the probe is not a lost robot, and
+    stepping on its own timer (these tests feed states from the probe at 100 Hz)."""
+    args: List[str] = ["-p", f"rate_hz:={rate_hz}", "-p", f"state_timeout:={state_timeout}",
+                       "-p", "trigger:=timer"]
     for p in params:
         args += ["-p", p]
     return NodeProcess.module(name, CONTROLLER, node_env, tmp_path, args)
@@ -171,6 +173,20 @@ def wait_diag(robot: Robot, pred, timeout: float, what: str, procs=(), since: fl
     return found[0]
 
 
+def send_until_counted(robot: Robot, publish, key: str, count: int, procs=()) -> None:
+    """Publish one bad message and wait until the controller counted it as rejected number
+    ``count``; the controller's inputs keep only the newest message, so a message overwritten
+    before it was read is sent again."""
+    for _ in range(20):
+        publish()
+        try:
+            wait_diag(robot, lambda lv, m, v: v.get(key) == str(count), 2.5, f"{key} = {count}", procs=procs)
+            return
+        except AssertionError:
+            continue
+    raise AssertionError(f"{key} never reached {count}")
+
+
 def running(robot: Robot, ctrl: NodeProcess, timeout: float = 30.0) -> None:
     wait_for(lambda: len(robot.cmds()) >= 5, timeout, "commands from the controller", procs=[ctrl])
 
@@ -192,8 +208,9 @@ def test_bad_bound_messages_are_rejected_counted_logged_and_the_last_valid_bound
             robot.override_pub.publish(Float64MultiArray(data=data))
             wait_diag(robot, lambda lv, msg, v: v.get("rejected.velocity_bounds_override") == str(i + 1), 10,
                       f"bad override {i + 1} counted", procs=[ctrl])
-        for data in bad_funnel:
-            robot.bounds_pub.publish(Float64MultiArray(data=data))
+        for i, data in enumerate(bad_funnel):
+            send_until_counted(robot, lambda: robot.bounds_pub.publish(Float64MultiArray(data=data)),
+                               "rejected.velocity_bounds", i + 1, procs=[ctrl])
         wait_diag(robot, lambda lv, msg, v: v.get("rejected.velocity_bounds_override") == str(len(bad_override))
                   and v.get("rejected.velocity_bounds") == str(len(bad_funnel)), 10,
                   "rejection counts in /diagnostics", procs=[ctrl])
@@ -205,8 +222,8 @@ def test_bad_bound_messages_are_rejected_counted_logged_and_the_last_valid_bound
         out = ctrl.output()
         lines = [ln for ln in out.splitlines() if "rejected velocity_bounds" in ln]
         assert lines and "not finite" in out.split("rejected velocity_bounds", 1)[1].splitlines()[0]
-        # throttled per topic: the burst of 3 on velocity_bounds gives one line
-        assert len([ln for ln in lines if "rejected velocity_bounds:" in ln]) == 1, lines
+        # throttled per topic: at most one line a second for the 3 bad funnel messages
+        assert 1 <= len([ln for ln in lines if "rejected velocity_bounds:" in ln]) <= 3, lines
     finally:
         close_all(robot, ctrl)
 
@@ -353,19 +370,20 @@ def test_bad_states_and_references_are_rejected_counted_and_never_reach_the_law(
         joint_state(far, QD, names=("joint1", "joint1")),  # duplicate
         joint_state(far, QD[:1]),  # 2 names, 1 velocity
         joint_state(far, ()),  # no velocities
-        joint_state(far, QD, offset_s=-10.0),  # older than the last accepted one
+        joint_state(far, QD, offset_s=-1000.0),  # older than the last accepted one
     ]
     try:
         running(robot, ctrl)
         assert_close(robot.cmds()[-1], good)
         t0 = time.monotonic()
-        for msg in bad_states:
-            robot.bad_state_pub.publish(msg)
+        for i, msg in enumerate(bad_states):
+            send_until_counted(robot, lambda: robot.bad_state_pub.publish(msg), "rejected.joint_states", i + 1,
+                               procs=[ctrl])
         bad_refs = [((math.nan, 0.0), ("joint1", "joint2"), 0.0), ((2.0, 2.0), ("joint1", "joint9"), 0.0),
-                    ((2.0,), ("joint1", "joint2"), 0.0), ((2.0, 2.0), ("joint1", "joint2"), -10.0)]
-        for w, names, offset in bad_refs:
-            robot.publish_reference(w, names, offset)
-            time.sleep(0.05)  # spacing only: the latched reader keeps one sample
+                    ((2.0,), ("joint1", "joint2"), 0.0), ((2.0, 2.0), ("joint1", "joint2"), -1000.0)]
+        for i, (w, names, offset) in enumerate(bad_refs):
+            send_until_counted(robot, lambda: robot.publish_reference(w, names, offset), "rejected.joint_reference",
+                               i + 1, procs=[ctrl])
         _, _, v = wait_diag(robot, lambda lv, m, v: v["rejected.joint_states"] == str(len(bad_states))
                             and v["rejected.joint_reference"] == str(len(bad_refs)), 10,
                             "rejection counts", procs=[ctrl], since=t0)
@@ -375,8 +393,9 @@ def test_bad_states_and_references_are_rejected_counted_and_never_reach_the_law(
         for c in cmds:
             assert_close(c, good)
         out = ctrl.output()
-        # throttled to one line per second: the burst of 9 is logged once or twice
-        assert len([ln for ln in out.splitlines() if "rejected joint_states" in ln]) <= 3
+        # throttled to one line per second per topic
+        n_lines = len([ln for ln in out.splitlines() if "rejected joint_states" in ln])
+        assert n_lines <= 1 + (time.monotonic() - t0), n_lines
         assert "rejected joint_states" in out and "rejected joint_reference" in out
         # a valid but later reference is taken at once
         robot.publish_reference((0.35, -0.45))
@@ -601,5 +620,28 @@ def test_diagnostics_rate_content_and_levels(node_env, domain_id, tmp_path):
         assert 150 < int(v["loop_steps_last_s"]) < 300
         assert float(v["state_age_s"]) < 0.5
         assert v["velocity_bounds.age_s"] == "inf"
+    finally:
+        close_all(robot, ctrl)
+
+
+def test_state_triggered_controller_steps_once_per_joint_state(node_env, domain_id, tmp_path):
+    """trigger: state (the paper configuration): one command per accepted joint state, built
+    from that state, and the timer still detects a lost state stream."""
+    robot = Robot(domain_id, rate_hz=100.0)
+    ctrl = NodeProcess.module("controller", CONTROLLER, node_env, tmp_path,
+                              ["-p", "trigger:=state", "-p", "rate_hz:=1000.0", "-p", "state_timeout:=0.5"])
+    try:
+        running(robot, ctrl)
+        t0 = time.monotonic()
+        wait_for(lambda: len(robot.cmds(t0)) >= 100, 10, "100 commands", procs=[ctrl])
+        n = len(robot.cmds(t0))
+        elapsed = time.monotonic() - t0
+        # the probe publishes at 100 Hz: commands come at that rate, not at rate_hz = 1000
+        assert 50.0 < n / elapsed < 150.0, n / elapsed
+        assert_close(robot.cmds()[-1], expected_tau())
+        robot.feeding = False
+        g = gravity(Q[0], Q[1], MODEL)
+        wait_for(lambda: any(abs(c[0] - g[0]) < 1e-9 for c in robot.cmds()), 10, "safe hold", procs=[ctrl])
+        wait_diag(robot, lambda lv, m, v: lv == ERROR, 5, "ERROR", procs=[ctrl])
     finally:
         close_all(robot, ctrl)
