@@ -194,9 +194,17 @@ def read_trace(bag_path: PathLike, grid: str = "joint_states", window: str = "ru
 
     # events, still on the stamp clock
     t_running = next((t for t, st in statuses if st.get("state") == "running"), None)
+    # the manager reports its time origin as a joint-state stamp: exact, no clock mapping needed
+    t0_stamp = next((float(st["t0_stamp_s"]) for _, st in statuses
+                     if isinstance(st.get("t0_stamp_s"), (int, float))), None)
+    if t0_stamp is not None:
+        t_running = t0_stamp
     names, reached = _status_names(statuses)
     span = (stamp[0] - 1e-6, stamp[-1] + 1e-6)
-    t_reached = {n: (rep if span[0] <= rep <= span[1] else mapped) for n, (rep, mapped) in reached.items()}
+    if t0_stamp is not None:
+        t_reached = {n: t0_stamp + rep for n, (rep, _) in reached.items()}
+    else:
+        t_reached = {n: (rep if span[0] <= rep <= span[1] else mapped) for n, (rep, mapped) in reached.items()}
     t_payload = None
     for t, m in pay:
         f = m.force

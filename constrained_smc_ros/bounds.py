@@ -60,7 +60,7 @@ def parse_bounds(data: Sequence[float], n_joints: int) -> Optional[BoundSet]:
 
 
 class _Source:
-    __slots__ = ("name", "timeout_s", "bounds", "rates", "t_last", "t_prev", "estimated", "received")
+    __slots__ = ("name", "timeout_s", "bounds", "rates", "t_last", "t_prev", "estimated", "received", "t_data")
 
     def __init__(self, name: str, timeout_s: float) -> None:
         self.name = name
@@ -71,6 +71,7 @@ class _Source:
         self.t_prev = -math.inf
         self.estimated = False
         self.received = 0
+        self.t_data = -math.inf
 
 
 class BoundArbiter:
@@ -122,9 +123,13 @@ class BoundArbiter:
         #: name of the source that sets each of the 2N effective bounds ("max_velocity" for the ceiling)
         self.limiting: List[str] = ["max_velocity"] * (2 * n_joints)
 
-    def update(self, name: str, t_s: float, data: Sequence[float]) -> None:
+    def update(self, name: str, t_s: float, data: Sequence[float], data_time: Optional[float] = None) -> None:
         """Take a message of source ``name`` received at ``t_s``; bad messages raise ``ValueError``
-        (and are counted) and leave the source's last valid bound in place."""
+        (and are counted) and leave the source's last valid bound in place.
+
+        ``data_time`` is the time of the newest measurement at reception (e.g. the joint-state
+        stamp); a falling bound is followed along its rate by the advance of that clock, so a
+        pause of the whole machine (which stops the measurements too) does not lower it."""
         src = self.sources[name]
         try:
             parsed = parse_bounds(data, self.n)
@@ -154,6 +159,8 @@ class BoundArbiter:
         src.bounds = new
         src.t_prev = src.t_last
         src.t_last = t_s
+        # no measurement yet: nan, so that the bound is not extrapolated against it
+        src.t_data = t_s if data_time is None else (data_time if math.isfinite(data_time) else math.nan)
 
     def age_s(self, name: str, t_s: float) -> float:
         """Seconds since the source's last message (inf if none)."""
@@ -164,8 +171,11 @@ class BoundArbiter:
         src = self.sources[name]
         return src.bounds is not None and src.timeout_s > 0.0 and t_s - src.t_last > src.timeout_s
 
-    def effective(self, t_s: float) -> Tuple[List[float], List[float], List[float], List[float]]:
-        """The bounds to obey at ``t_s``: ``(upper, lower, upper_dot, lower_dot)`` per joint."""
+    def effective(self, t_s: float, data_time: Optional[float] = None
+                  ) -> Tuple[List[float], List[float], List[float], List[float]]:
+        """The bounds to obey at ``t_s``: ``(upper, lower, upper_dot, lower_dot)`` per joint.
+
+        ``data_time``: the newest measurement's time, on the clock given to :meth:`update`."""
         m = 2 * self.n
         target = list(self.ceiling)
         rate = [0.0] * m
@@ -184,13 +194,14 @@ class BoundArbiter:
                         limiting[i] = src.name + " (timed out)"
                 continue
             hold = src.estimated and src.t_prev > -math.inf and age > 2.0 * (src.t_last - src.t_prev)
-            predict = not src.estimated and age > 0.0
+            lag = (t_s if data_time is None else data_time) - src.t_data
+            predict = not src.estimated and lag > 0.0
             for i in range(m):
                 b = src.bounds[i]
                 if predict and src.rates[i] < 0.0:
                     # a falling bound whose message is late: follow its own rate (first-order hold),
                     # never below half the message's value; rising bounds are not extrapolated
-                    b = max(b + src.rates[i] * age, 0.5 * b)
+                    b = max(b + src.rates[i] * lag, 0.5 * b)
                 if b < target[i]:
                     target[i] = b
                     rate[i] = 0.0 if hold else src.rates[i]

@@ -364,7 +364,7 @@ class ConstrainedSmcController(LifecycleNode):
 
     def _on_bounds(self, source: str, msg: Float64MultiArray) -> None:
         try:
-            self.arbiter.update(source, time.monotonic(), msg.data)
+            self.arbiter.update(source, time.monotonic(), msg.data, self._stamp_state)
         except ValueError as exc:
             self._reject(source, str(exc))
 
@@ -399,7 +399,7 @@ class ConstrainedSmcController(LifecycleNode):
         """One control step from the newest state, reference and bounds; publish the torque."""
         self._ticks[self._tick_count & 4095] = now
         self._tick_count += 1
-        eff = self.arbiter.effective(now)
+        eff = self.arbiter.effective(now, self._stamp_state)
         self._eff = eff
         up, lo, upd, lod = eff
         tau1, tau2 = self.ctrl.step(self._q, self._qd, self._w, up, lo, upd, lod)

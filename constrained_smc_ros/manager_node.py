@@ -118,6 +118,7 @@ class WaypointManager(Node):
             "distance_m": None if math.isnan(self._distance) else round(self._distance, 5),
             "max_velocity_ratio": [round(r, 5) for r in self._max_ratio],
             "t_s": round(self._t_now, 4),
+            "t0_stamp_s": self._t0,  # joint-state stamp (s) at which scenario time starts
             "completed": self.seq.done and max(self._max_ratio) < 1.0,
         }
 

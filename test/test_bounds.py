@@ -203,3 +203,18 @@ def test_estimated_rates_are_not_extrapolated() -> None:
     a.update("a", 0.0, [1.0, 1.0])
     a.update("a", 0.01, [0.99, 1.0])  # estimated rate -1 rad/s^2
     assert a.effective(0.015)[0] == pytest.approx([0.99, 1.0])
+
+
+def test_extrapolation_follows_the_data_clock_not_the_wall_clock() -> None:
+    a = arb()
+    a.update("a", 0.0, [1.0, 1.0, 1.0, 1.0, -2.0, 0.0, -2.0, 0.0], data_time=100.0)
+    # the whole machine paused 50 ms (wall clock) but no new measurement: no extrapolation
+    assert a.effective(0.05, data_time=100.0)[0] == pytest.approx([1.0, 1.0])
+    # measurements moved on 20 ms without a new bound: follow the rate
+    assert a.effective(0.06, data_time=100.02)[0] == pytest.approx([0.96, 1.0])
+
+
+def test_a_bound_received_before_any_measurement_is_not_extrapolated() -> None:
+    a = arb()
+    a.update("a", 0.0, [1.0, 1.0, 1.0, 1.0, -2.0, 0.0, -2.0, 0.0], data_time=-math.inf)
+    assert a.effective(0.01, data_time=5.0)[0] == pytest.approx([1.0, 1.0])
