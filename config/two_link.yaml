@@ -55,7 +55,7 @@
     plant_step: 0.0001
     publish_rate_hz: 1000.0
     command_timeout: 0.5        # watchdog (wall clock): brake after 0.5 s without a command
-    max_command_hold: 0.0       # 0 = 2 periods: a late controller pauses the simulated world
+    max_command_hold: 0.0       # 0 = 1 period: a late controller pauses the simulated world
     max_catch_up: 0.003         # longer scheduling gaps of the simulator pause the simulated world
     brake_deceleration: 20.0
     payload_sign: 1.0

@@ -72,8 +72,10 @@ class TwoLinkSimNode(Node):
         hold = check_non_negative("max_command_hold", declare(
             self, "max_command_hold", 0.0,
             "longest simulated time one command is held, then a late controller pauses the world "
-            "(s); 0 = two joint-state periods", True))
-        self.max_command_hold = hold if hold > 0.0 else 2.0 / rate
+            "(s); 0 = one joint-state period", True))
+        # One period: the interval after state k is integrated with the command that came after
+        # state k (the offline loop's timing), or the world waits for it.
+        self.max_command_hold = hold if hold > 0.0 else 1.0 / rate
         brake = check_positive("brake_deceleration", declare(self, "brake_deceleration", 20.0,
                                                              "holding brake deceleration (rad/s^2)", True))
         sign = declare(self, "payload_sign", 1.0, "+1: eq. (71) as printed (F_y up), -1: down", True)
