@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from typing import Dict, List, Optional
 
 from geometry_msgs.msg import Wrench
@@ -95,10 +96,31 @@ class WaypointManager(Node):
         self._bounds = Float64MultiArray()
         self._idx = None
         self._last_status_t = -math.inf
-        self._publish_reference()
+        # start gate: publish the first set-point (which starts the motion) once joint_reference
+        # and velocity_bounds each have min_subscribers (the controller; a recorder too)
+        self.min_subscribers = int(declare(self, "min_subscribers", 1,
+                                           "start when joint_reference and velocity_bounds have this many subscribers", True))
+        self.start_timeout = check_positive("start_timeout", declare(
+            self, "start_timeout", 10.0, "start anyway after this long (s), with a warning", True))
+        self._started = False
+        self._t_created = time.monotonic()
+        self._start_timer = self.create_timer(0.02, self._try_start)
         self._publish_status("waiting")
         self.get_logger().info(
             "waypoints: " + ", ".join(f"{w.name} ({w.x:.3f}, {w.y:.3f}) m" for w in waypoints))
+
+    def _try_start(self) -> None:
+        ready = (self._ref_pub.get_subscription_count() >= self.min_subscribers
+                 and self._bounds_pub.get_subscription_count() >= self.min_subscribers)
+        late = time.monotonic() - self._t_created > self.start_timeout
+        if not (ready or late):
+            return
+        if not ready:
+            self.get_logger().warn(f"fewer than {self.min_subscribers} subscribers after {self.start_timeout} s: "
+                                   "publishing the set-point anyway")
+        self.destroy_timer(self._start_timer)
+        self._started = True
+        self._publish_reference()
 
     def _publish_reference(self) -> None:
         msg = JointState()
@@ -148,7 +170,10 @@ class WaypointManager(Node):
         if not all(math.isfinite(v) for v in q + qd):
             return
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        if self._t0 is None and (not self.wait_for_brake or self._braked is False):
+        # the simulator reports effort 0 while braked: the first state with a torque is the start
+        # (same stream, so no race with the separate brake topic)
+        if self._t0 is None and (not self.wait_for_brake or self._braked is False
+                                 or any(e != 0.0 for e in msg.effort)):
             self._t0 = stamp
             self.get_logger().info(f"motion started: moving to {self.seq.target.name}")
             self._publish_status("running")

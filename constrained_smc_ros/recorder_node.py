@@ -118,7 +118,22 @@ class RunRecorder(Node):
                                           durability=DurabilityPolicy.TRANSIENT_LOCAL))
         if period > 0.0:
             self.create_timer(period, self.publish_stats)
+        # wait_for_topics: log one line once each of these topics has a matched publisher, so a
+        # launcher can start the motion only when the bag will hold it from its first sample
+        wait_for = [str(t) for t in self.declare_parameter("wait_for_topics", [""]).value if t]
+        by_name = {t.name: sub for t, sub in zip(RECORDED_TOPICS, self._subs)}
+        unknown = [t for t in wait_for if t not in by_name]
+        if unknown:
+            raise ValueError(f"wait_for_topics: {unknown} are not recorded topics")
+        self._waiting = [(t, by_name[t]) for t in wait_for]
+        self._match_timer = self.create_timer(0.02, self._check_matched) if self._waiting else None
         self.get_logger().info(f"recording {len(self._subs)} topics into {self.bag_path}")
+
+    def _check_matched(self) -> None:
+        if all(sub.get_publisher_count() >= 1 for _, sub in self._waiting):
+            self.get_logger().info("publishers matched on " + ", ".join(t for t, _ in self._waiting))
+            self.destroy_timer(self._match_timer)
+            self._match_timer = None
 
     def _make_callback(self, conn: Connection, topic: str) -> Callable[[bytes], None]:
         write = self._writer.write

@@ -108,7 +108,8 @@ echo "run folder: $run_dir (ROS_DOMAIN_ID=$ROS_DOMAIN_ID${ns:+, namespace $ns})"
 if [ "$record" = 1 ]; then
   bag="${bag:-$run_dir/bag}"
   if [ -e "$bag" ]; then echo "error: bag folder $bag exists already" >&2; exit 2; fi
-  start recorder constrained_smc_ros.recorder_node "${ros_args[@]}" -p "bag_path:=$bag"
+  start recorder constrained_smc_ros.recorder_node "${ros_args[@]}" -p "bag_path:=$bag" \
+    -p "wait_for_topics:=[joint_states, effort_controller/commands, controller_state, brake, /diagnostics]"
   # the recorder subscribes before anything moves, so the bag holds the whole run
   ready_deadline=$((SECONDS + 30))
   until grep -q "recording .* topics into" "$run_dir/recorder.log" 2>/dev/null; do
@@ -122,7 +123,22 @@ if [ "$record" = 1 ]; then
 fi
 start sim sim_node.two_link_sim_node "${ros_args[@]}" "${sim_args[@]}"
 start controller constrained_smc_ros.controller_node "${ros_args[@]}" "${ctrl_args[@]}"
-start manager constrained_smc_ros.manager_node "${ros_args[@]}" -p "summary_path:=$summary"
+mgr_args=()
+if [ "$record" = 1 ]; then
+  # the bag holds the run from its first sample: the recorder has matched the simulator's and
+  # the controller's publishers, and the manager starts the motion once the recorder and the
+  # controller both subscribe to its set-point and bounds
+  match_deadline=$((SECONDS + 20))
+  until grep -q "publishers matched on" "$run_dir/recorder.log" 2>/dev/null; do
+    if [ $SECONDS -ge $match_deadline ] || [ "$interrupted" = 1 ]; then
+      echo "warning: the recorder has not seen every publisher yet; starting anyway" >&2
+      break
+    fi
+    sleep 0.05
+  done
+  mgr_args+=(-p "min_subscribers:=2")
+fi
+start manager constrained_smc_ros.manager_node "${ros_args[@]}" -p "summary_path:=$summary" "${mgr_args[@]}"
 manager_pid="${pids[-1]}"
 
 # Wait for the manager to finish, a node to die, Ctrl-C, or the timeout.
