@@ -98,7 +98,8 @@ class TwoLinkSimNode(Node):
         self._rest = 0.0
         self._max_steps = max(1, int(round(self.max_catch_up / h)))
         self.dropped_time = 0.0
-        self._paused_ticks = 0
+        self._pub_period = 1.0 / rate
+        self._next_pub = 0.0
         self._stamp0_ns = self.get_clock().now().nanoseconds
         self._js = JointState()
         self._js.name = list(joints)
@@ -164,13 +165,13 @@ class TwoLinkSimNode(Node):
         tau1, tau2 = self.tau
         if n > 0:
             plant.advance(tau1, tau2, self.h, n)
-            self._paused_ticks = 0
-        else:
-            # paused (waiting for the controller): a state per 10 ticks keeps a restarted
-            # controller fed without flooding the topic with copies of one sample
-            self._paused_ticks += 1
-            if self._paused_ticks % 10:
-                return
+        # one joint state per publish period of simulated time, on a regular grid of stamps: a
+        # tick that integrated less (waiting for the controller) publishes nothing new
+        if plant.t < self._next_pub - 0.5 * self.h:
+            return
+        self._next_pub += self._pub_period
+        if self._next_pub <= plant.t:
+            self._next_pub = plant.t + self._pub_period
         js = self._js
         stamp_ns = self._stamp0_ns + int(plant.t * 1e9)
         js.header.stamp.sec = stamp_ns // 1_000_000_000

@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 from sensor_msgs.msg import JointState
@@ -155,6 +156,7 @@ def test_override_bound_is_obeyed_quickly_and_held_until_cleared(node_env, domai
     procs = {}
     try:
         rows = probe.collect(JointState, "joint_states", 100, joint_state_row)
+        cstate = probe.collect(Float64MultiArray, "controller_state", 100, lambda m: (time.monotonic(), tuple(m.data)))
         pub = probe.node.create_publisher(Float64MultiArray, "velocity_bounds_override", QOS_LATCHED)
         summary = tmp_path / "summary.json"
         procs = start_system(node_env, tmp_path, summary=summary)
@@ -169,6 +171,7 @@ def test_override_bound_is_obeyed_quickly_and_held_until_cleared(node_env, domai
         wait_for(lambda: rows[-1][0] > t_set + hold_s, 20, "2 s of motion under the override", procs=plist)
         with probe.lock:
             t_clear = rows[-1][0]
+        t_clear_wall = time.monotonic()
         pub.publish(Float64MultiArray(data=[]))
         assert procs["manager"].wait(timeout=60) == 0, procs["manager"].output()[-3000:]
         with probe.lock:
@@ -181,8 +184,11 @@ def test_override_bound_is_obeyed_quickly_and_held_until_cleared(node_env, domai
         # held: every state after the transient and before the clear is under the bound
         after = [r for r in during if r[0] > t_set + transient]
         assert len(after) > 1000 and all(abs(r[3]) < bound and abs(r[4]) < bound for r in after)
-        # cleared: faster than the override again, and the scenario completes
-        assert max(abs(r[3]) for r in data if r[0] > t_clear) > bound
+        # cleared: the controller's bound rises above the override again (controller_state:
+        # l_upper of joint 1), and the scenario completes
+        with probe.lock:
+            cs = list(cstate)
+        assert any(st[4] > bound + 1e-6 for t, st in cs if t > t_clear_wall + 0.05)
         s = read_summary(summary)
         assert s["state"] == "done" and set(s["reached"]) == {"B", "C"}
         print(f"after the override: reached {s['reached']}, funnel max |qdot_j|/l_j = {s['max_velocity_ratio']}")
