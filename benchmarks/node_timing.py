@@ -1,4 +1,4 @@
-"""Helper processes of benchmarks/run.py sections 3 and 4 (ROS node loop timing, latency).
+"""Helper processes of benchmarks/run.py sections 3, 3b and 4 (ROS node loop timing, latency).
 
 Not imported by run.py (which stays free of rclpy so that its process pool can fork safely):
 run.py starts this file as separate processes, in its own ROS domain, and reads the JSON each
@@ -21,6 +21,14 @@ rclpy.experimental.EventsExecutor, both ``spin_once(timeout_sec=0.1)`` loops as
 commands going out), warms up, then records for ``--duration`` seconds. CPU: its own
 ``time.process_time`` over the window (all threads) and ``/proc/<pid>/stat`` utime + stime of
 the ``--peer-pids`` (simulator, manager) over the same window.
+
+``--wait-subscribers TOPIC=N ...`` (section 3b): the controller also waits until each TOPIC has at
+least N subscriptions in the graph (e.g. a recorder's) before it warms up and records; the JSON
+carries ``window_wall_ns`` = ``time_ns`` at the start and end of the recording window.
+
+``sim`` (section 3b): the real :class:`sim_node.two_link_sim_node.TwoLinkSimNode` under
+``node_common.run_node``, subclassed only to log ``time_ns`` and the header stamp of every
+``joint_states`` it publishes; runs until SIGINT/SIGTERM, then writes that log.
 
 ``probe``: a node publishing ``joint_states`` with wall-clock stamps (``time.time_ns()`` taken
 right before ``publish``) and distinct positions, a latched ``joint_reference``, and recording
@@ -168,11 +176,21 @@ def run_controller(args: argparse.Namespace) -> Dict[str, Any]:
     ex.add_node(node)
     out: Dict[str, Any] = {"executor": args.executor, "trigger": args.trigger}
     try:
-        ok = _spin_until(ex, lambda: node._q is not None and node._w is not None and node.n_pub > 10,
-                         args.wait_timeout)
+        waits = []
+        for spec in args.wait_subscribers:
+            topic, n = spec.rsplit("=", 1)
+            waits.append((node.resolve_topic_name(topic), int(n)))
+
+        def subscribed() -> bool:
+            return all(node.count_subscribers(t) >= n for t, n in waits)
+
+        ok = _spin_until(ex, lambda: node._q is not None and node._w is not None and node.n_pub > 10
+                         and subscribed(), args.wait_timeout)
         out["controlling"] = ok
         if not ok:
-            out["error"] = f"no state/reference/commands within {args.wait_timeout} s"
+            out["error"] = (f"no state/reference/commands within {args.wait_timeout} s" if subscribed() else
+                            f"subscribers {[(t, node.count_subscribers(t)) for t, _ in waits]} < {waits} "
+                            f"after {args.wait_timeout} s")
             return out
         if args.ready_file:
             open(args.ready_file, "w").close()
@@ -184,16 +202,18 @@ def run_controller(args: argparse.Namespace) -> Dict[str, Any]:
         n_pub0 = node.n_pub
         c0 = time.process_time()
         w0 = time.perf_counter()
+        wall0_ns = time.time_ns()
         node.recording = True
         t_end = time.monotonic() + args.duration
         while time.monotonic() < t_end:
             ex.spin_once(timeout_sec=0.1)
         node.recording = False
+        wall1_ns = time.time_ns()
         wall = time.perf_counter() - w0
         cpu = time.process_time() - c0
         peers1 = {p: proc_cpu_s(p) for p in args.peer_pids}
         out.update({
-            "window_s": wall, "cpu_s": cpu, "q_start": list(q0), "q_end": list(node._q),
+            "window_s": wall, "cpu_s": cpu, "window_wall_ns": [wall0_ns, wall1_ns], "q_start": list(q0), "q_end": list(node._q),
             "commands_published": node.n_pub - n_pub0,
             "peer_cpu_s": {str(p): (peers1[p] - peers0[p]) if peers0[p] is not None and peers1[p] is not None
                            else None for p in args.peer_pids},
@@ -210,6 +230,43 @@ def run_controller(args: argparse.Namespace) -> Dict[str, Any]:
             pass
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+# ----------------------------------------------------------------------------- sim
+
+
+def run_sim(args: argparse.Namespace) -> Dict[str, Any]:
+    from constrained_smc_ros.node_common import run_node
+    from sim_node.two_link_sim_node import TwoLinkSimNode
+
+    pub_wall = array("q")   # time_ns just before each joint_states publish
+    pub_stamp = array("q")  # its header stamp (ns)
+
+    class LoggedPublisher:
+        def __init__(self, pub) -> None:
+            self._pub = pub
+
+        def publish(self, msg) -> None:
+            pub_wall.append(time.time_ns())
+            pub_stamp.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+            self._pub.publish(msg)
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self._pub, name)
+
+    class LoggedSim(TwoLinkSimNode):
+        def __init__(self) -> None:
+            super().__init__()
+            self._pub = LoggedPublisher(self._pub)
+
+    ros_args = ["--ros-args"] + (["--params-file", args.params_file] if args.params_file else []) + \
+        ["-p", f"executor:={args.executor}", "--disable-external-lib-logs"]
+    code = run_node(LoggedSim, ["node_timing_sim"] + ros_args)
+    out: Dict[str, Any] = {"executor": args.executor, "exit_code": code,
+                           "pub_wall_ns": list(pub_wall), "pub_stamp_ns": list(pub_stamp)}
+    if code != 0:
+        out["error"] = f"sim exited with {code}"
+    return out
 
 
 # ----------------------------------------------------------------------------- probe
@@ -303,7 +360,7 @@ def run_probe(args: argparse.Namespace) -> Dict[str, Any]:
 
 def main(argv: Optional[List[str]] = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("role", choices=("controller", "probe"))
+    ap.add_argument("role", choices=("controller", "probe", "sim"))
     ap.add_argument("--executor", choices=("single", "events"), default="events")
     ap.add_argument("--trigger", choices=("timer", "state"), default="timer")
     ap.add_argument("--duration", type=float, default=10.0)
@@ -314,9 +371,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     ap.add_argument("--peer-pids", type=int, nargs="*", default=[])
     ap.add_argument("--params-file", default=None)
     ap.add_argument("--ready-file", default=None)
+    ap.add_argument("--wait-subscribers", nargs="*", default=[], metavar="TOPIC=N",
+                    help="controller: also wait until TOPIC has >= N subscriptions")
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
-    res = run_controller(args) if args.role == "controller" else run_probe(args)
+    res = {"controller": run_controller, "probe": run_probe, "sim": run_sim}[args.role](args)
     tmp = args.out + ".tmp"
     with open(tmp, "w") as f:
         json.dump(res, f)

@@ -13,10 +13,13 @@ text, ``--quick`` a short version for smoke tests.  Sections (numbers as in the 
 3. ``node_loop``: the controller node's 1 kHz loop (achieved rate, periods, missed periods, CPU of
    the controller and of the whole sim + manager + controller system), SingleThreadedExecutor vs
    rclpy.experimental.EventsExecutor, while it controls the simulator.
+3b. ``recorder_impact``: section 3's loop on the EventsExecutor (timer trigger) without and with
+   the rosbag2 recorder node running (issue 5): period p99 and CPU with / without, the recorder's
+   own CPU, the window's joint states found in the bag against those the simulator published.
 4. ``latency``: joint state published -> command built from it received back, decomposed into
    transport, wait for the controller's tick, compute; timer design vs a state-triggered variant.
 
-Sections 3 and 4 start ROS processes (``benchmarks/node_timing.py`` helpers, the simulator and the
+Sections 3, 3b and 4 start ROS processes (``benchmarks/node_timing.py`` helpers, the simulator and the
 manager) in their own ``ROS_DOMAIN_ID`` (``test/rosutil.DomainLease``); this process never imports
 rclpy, so the robustness grid's process pool forks a ROS-free process.  Each section is a
 function ``(quick) -> Section`` listed in :data:`SECTIONS`.
@@ -38,7 +41,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from multiprocessing import Pool
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
@@ -70,7 +73,7 @@ QUICK_GRID_FRICTION = (1.0, 3.0)
 class Section:
     """One report section: its number, key in the JSON, title, figures and Markdown text."""
 
-    number: int
+    number: Union[int, str]
     key: str
     title: str
     data: Dict[str, Any] = field(default_factory=dict)
@@ -525,10 +528,13 @@ def _read_json(path: str) -> Optional[Dict[str, Any]]:
 
 
 def _run_helpers(specs: Sequence[Tuple[str, List[str]]], nodes: Sequence[Tuple[str, str, List[str]]],
-                 timeout_s: float) -> Tuple[Dict[str, Optional[Dict[str, Any]]], Dict[str, str], float]:
-    """Start ROS node modules ``nodes`` (name, module, ros args) and node_timing.py helpers ``specs``
-    (name, argv; ``{pid:NAME}`` in argv is replaced by that node's pid) in one fresh domain; wait
-    for the helpers, stop everything; return each helper's JSON, each process's output, the load."""
+                 timeout_s: float, services: Sequence[Tuple[str, List[str]]] = ()
+                 ) -> Tuple[Dict[str, Optional[Dict[str, Any]]], Dict[str, str], float]:
+    """Start ROS node modules ``nodes`` (name, module, ros args), node_timing.py ``services`` (name,
+    argv; they run until stopped) and node_timing.py helpers ``specs`` (name, argv; ``{pid:NAME}``
+    in argv is replaced by that process's pid) in one fresh domain; wait for the helpers, stop
+    everything (SIGINT, newest first); return each helper's and service's JSON (a service writes
+    its JSON when stopped), each process's output, the load."""
     import tempfile
 
     ru = _rosutil()
@@ -540,16 +546,19 @@ def _run_helpers(specs: Sequence[Tuple[str, List[str]]], nodes: Sequence[Tuple[s
     procs: Dict[str, Any] = {}
     results: Dict[str, Optional[Dict[str, Any]]] = {}
     outputs: Dict[str, str] = {}
+    service_out: Dict[str, str] = {}
     try:
         for name, module, ros_args in nodes:
             procs[name] = ru.NodeProcess.module(name, module, env, Path(log_dir), ros_args)
-        helpers = {}
-        for name, argv in specs:
+        def start(name: str, argv: List[str]) -> Tuple[Any, str]:
             argv = [str(procs[a[5:-1]].proc.pid) if a.startswith("{pid:") else a for a in argv]
             out = os.path.join(log_dir, name + ".json")
-            helpers[name] = (ru.NodeProcess(name, [ru.PYTHON, NODE_TIMING] + argv + ["--out", out], env,
-                                            Path(log_dir)), out)
-            procs[name] = helpers[name][0]
+            procs[name] = ru.NodeProcess(name, [ru.PYTHON, NODE_TIMING] + argv + ["--out", out], env, Path(log_dir))
+            return procs[name], out
+
+        for name, argv in services:
+            service_out[name] = start(name, argv)[1]
+        helpers = {name: start(name, argv) for name, argv in specs}
         t_end = time.monotonic() + timeout_s
         while time.monotonic() < t_end and any(h.alive() for h, _ in helpers.values()):
             time.sleep(0.1)
@@ -568,6 +577,8 @@ def _run_helpers(specs: Sequence[Tuple[str, List[str]]], nodes: Sequence[Tuple[s
             except Exception:
                 outputs[name] = ""
             p.close()
+        for name, out in service_out.items():
+            results[name] = _read_json(out)
         lease.release()
         import shutil
 
@@ -708,6 +719,222 @@ def bench_node_loop(quick: bool) -> Section:
               "three 1 kHz nodes on 2 shared cores that CPU is what decides whether ticks come late.  "
               "Runs are sequential, so a load change between them shows in the load column; compare ratios "
               "from one report, not absolute values across reports."]
+    s.lines = L
+    return s
+
+
+# ----------------------------------------------------------------------------- section 3b (ROS)
+
+RECORDER_MODULE = "constrained_smc_ros.recorder_node"
+
+
+def _bag_joint_state_stamps(bag: str) -> List[int]:
+    """Header stamps (ns) of every ``/joint_states`` message in the bag, from the raw CDR (4-byte
+    encapsulation header, then the JointState's header stamp: int32 sec, uint32 nanosec)."""
+    import struct
+
+    from rosbags.rosbag2 import Reader
+
+    out: List[int] = []
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == "/joint_states"]
+        for _, _, raw in reader.messages(connections=conns):
+            sec, nsec = struct.unpack_from("<iI" if raw[1] == 1 else ">iI", raw, 4)
+            out.append(sec * 1_000_000_000 + nsec)
+    return out
+
+
+def _one_recorder_run(with_recorder: bool, duration: float, config: str) -> Dict[str, Any]:
+    """One section-3b run: instrumented sim + manager + instrumented controller (EventsExecutor,
+    forced timer trigger), plus the recorder node if ``with_recorder``."""
+    import shutil
+    import tempfile
+    from collections import Counter
+
+    from constrained_smc_ros.bag_io import topic_counts
+
+    tmp = tempfile.mkdtemp(prefix="csmc_bench_bag_")
+    bag = os.path.join(tmp, "bag")
+    nodes = [("manager", "constrained_smc_ros.manager_node",
+              ["--params-file", config, "-p", "executor:=events", "-p", "keep_running:=true",
+               # as the launch does with a recorder: the motion starts once the recorder subscribes too
+               "-p", f"min_subscribers:={2 if with_recorder else 1}", "--disable-external-lib-logs"])]
+    if with_recorder:
+        nodes.append(("recorder", RECORDER_MODULE, ["-p", f"bag_path:={bag}", "--disable-external-lib-logs"]))
+    services = [("sim", ["sim", "--executor", "events", "--params-file", config])]
+    peers = ["{pid:sim}", "{pid:manager}"] + (["{pid:recorder}"] if with_recorder else [])
+    # with the recorder: the window starts only once the recorder subscribes to what it must hold
+    wait = (["--wait-subscribers", "joint_states=3", "effort_controller/commands=2"] if with_recorder else [])
+    spec = [("controller", ["controller", "--executor", "events", "--trigger", "timer", "--duration", str(duration),
+                            "--warmup", "0.5", "--params-file", config, "--peer-pids"] + peers + wait)]
+    row: Dict[str, Any] = {"recorder": with_recorder}
+    try:
+        res, outs, load = _run_helpers(spec, nodes, duration + 60.0, services)
+        row["load_avg_1min"] = load
+        r, sim = res.get("controller"), res.get("sim")
+        if not r or "tick_pc_ns" not in r or not sim or "pub_wall_ns" not in sim:
+            row["error"] = ((r or {}).get("error") or (sim or {}).get("error") or "helper wrote no result") + \
+                ": " + (outs.get("controller", "") + outs.get("sim", ""))[-500:]
+            return row
+        row.update(_loop_figures(r))
+        pc = r["tick_pc_ns"]
+        row["_periods_ns"] = [b - a for a, b in zip(pc, pc[1:])]
+        w = r["window_s"]
+        cpu = [None if x is None else 100.0 * x / w for x in r["peer_cpu_s"].values()]
+        row["window_s"] = w
+        row["cpu_controller_pct"] = 100.0 * r["cpu_s"] / w
+        row["cpu_sim_pct"], row["cpu_manager_pct"] = cpu[0], cpu[1]
+        row["cpu_recorder_pct"] = cpu[2] if with_recorder else None
+        control = [row["cpu_controller_pct"], cpu[0], cpu[1]]
+        row["cpu_control_system_pct"] = sum(x for x in control if x is not None)
+        row["cpu_system_pct"] = row["cpu_control_system_pct"] + (row["cpu_recorder_pct"] or 0.0)
+        row["reached"] = [ln.split("reached ")[1].split()[0] for ln in outs.get("manager", "").splitlines()
+                          if "reached " in ln and " at t = " in ln]
+        w0, w1 = r["window_wall_ns"]
+        pub = [st for t, st in zip(sim["pub_wall_ns"], sim["pub_stamp_ns"]) if w0 <= t <= w1]
+        row["joint_states_published_in_window"] = len(pub)
+        if with_recorder:
+            try:
+                counts = topic_counts(bag)
+                in_bag = Counter(_bag_joint_state_stamps(bag))
+            except Exception as exc:  # not finalized (recorder killed) or unreadable
+                row["bag_error"] = f"{type(exc).__name__}: {exc}: " + outs.get("recorder", "")[-300:]
+            else:
+                got = sum(min(n, in_bag[st]) for st, n in Counter(pub).items())
+                row["bag_counts"] = counts
+                row["bag_joint_states_total"] = counts.get("/joint_states", 0)
+                row["bag_messages_total"] = sum(counts.values())
+                row["joint_states_in_bag_of_window"] = got
+                row["joint_states_lost_in_window"] = len(pub) - got
+        return row
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _pc(x: Optional[float]) -> str:
+    return "-" if x is None else f"{x:.0f} %"
+
+
+def _ratio(a: Optional[float], b: Optional[float]) -> Optional[float]:
+    return a / b if a is not None and b else None
+
+
+def bench_recorder_impact(quick: bool) -> Section:
+    """Section 3b: the controller loop with and without the rosbag2 recorder running (issue 5).
+
+    Full mode: without, with, with, without (10 s each); quick: without, with (2 s each)."""
+    duration = 2.0 if quick else 10.0
+    config = str(_rosutil().CONFIG)
+    order = [False, True] if quick else [False, True, True, False]
+    runs = [_one_recorder_run(w, duration, config) for w in order]
+    agg: Dict[str, Dict[str, Any]] = {}
+    for arm, flag in (("without", False), ("with", True)):
+        good = [r for r in runs if r["recorder"] is flag and "error" not in r]
+        if not good:
+            continue
+        periods = [p for r in good for p in r["_periods_ns"]]
+
+        def mean(k: str) -> Optional[float]:
+            v = [r[k] for r in good if r.get(k) is not None]
+            return statistics.fmean(v) if v else None
+
+        agg[arm] = {
+            "runs": len(good), "achieved_hz": mean("achieved_hz"), "period": _stats_ms(periods),
+            "missed_periods": sum(r["missed_periods"] for r in good),
+            "missed_fraction": sum(r["missed_periods"] for r in good) / max(1, len(periods)),
+            **{k: mean(k) for k in ("cpu_controller_pct", "cpu_sim_pct", "cpu_manager_pct", "cpu_recorder_pct",
+                                     "cpu_control_system_pct", "cpu_system_pct")},
+            "joint_states_published_in_window": sum(r["joint_states_published_in_window"] for r in good),
+            "load_avg_1min": [r["load_avg_1min"] for r in good],
+        }
+        if flag:
+            bagged = [r for r in good if "joint_states_in_bag_of_window" in r]
+            agg[arm]["joint_states_in_bag_of_window"] = sum(r["joint_states_in_bag_of_window"] for r in bagged)
+            agg[arm]["joint_states_lost_in_window"] = sum(r["joint_states_lost_in_window"] for r in bagged)
+            agg[arm]["bag_joint_states_total"] = sum(r["bag_joint_states_total"] for r in bagged)
+    for r in runs:
+        r.pop("_periods_ns", None)
+    ratios: Dict[str, Any] = {}
+    if len(agg) == 2:
+        a, b = agg["without"], agg["with"]
+        ratios = {
+            "period_median": _ratio(b["period"]["median_ms"], a["period"]["median_ms"]),
+            "period_p99": _ratio(b["period"]["p99_ms"], a["period"]["p99_ms"]),
+            "period_max": _ratio(b["period"]["max_ms"], a["period"]["max_ms"]),
+            "missed_fraction": _ratio(b["missed_fraction"], a["missed_fraction"]),
+            "cpu_controller": _ratio(b["cpu_controller_pct"], a["cpu_controller_pct"]),
+            "cpu_control_system": _ratio(b["cpu_control_system_pct"], a["cpu_control_system_pct"]),
+            "cpu_system": _ratio(b["cpu_system_pct"], a["cpu_system_pct"]),
+        }
+    s = Section("3b", "recorder_impact", "Recorder impact on the 1 kHz controller loop")
+    s.data = {"duration_s": duration, "nominal_period_ms": NOMINAL_PERIOD_MS, "missed_factor": MISSED_FACTOR,
+              "executor": "events", "trigger": "timer",
+              "order": ["with" if w else "without" for w in order], "runs": runs, "per_arm": agg,
+              "ratio_with_over_without": ratios}
+    L = [
+        f"Section 3's set-up on the EventsExecutor (controller forced to `trigger: timer`, so the period is its "
+        f"1 kHz timer's; simulator and manager on `executor: events`), once without and once with the rosbag2 "
+        f"recorder (`python -m {RECORDER_MODULE} --ros-args -p bag_path:=<tmp>`, MCAP, every topic of "
+        f"docs/topics.md) running as a fourth process; runs in the order "
+        f"{', '.join(s.data['order'])}, {duration:g} s each, every run a fresh system in its own domain.  "
+        "The simulator is the real node subclassed only to log `time_ns` and the header stamp of every "
+        "`joint_states` it publishes (`benchmarks/node_timing.py sim`).  With the recorder the manager waits for "
+        "two subscribers (controller and recorder, `min_subscribers: 2`, as the launch does), and the window "
+        "starts 0.5 s after the recorder is subscribed to `joint_states` and `effort_controller/commands` and "
+        "the controller is controlling.  **CPU control** = controller + simulator + manager; **CPU system** = "
+        "that + recorder (% of one core, 2 cores = 200 %).  **bag / published**: joint states the simulator "
+        "published within the controller's window (wall clock) against those of them found in the bag "
+        "(matched by header stamp), after the recorder was stopped with SIGINT and the bag finalized; the "
+        "bag's total joint_states (`bag_io.topic_counts`, the whole recording) beside it.",
+        "",
+        "| run | recorder | achieved (Hz) | period median / p99 / max (ms) | missed (> 1.5 ms) | CPU controller | "
+        "CPU sim | CPU manager | CPU recorder | CPU control | CPU system | joint_states bag / published in "
+        "window (lost) | bag total joint_states / all topics | load avg (1 min) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for i, r in enumerate(runs, 1):
+        arm = "with" if r["recorder"] else "without"
+        if "error" in r:
+            L.append(f"| {i} | {arm} | error: {r['error'][:200]!r} | | | | | | | | | | | {r.get('load_avg_1min')} |")
+            continue
+        p = r["period"]
+        if not r["recorder"]:
+            bagtxt, tot = f"- / {r['joint_states_published_in_window']}", "-"
+        elif "bag_error" in r:
+            bagtxt, tot = f"bag error: {r['bag_error'][:120]!r}", "-"
+        else:
+            bagtxt = (f"{r['joint_states_in_bag_of_window']} / {r['joint_states_published_in_window']} "
+                      f"({r['joint_states_lost_in_window']})")
+            tot = f"{r['bag_joint_states_total']} / {r['bag_messages_total']}"
+        L.append(f"| {i} | {arm} | {r['achieved_hz']:.1f} | {p['median_ms']:.3f} / {p['p99_ms']:.3f} / "
+                 f"{p['max_ms']:.2f} | {r['missed_periods']} of {p['n']} | {r['cpu_controller_pct']:.0f} % | "
+                 f"{_f(r['cpu_sim_pct'], '.0f')} % | {_f(r['cpu_manager_pct'], '.0f')} % | "
+                 f"{_pc(r['cpu_recorder_pct'])} | {r['cpu_control_system_pct']:.0f} % | "
+                 f"{r['cpu_system_pct']:.0f} % | {bagtxt} | {tot} | {r['load_avg_1min']} |")
+    if agg:
+        L += ["", "Per arm (runs pooled: periods together, CPU averaged):", "",
+              "| recorder | achieved (Hz) | period median / p99 / max (ms) | missed | CPU controller | CPU recorder | "
+              "CPU control | CPU system | joint_states bag / published in window (lost) |",
+              "|---|---|---|---|---|---|---|---|---|"]
+        for arm, r in agg.items():
+            p = r["period"]
+            bagtxt = (f"{r['joint_states_in_bag_of_window']} / {r['joint_states_published_in_window']} "
+                      f"({r['joint_states_lost_in_window']})" if "joint_states_in_bag_of_window" in r
+                      else f"- / {r['joint_states_published_in_window']}")
+            L.append(f"| {arm} | {r['achieved_hz']:.1f} | {p['median_ms']:.3f} / {p['p99_ms']:.3f} / "
+                     f"{p['max_ms']:.2f} | {r['missed_periods']} of {p['n']} ({100 * r['missed_fraction']:.2f} %) | "
+                     f"{r['cpu_controller_pct']:.0f} % | {_pc(r['cpu_recorder_pct'])} | "
+                     f"{r['cpu_control_system_pct']:.0f} % | {r['cpu_system_pct']:.0f} % | {bagtxt} |")
+    if ratios:
+        w = agg["with"]
+        L += ["", f"With / without in this run: period median x{_f(ratios['period_median'], '.3f')}, "
+              f"p99 x{_f(ratios['period_p99'], '.2f')}, max x{_f(ratios['period_max'], '.2f')}, missed periods "
+              f"x{_f(ratios['missed_fraction'], '.2f')}, controller CPU x{_f(ratios['cpu_controller'], '.2f')}, "
+              f"control-system CPU x{_f(ratios['cpu_control_system'], '.2f')}, whole-system CPU "
+              f"x{_f(ratios['cpu_system'], '.2f')}; the recorder itself used {_f(w['cpu_recorder_pct'], '.0f')} % "
+              f"of a core.  Runs are sequential: the load column shows what else the machine did; the "
+              f"recorder's CPU is taken from the same 2 cores the control loop runs on, so on a loaded machine "
+              f"it is what the loop competes with."]
     s.lines = L
     return s
 
@@ -887,10 +1114,11 @@ def bench_latency(quick: bool) -> Section:
 
 
 #: The report, in order: (number, function(quick) -> Section).
-SECTIONS: List[Tuple[int, Callable[[bool], Section]]] = [
+SECTIONS: List[Tuple[Union[int, str], Callable[[bool], Section]]] = [
     (1, bench_control_law),
     (2, bench_offline),
     (3, bench_node_loop),
+    ("3b", bench_recorder_impact),
     (4, bench_latency),
     (5, bench_time_to_finish),
     (6, bench_baselines),
@@ -903,7 +1131,7 @@ def render(sections: Sequence[Section], meta: Dict[str, Any]) -> str:
     out = ["# Benchmarks of the constrained SMC", "",
            f"Generated by `{meta['command']}` on {meta['date']} ({meta['python']}, {meta['machine']}, "
            f"{meta['cpus']} CPUs, load average {meta['load_avg_start']} at start); total {meta['wall_s']:.1f} s.",
-           "Sections 1, 2, 5-7 are offline; 3 and 4 run the ROS 2 nodes (rclpy, Fast DDS) as separate processes "
+           "Sections 1, 2, 5-7 are offline; 3, 3b and 4 run the ROS 2 nodes (rclpy, Fast DDS) as separate processes "
            "in their own domain.  The machine is shared: each timing table carries the 1-minute load average "
            "taken with it (2 cores: above 2 means other processes competed for the CPU).", ""]
     for s in sections:
@@ -929,9 +1157,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     ap.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     ap.add_argument("--markdown", metavar="FILE", help="write the Markdown report to FILE as well")
     ap.add_argument("--jobs", type=int, default=2, help="processes for the robustness grid (at most 2)")
-    ap.add_argument("--sections", default="", help="comma-separated section numbers (default all)")
+    ap.add_argument("--sections", default="", help="comma-separated section numbers, e.g. 3,3b (default all)")
     args = ap.parse_args(argv)
-    wanted = {int(x) for x in args.sections.split(",") if x.strip()}
+    wanted = {x.strip() for x in args.sections.split(",") if x.strip()}
     t0 = time.perf_counter()
     meta: Dict[str, Any] = {
         "command": "benchmarks/run.py" + (" --quick" if args.quick else ""),
@@ -941,7 +1169,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     }
     sections = []
     for number, fn in SECTIONS:
-        if wanted and number not in wanted:
+        if wanted and str(number) not in wanted:
             continue
         if fn is bench_robustness:
             sections.append(bench_robustness(args.quick, args.jobs))

@@ -1,6 +1,6 @@
 """Smoke test of benchmarks/run.py: the quick report runs and its JSON is complete (no speed asserts).
 
-The quick report includes sections 3 and 4, which start ROS 2 processes in their own domain for
+The quick report includes sections 3, 3b and 4, which start ROS 2 processes in their own domain for
 about 2 s per configuration; the whole test takes well under a minute.
 """
 
@@ -15,7 +15,8 @@ from typing import Any, Iterator
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-SECTIONS = ("control_law", "offline", "node_loop", "latency", "time_to_finish", "baselines", "robustness")
+SECTIONS = ("control_law", "offline", "node_loop", "recorder_impact", "latency", "time_to_finish", "baselines",
+            "robustness")
 
 
 def _numbers(obj: Any) -> Iterator[float]:
@@ -71,3 +72,27 @@ def test_quick_report_json(tmp_path: Any) -> None:
         assert "error" not in row, row
         assert row["matched"] > 0 and row["total"]["n"] == row["matched"]
         assert row["total"]["median_ms"] > 0.0
+    # 3b: the loop without and with the recorder, the bag against what was published (never how fast)
+    rec = s["recorder_impact"]
+    assert rec["number"] == "3b"
+    assert [r["recorder"] for r in rec["runs"]] == [False, True]
+    assert all("error" not in r for r in rec["runs"]), rec["runs"]
+    assert set(rec["per_arm"]) == {"without", "with"}
+    for arm, r in rec["per_arm"].items():
+        p = r["period"]
+        assert p["n"] > 0 and 0.0 < p["median_ms"] <= p["p99_ms"] <= p["max_ms"], arm
+        assert 0 <= r["missed_periods"] <= p["n"]
+        assert r["cpu_controller_pct"] > 0.0 and r["cpu_system_pct"] >= r["cpu_control_system_pct"] \
+            >= r["cpu_controller_pct"]
+        assert r["joint_states_published_in_window"] > 0
+    w = rec["per_arm"]["with"]
+    assert w["cpu_recorder_pct"] > 0.0 and w["cpu_system_pct"] > w["cpu_control_system_pct"]
+    assert rec["per_arm"]["without"]["cpu_recorder_pct"] is None
+    with_run = rec["runs"][1]
+    assert "bag_error" not in with_run, with_run.get("bag_error")
+    assert 0 < with_run["joint_states_in_bag_of_window"] <= with_run["joint_states_published_in_window"]
+    assert with_run["bag_joint_states_total"] >= with_run["joint_states_in_bag_of_window"]
+    assert with_run["bag_counts"]["/effort_controller/commands"] > 0
+    ratios = rec["ratio_with_over_without"]
+    for key in ("period_median", "period_p99", "period_max", "cpu_controller", "cpu_control_system", "cpu_system"):
+        assert ratios[key] is not None and math.isfinite(ratios[key]) and ratios[key] > 0.0, key
