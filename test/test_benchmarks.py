@@ -15,7 +15,7 @@ from typing import Any, Iterator
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-SECTIONS = ("control_law", "offline", "node_loop", "recorder_impact", "latency", "time_to_finish", "baselines",
+SECTIONS = ("host_floor", "control_law", "offline", "node_loop", "recorder_impact", "latency", "time_to_finish", "baselines",
             "robustness")
 
 
