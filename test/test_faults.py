@@ -566,22 +566,17 @@ def test_sigkill_of_the_controller_brakes_the_simulator_and_a_restart_completes_
         worst, reached, per_row = funnel_ratios(data)
         assert reached == ["B", "C"]
         assert any(r[0] > t_braked and abs(r[3]) > 0.1 for r in data), "no motion after the restart"
-        # The bound holds before the kill and under the new controller.  In between the simulator
-        # applies the dead controller's last torque until command_timeout (0.1 s in the config),
-        # then brakes: the funnel bound is not kept in that window (docs/robustness.md).
+        # The bound holds before the kill, in the window (the simulated world waits one period for
+        # the next command, then the watchdog brakes) and under the new controller.
         stamps = [r[0] for r in data[:len(per_row)]]
         before = [max(r) for t, r in zip(stamps, per_row) if t <= stamp_kill]
         after = [max(r) for t, r in zip(stamps, per_row) if t >= stamp_release + 0.2]
         window = [max(r) for t, r in zip(stamps, per_row) if stamp_kill < t < stamp_release + 0.2]
         print(f"max |qdot|/l: before kill {max(before):.3f}, kill-to-restart window {max(window):.2f}, "
               f"after restart {max(after):.3f}")
-        # On this shared 2-core machine a controller stall of > 10 ms (watchdog) leaves the last
-        # torque applied for 10 ms; such blips are test_system's business, not this test's.
         assert len(after) > 1000
-        viol = [round(t - stamp_release, 3) for t, r in zip(stamps, per_row) if t >= stamp_release + 0.2 and max(r) >= 1.0]
-        assert sum(r < 1.0 for r in after) >= 0.99 * len(after), (max(after), viol[:10], viol[-10:], len(viol))
-        viol0 = [round(t - stamps[0], 3) for t, r in zip(stamps, per_row) if t <= stamp_kill and max(r) >= 1.0]
-        assert sum(r < 1.0 for r in before) >= 0.99 * len(before), (max(before), viol0[:10], viol0[-10:], len(viol0))
+        viol = [round(t - stamps[0], 3) for t, r in zip(stamps, per_row) if max(r) >= 1.0]
+        assert max(before) < 1.0 and max(window) < 1.0 and max(after) < 1.0, (viol[:10], len(viol))
         assert "brake engaged" in procs["sim"].output()
     finally:
         for p in list(procs.values()) + ([restarted] if restarted else []):
