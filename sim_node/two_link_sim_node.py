@@ -92,8 +92,6 @@ class TwoLinkSimNode(Node):
         self.tau = (0.0, 0.0)
         self._t_cmd_wall = -math.inf
         self._t_cmd_plant = -math.inf
-        self.waited_time = 0.0
-        self._got_command = False
         self._t_wall = time.monotonic()
         self._rest = 0.0
         self._max_steps = max(1, int(round(self.max_catch_up / h)))
@@ -153,8 +151,6 @@ class TwoLinkSimNode(Node):
             allowed = int((self._t_cmd_plant + self.max_command_hold - plant.t) / self.h + 1e-9)
             if allowed < limit:
                 limit = allowed if allowed > 0 else 0
-                if n > limit:
-                    self.waited_time += (n - limit) * self.h
         if n > limit:
             self.dropped_time += (n - limit) * self.h
             if n - limit > self._max_steps:
