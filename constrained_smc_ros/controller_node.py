@@ -79,6 +79,7 @@ class ConstrainedSmcController(LifecycleNode):
         self._qd: Tuple[float, float] = (0.0, 0.0)
         self._t_state = -math.inf
         self._stamp_state = -math.inf
+        self._state_tag = 0
         self._w: Optional[Tuple[float, float]] = None
         self._stamp_ref = -math.inf
         self._name_cache: Dict[Tuple[str, ...], Tuple[int, ...]] = {}
@@ -294,6 +295,7 @@ class ConstrainedSmcController(LifecycleNode):
             return
         g1, g2 = gravity(self._q[0], self._q[1], self.ctrl.model)
         self._cmd.data = [g1, g2]
+        self._cmd.layout.data_offset = 0  # not built from a state
         self._cmd_pub.publish(self._cmd)
 
     # -- inputs -------------------------------------------------------------------------------
@@ -335,6 +337,10 @@ class ConstrainedSmcController(LifecycleNode):
         if stamp < self._stamp_state:
             return self._reject("joint_states", f"stamp {stamp:.6f} older than the last accepted one")
         self._stamp_state = stamp
+        # tag of the state a command is built from (low 32 bits of its stamp in us), sent in the
+        # command's layout.data_offset: lets a simulator pair each command with its state
+        # (ros2_control's forward controllers read only `data`)
+        self._state_tag = ((msg.header.stamp.sec * 1_000_000 + msg.header.stamp.nanosec // 1000) & 0xFFFFFFFF) or 1
         self._q = (q1, q2)
         self._qd = (v1, v2)
         self._t_state = time.monotonic()
@@ -409,6 +415,7 @@ class ConstrainedSmcController(LifecycleNode):
             self.send_safe_command()
             return
         self._cmd.data = [tau1, tau2]
+        self._cmd.layout.data_offset = self._state_tag
         self._cmd_pub.publish(self._cmd)
         if self._tick_count % self.cfg["divider"] == 0:
             r1, r2 = self.ctrl.last

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import List, Optional
+from typing import Dict, List, Optional
 
 from geometry_msgs.msg import Wrench
 from rclpy.node import Node
@@ -96,6 +96,8 @@ class TwoLinkSimNode(Node):
         self._rest = 0.0
         self._max_steps = max(1, int(round(self.max_catch_up / h)))
         self.dropped_time = 0.0
+        self._tag_time: Dict[int, float] = {}  # tag of each recent joint state -> its simulated time
+        self._waiting_ticks = 0
         self._pub_period = 1.0 / rate
         self._next_pub = 0.0
         self._stamp0_ns = self.get_clock().now().nanoseconds
@@ -118,7 +120,10 @@ class TwoLinkSimNode(Node):
             return
         self.tau = (d[0], d[1])
         self._t_cmd_wall = time.monotonic()
-        self._t_cmd_plant = self.plant.t
+        # a command tagged with the state it was built from (layout.data_offset, see the
+        # controller) counts from that state's simulated time; an untagged one from its arrival
+        t_state = self._tag_time.get(msg.layout.data_offset) if msg.layout.data_offset else None
+        self._t_cmd_plant = self.plant.t if t_state is None else t_state
         if self.plant.brake_engaged:
             self.plant.brake_engaged = False
             self._publish_brake()
@@ -162,12 +167,21 @@ class TwoLinkSimNode(Node):
         if n > 0:
             plant.advance(tau1, tau2, self.h, n)
         # one joint state per publish period of simulated time, on a regular grid of stamps: a
-        # tick that integrated less (waiting for the controller) publishes nothing new
+        # tick that integrated less (waiting for the controller) publishes nothing new, except
+        # that a world paused for 5 ticks republishes its state, so that a controller that is
+        # behind (e.g. it answered states of the braked world) can answer the current one
         if plant.t < self._next_pub - 0.5 * self.h:
-            return
-        self._next_pub += self._pub_period
-        if self._next_pub <= plant.t:
-            self._next_pub = plant.t + self._pub_period
+            if n > 0 or plant.brake_engaged:
+                self._waiting_ticks = 0
+                return
+            self._waiting_ticks += 1
+            if self._waiting_ticks % 5:
+                return
+        else:
+            self._waiting_ticks = 0
+            self._next_pub += self._pub_period
+            if self._next_pub <= plant.t:
+                self._next_pub = plant.t + self._pub_period
         js = self._js
         stamp_ns = self._stamp0_ns + int(plant.t * 1e9)
         js.header.stamp.sec = stamp_ns // 1_000_000_000
@@ -175,6 +189,11 @@ class TwoLinkSimNode(Node):
         js.position = [plant.q1, plant.q2]
         js.velocity = [plant.qd1, plant.qd2]
         js.effort = [0.0, 0.0] if plant.brake_engaged else [tau1, tau2]
+        tag = ((stamp_ns // 1000) & 0xFFFFFFFF) or 1
+        self._tag_time[tag] = plant.t
+        if len(self._tag_time) > 256:
+            for old_tag in list(self._tag_time)[:128]:
+                del self._tag_time[old_tag]
         self._pub.publish(js)
 
 

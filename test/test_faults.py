@@ -640,3 +640,34 @@ def test_state_triggered_controller_steps_once_per_joint_state(node_env, domain_
         wait_diag(robot, lambda lv, m, v: lv == ERROR, 5, "ERROR", procs=[ctrl])
     finally:
         close_all(robot, ctrl)
+
+
+def test_each_command_carries_the_tag_of_the_state_it_was_built_from(node_env, domain_id, tmp_path):
+    """layout.data_offset of every command = low 32 bits of the used state's stamp in us (the
+    simulator pairs commands with states by it); a safe command carries 0."""
+    robot = Robot(domain_id, feed=False)
+    tags = robot.probe.collect(Float64MultiArray, "effort_controller/commands", 100,
+                               lambda m: (m.layout.data_offset, tuple(m.data)))
+    ctrl = NodeProcess.module("controller", CONTROLLER, node_env, tmp_path,
+                              ["-p", "trigger:=state", "-p", "state_timeout:=0.2"])
+    try:
+        sent = {}
+
+        def publish_state() -> None:  # 50 Hz from the probe's executor, each stamp remembered
+            msg = joint_state(Q, QD)
+            sent[((msg.header.stamp.sec * 1_000_000 + msg.header.stamp.nanosec // 1000) & 0xFFFFFFFF) or 1] = True
+            robot.bad_state_pub.publish(msg)
+
+        timer = robot.probe.node.create_timer(0.02, publish_state)
+        wait_for(lambda: sum(1 for t, _ in list(tags) if t != 0) >= 20, 20, "20 tagged commands", procs=[ctrl])
+        robot.probe.node.destroy_timer(timer)
+        with robot.probe.lock:
+            got = list(tags)
+        law = [t for t, _ in got if t != 0]
+        assert law and all(t in sent for t in law), (law[:5], list(sent)[:5])
+        # states stop: the safe hold is untagged
+        g = gravity(Q[0], Q[1], MODEL)
+        wait_for(lambda: any(t == 0 and abs(c[0] - g[0]) < 1e-9 for t, c in list(tags)), 10, "untagged safe command",
+                 procs=[ctrl])
+    finally:
+        close_all(robot, ctrl)
