@@ -377,6 +377,8 @@ class ConstrainedSmcController(LifecycleNode):
     # -- control loop (hot path) --------------------------------------------------------------
     def _tick(self) -> None:
         """Timer at rate_hz: the control step (trigger 'timer'), or only the watchdog ('state')."""
+        if not self._active:  # a tick queued before deactivate destroyed the timer
+            return
         now = time.monotonic()
         if self._pending_params is not None:
             self._apply_runtime(self._pending_params)
