@@ -387,7 +387,8 @@ def test_bad_states_and_references_are_rejected_counted_and_never_reach_the_law(
         _, _, v = wait_diag(robot, lambda lv, m, v: v["rejected.joint_states"] == str(len(bad_states))
                             and v["rejected.joint_reference"] == str(len(bad_refs)), 10,
                             "rejection counts", procs=[ctrl], since=t0)
-        time.sleep(0.1)  # commands of the last step in flight
+        t_counted = time.monotonic()
+        wait_for(lambda: len(robot.cmds(t_counted)) >= 3, 5, "commands after the last rejection", procs=[ctrl])
         cmds = robot.cmds()
         assert len(robot.cmds(t0)) > 20
         for c in cmds:
@@ -445,10 +446,11 @@ def test_lost_joint_states_give_a_safe_hold_with_error_and_recovery(node_env, do
         _, msg, v = wait_diag(robot, lambda lv, m, v: lv == ERROR, 5, "ERROR", procs=[ctrl], since=t0)
         assert "stale" in msg and float(v["state_age_s"]) > 0.2
         # bad messages are no feedback: still holding
-        for _ in range(5):
-            robot.bad_state_pub.publish(joint_state(Q, (math.nan, 0.0)))
-        time.sleep(0.3)
-        assert_close(robot.cmds()[-1], hold)
+        send_until_counted(robot, lambda: robot.bad_state_pub.publish(joint_state(Q, (math.nan, 0.0))),
+                           "rejected.joint_states", 1, procs=[ctrl])
+        t_bad = time.monotonic()
+        wait_for(lambda: len(robot.cmds(t_bad)) >= 3, 5, "commands after the bad state", procs=[ctrl])
+        assert all(abs(c[0] - hold[0]) < 1e-9 for c in robot.cmds(t_bad))
         # fresh state: the law is back by itself
         robot.feeding = True
         t1 = time.monotonic()

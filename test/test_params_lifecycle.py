@@ -226,12 +226,14 @@ def test_sigint_and_sigterm_exit_0_within_1_s_and_the_controller_sends_a_last_sa
             assert rc == 0, f"{name}: exit {rc}\n{p.output()[-2000:]}"
             assert "Traceback" not in p.output(), p.output()
             if name == "controller":
-                time.sleep(0.2)  # the last command in flight
-                with probe.lock:
-                    last, states = cmds[-1], list(rows)
                 # the last command is gravity compensation at one of the poses the controller saw
-                err = min(max(abs(a - b) for a, b in zip(last, gravity(r[1], r[2], MODEL))) for r in states[-2000:])
-                assert err < 1e-9, f"last command {last} is not g(q) of a recent pose (off by {err})"
+                def last_error() -> float:
+                    with probe.lock:
+                        last, states = cmds[-1], list(rows)
+                    return min(max(abs(a - b) for a, b in zip(last, gravity(r[1], r[2], MODEL)))
+                               for r in states[-2000:])
+
+                wait_for(lambda: last_error() < 1e-9, 2, "a last command g(q) of a recent pose")
         print({k: round(v, 3) for k, v in times.items()})
         assert all(t < 1.0 for t in times.values()), times
     finally:
