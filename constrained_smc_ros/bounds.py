@@ -17,6 +17,10 @@ The effective bound per joint and side is the minimum over the active sources an
 * a source silent for longer than its timeout (``0`` = never) counts as the smaller of
   ``fallback`` and its own last bound (a silent safety monitor must not unlock full speed, nor
   may a conservative fallback raise a tighter bound);
+* a source that is *expected* (:meth:`BoundArbiter.expect`: named as required, or it has a
+  publisher) and has not delivered its first valid message counts as ``fallback``, exactly as
+  a timed-out source: a bound the controller has not heard yet is never "no bound".  An empty
+  message (clear) is a valid first message;
 * a falling bound that carries its rate (4N layout) is followed along that rate until the next
   message (first-order hold, conservative: only downward, at most to half its value), so a late
   message never leaves the controller with a bound above the true one.
@@ -60,7 +64,8 @@ def parse_bounds(data: Sequence[float], n_joints: int) -> Optional[BoundSet]:
 
 
 class _Source:
-    __slots__ = ("name", "timeout_s", "bounds", "rates", "t_last", "t_prev", "estimated", "received", "t_data")
+    __slots__ = ("name", "timeout_s", "bounds", "rates", "t_last", "t_prev", "estimated", "received", "t_data",
+                 "expected")
 
     def __init__(self, name: str, timeout_s: float) -> None:
         self.name = name
@@ -72,6 +77,7 @@ class _Source:
         self.estimated = False
         self.received = 0
         self.t_data = -math.inf
+        self.expected = False
 
 
 class BoundArbiter:
@@ -162,6 +168,16 @@ class BoundArbiter:
         # no measurement yet: nan, so that the bound is not extrapolated against it
         src.t_data = t_s if data_time is None else (data_time if math.isfinite(data_time) else math.nan)
 
+    def expect(self, name: str, expected: bool) -> None:
+        """Mark source ``name`` as expected (required by configuration, or it has a publisher):
+        until its first valid message it counts as ``fallback``."""
+        self.sources[name].expected = bool(expected)
+
+    def waiting(self, name: str) -> bool:
+        """True while source ``name`` is expected and has delivered no valid message yet."""
+        src = self.sources[name]
+        return src.expected and src.received == 0
+
     def age_s(self, name: str, t_s: float) -> float:
         """Seconds since the source's last message (inf if none)."""
         return t_s - self.sources[name].t_last
@@ -180,8 +196,15 @@ class BoundArbiter:
         target = list(self.ceiling)
         rate = [0.0] * m
         limiting = ["max_velocity"] * m
+        fallback = self.fallback
         for src in self.sources.values():
             if src.bounds is None:
+                if src.expected and src.received == 0:  # expected, never heard: its fallback
+                    for i in range(m):
+                        if fallback < target[i]:
+                            target[i] = fallback
+                            rate[i] = 0.0
+                            limiting[i] = src.name + " (waiting)"
                 continue
             age = t_s - src.t_last
             if src.timeout_s > 0.0 and age > src.timeout_s:

@@ -34,10 +34,10 @@ from .bounds import BoundArbiter
 from .controller import TwoLinkConstrainedController
 from .node_common import (
     QOS_COMMAND,
-    QOS_LATCHED,
-    QOS_LATEST,
     QOS_STREAM,
+    InputTopic,
     ParameterError,
+    QosIncidents,
     check_array,
     check_joints,
     check_non_negative,
@@ -54,6 +54,8 @@ STATE_FIELDS = ("mode", "sigma_r", "sigma_c1", "sigma_c2", "l_upper", "l_lower",
                 "nu", "tau")
 SOURCES = ("velocity_bounds", "velocity_bounds_override")
 #: parameters that may change while running (validated, applied at the next control step)
+#: how often the ROS graph is read for bound publishers and wrong-typed publishers (s)
+GRAPH_PERIOD_S = 0.1
 RUNTIME = tuple(SMC_DEFAULTS) + ("bound_margin", "max_velocity", "fallback_velocity_bound")
 
 
@@ -86,7 +88,10 @@ class ConstrainedSmcController(LifecycleNode):
         self.rejected = {"joint_states": 0, "joint_reference": 0, "velocity_bounds": 0,
                          "velocity_bounds_override": 0}
         self._reject_logged: Dict[str, float] = {}
-        self._gate_until: Optional[float] = None  # start-up gate, see _gate_open
+        self._inputs: Dict[str, InputTopic] = {}
+        self._graph_timer = None
+        self._poll_pending = False  # look at the graph before the first command of an activation
+        self._wrong_types_seen = set()
         self._stale = False
         self._steps_without_state = 0
         self._tick_count = 0
@@ -124,6 +129,10 @@ class ConstrainedSmcController(LifecycleNode):
                                                "bound a timed-out source counts as (rad/s), > 0")
         d["velocity_bounds_timeout"] = declare(self, "velocity_bounds_timeout", 0.1,
                                                "timeout of velocity_bounds (s); 0 = holds", True)
+        d["required_bound_sources"] = declare(
+            self, "required_bound_sources", ["velocity_bounds"],
+            "bound topics that must deliver a first bound: until then each counts as "
+            "fallback_velocity_bound (a topic with a publisher is waited for too); [] = none", True)
         d["velocity_bounds_override_timeout"] = declare(self, "velocity_bounds_override_timeout", 0.0,
                                                         "timeout of velocity_bounds_override (s); 0 = holds", True)
         d["state_timeout"] = declare(self, "state_timeout", 0.05, "no valid joint state for this long (s) -> safe hold", True)
@@ -136,7 +145,7 @@ class ConstrainedSmcController(LifecycleNode):
         return d
 
     def _values(self, overrides: Optional[Dict[str, object]] = None) -> Dict[str, object]:
-        values = {name: self.get_parameter(name).value for name in self._parameters}
+        values = {name: self.get_parameter_or(name).value for name in self._parameters}
         if overrides:
             values.update(overrides)
         return values
@@ -155,6 +164,10 @@ class ConstrainedSmcController(LifecycleNode):
         t_funnel = check_non_negative("velocity_bounds_timeout", v["velocity_bounds_timeout"])
         t_override = check_non_negative("velocity_bounds_override_timeout", v["velocity_bounds_override_timeout"])
         state_timeout = check_positive("state_timeout", v["state_timeout"])
+        required = [str(x) for x in (v["required_bound_sources"] or []) if str(x)]
+        unknown = [x for x in required if x not in SOURCES]
+        if unknown:
+            raise ParameterError(f"parameter 'required_bound_sources' may name {list(SOURCES)}, got {unknown}")
         limits = check_array("effort_limits", v["effort_limits"], 2, positive=False)
         if any(x < 0.0 for x in limits):
             raise ParameterError(f"parameter 'effort_limits' must be >= 0 (0 = none), got {limits}")
@@ -168,7 +181,7 @@ class ConstrainedSmcController(LifecycleNode):
         stale_steps = max(1, int(math.ceil(state_timeout * rate)))
         return dict(joints=joints, rate=rate, stale_steps=stale_steps, smc=smc, margin=margin, maxv=maxv, fallback=fallback,
                     t_funnel=t_funnel, t_override=t_override, state_timeout=state_timeout,
-                    limits=limits, divider=divider, model=model)
+                    limits=limits, divider=divider, model=model, required=tuple(required))
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         changes = {p.name: p.value for p in params}
@@ -223,17 +236,29 @@ class ConstrainedSmcController(LifecycleNode):
         self.arbiter = BoundArbiter(2, cfg["maxv"], cfg["smc"].eta_dot_max,
                                     {"velocity_bounds": cfg["t_funnel"], "velocity_bounds_override": cfg["t_override"]},
                                     fallback=cfg["fallback"])
+        for name in cfg["required"]:
+            self.arbiter.expect(name, True)
+        self.incidents = QosIncidents(self.get_logger())
+        self._wrong_types_seen = set()
         self._cmd_pub = self.create_publisher(Float64MultiArray, "effort_controller/commands", QOS_COMMAND)
         self._state_pub = self.create_publisher(Float64MultiArray, "controller_state", QOS_STREAM)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", QOS_STREAM)
-        self._io = [self._cmd_pub, self._state_pub, self._diag_pub,
-                    self.create_subscription(JointState, "joint_states", self._on_state, QOS_LATEST),
-                    self.create_subscription(JointState, "joint_reference", self._on_reference, QOS_LATCHED),
-                    self.create_subscription(Float64MultiArray, "velocity_bounds",
-                                             lambda m: self._on_bounds("velocity_bounds", m), QOS_LATEST),
-                    self.create_subscription(Float64MultiArray, "velocity_bounds_override",
-                                             lambda m: self._on_bounds("velocity_bounds_override", m),
-                                             QOS_LATCHED)]
+        # inputs take publishers of any usual QoS (docs/topics.md); a latched one reaches us late too
+        inc = self.incidents
+        self._inputs = {
+            "joint_states": InputTopic(self, JointState, "joint_states", self._on_state, incidents=inc),
+            "joint_reference": InputTopic(self, JointState, "joint_reference", self._on_reference,
+                                          latched=True, reliable=True, incidents=inc),
+            "velocity_bounds": InputTopic(self, Float64MultiArray, "velocity_bounds",
+                                          lambda m: self._on_bounds("velocity_bounds", m),
+                                          latched=True, incidents=inc),
+            "velocity_bounds_override": InputTopic(self, Float64MultiArray, "velocity_bounds_override",
+                                                   lambda m: self._on_bounds("velocity_bounds_override", m),
+                                                   latched=True, reliable=True, incidents=inc),
+        }
+        self._io = [self._cmd_pub, self._state_pub, self._diag_pub]
+        for topic in self._inputs.values():
+            self._io += topic.subscriptions
         self._cmd = Float64MultiArray()
         self._state_msg = Float64MultiArray()
         k = len(STATE_FIELDS)
@@ -247,9 +272,10 @@ class ConstrainedSmcController(LifecycleNode):
     def on_activate(self, state: State) -> TransitionCallbackReturn:
         """Start the control timer and diagnostics."""
         self._active = True
-        self._gate_until = time.monotonic() + 1.0
+        self._poll_pending = True
         self._timer = self.create_timer(1.0 / self.cfg["rate"], self._tick)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+        self._graph_timer = self.create_timer(GRAPH_PERIOD_S, self._poll_graph)
         self.get_logger().info("active: commanding torques")
         return TransitionCallbackReturn.SUCCESS
 
@@ -268,6 +294,7 @@ class ConstrainedSmcController(LifecycleNode):
             else:
                 self.destroy_subscription(entity)
         self._io = []
+        self._inputs = {}
         self.ctrl = self.arbiter = None
         self._q, self._w, self._eff = None, None, None
         self._t_state = self._stamp_state = self._stamp_ref = -math.inf
@@ -278,10 +305,10 @@ class ConstrainedSmcController(LifecycleNode):
 
     def _stop_timers(self) -> None:
         self._active = False
-        for t in (self._timer, self._diag_timer):
+        for t in (self._timer, self._diag_timer, self._graph_timer):
             if t is not None:
                 self.destroy_timer(t)
-        self._timer = self._diag_timer = None
+        self._timer = self._diag_timer = self._graph_timer = None
 
     def on_exit(self) -> None:
         """Shutdown: a last safe command while the context is still valid."""
@@ -346,8 +373,6 @@ class ConstrainedSmcController(LifecycleNode):
         self._t_state = time.monotonic()
         self._steps_without_state = 0
         if self._trigger_state and self._active and self._w is not None:
-            if self._gate_until is not None and not self._gate_open(self._t_state):
-                return
             if self._stale:
                 self._stale = False
                 self.get_logger().info("joint states are back: control resumed")
@@ -385,8 +410,6 @@ class ConstrainedSmcController(LifecycleNode):
             self._pending_params = None
         if self._q is None or self._w is None:
             return
-        if self._gate_until is not None and not self._gate_open(now):
-            return
         # Staleness counts control steps, so a pause of the whole machine (which also pauses the
         # publisher) is not mistaken for lost feedback.
         self._steps_without_state += 1
@@ -405,6 +428,8 @@ class ConstrainedSmcController(LifecycleNode):
 
     def _control(self, now: float) -> None:
         """One control step from the newest state, reference and bounds; publish the torque."""
+        if self._poll_pending:  # the first command of an activation: know who publishes bounds
+            self._poll_graph()
         self._ticks[self._tick_count & 4095] = now
         self._tick_count += 1
         eff = self.arbiter.effective(now, self._stamp_state)
@@ -428,18 +453,22 @@ class ConstrainedSmcController(LifecycleNode):
             ]
             self._state_pub.publish(self._state_msg)
 
-    def _gate_open(self, now: float) -> bool:
-        """Start-up gate (once per activation, off the hot path afterwards): do not command on the
-        ceiling alone while a velocity_bounds publisher exists whose first bound has not arrived
-        (the latched reference can come before the first funnel message, e.g. after a restart)."""
-        if self.arbiter.sources["velocity_bounds"].received > 0 or self.count_publishers("velocity_bounds") == 0:
-            self._gate_until = None
-            return True
-        if now > self._gate_until:
-            self._gate_until = None
-            self.get_logger().warn("velocity_bounds has a publisher but sent nothing for 1 s: commanding without it")
-            return True
-        return False
+    def _poll_graph(self) -> None:
+        """Who publishes on the inputs (GRAPH_PERIOD_S, and before the first command): a bound
+        topic with a publisher is expected (its fallback until its first bound arrives), and a
+        publisher of the wrong message type is an incident."""
+        self._poll_pending = False
+        if self.arbiter is None:
+            return
+        required = self.cfg["required"]
+        for topic, inp in self._inputs.items():
+            count, wrong = inp.publishers(self)
+            if topic in SOURCES:
+                self.arbiter.expect(topic, topic in required or count > 0)
+            for t in wrong:
+                if (topic, t) not in self._wrong_types_seen:
+                    self._wrong_types_seen.add((topic, t))
+                    self.incidents.add(topic, f"publisher of type {t}, not {inp.msg_type.__name__}")
 
     # -- diagnostics --------------------------------------------------------------------------
     def _loop_stats(self) -> Tuple[float, float, int]:
@@ -467,13 +496,18 @@ class ConstrainedSmcController(LifecycleNode):
         if self._w is None:
             level = max(level, DiagnosticStatus.WARN)
             messages.append("waiting for joint_reference")
-        if self._gate_until is not None and self._q is not None and self._w is not None:
-            level = max(level, DiagnosticStatus.WARN)
-            messages.append("waiting for the first velocity_bounds message")
         for name in SOURCES:
-            if self.arbiter.timed_out(name, now):
+            if self.arbiter.waiting(name):
+                level = max(level, DiagnosticStatus.WARN)
+                messages.append(f"{name}: waiting for its first bound, fallback "
+                                f"{self.arbiter.fallback:g} rad/s meanwhile")
+            elif self.arbiter.timed_out(name, now):
                 level = max(level, DiagnosticStatus.WARN)
                 messages.append(f"{name} timed out: fallback bound")
+        incidents = self.incidents.summary()
+        if incidents:
+            level = DiagnosticStatus.ERROR
+            messages += incidents
         ticks, sat, clamp = self._tick_count, self.ctrl.saturation_count, self.ctrl.clamp_count
         t0, s0, c0 = self._diag_prev
         self._diag_prev = (ticks, sat, clamp)
@@ -511,6 +545,9 @@ class ConstrainedSmcController(LifecycleNode):
             values.append(KeyValue(key="bound.limiting", value=",".join(self.arbiter.limiting)))
         for name in SOURCES:
             values.append(KeyValue(key=f"{name}.age_s", value=f"{self.arbiter.age_s(name, now):.4f}"))
+            values.append(KeyValue(key=f"{name}.waiting", value=str(self.arbiter.waiting(name)).lower()))
+        for k, ((topic, reason), count) in enumerate(sorted(self.incidents.counts.items())):
+            values.append(KeyValue(key=f"incident.{k}", value=f"{topic}: {reason} ({count})"))
         for topic, count in self.rejected.items():
             values.append(KeyValue(key=f"rejected.{topic}", value=str(count)))
         status = DiagnosticStatus(level=level, name=f"{self.get_name()}: constrained SMC",

@@ -25,9 +25,10 @@ from std_msgs.msg import Bool, Float64MultiArray, String
 
 from .node_common import (
     QOS_LATCHED,
-    QOS_LATEST,
     QOS_STREAM,
+    InputTopic,
     ParameterError,
+    QosIncidents,
     check_joints,
     check_positive,
     declare,
@@ -86,8 +87,9 @@ class WaypointManager(Node):
         self._bounds_pub = self.create_publisher(Float64MultiArray, "velocity_bounds", QOS_STREAM)
         self._payload_pub = self.create_publisher(Wrench, "payload", QOS_LATCHED)
         self._status_pub = self.create_publisher(String, "manager_status", QOS_LATCHED)
-        self.create_subscription(JointState, "joint_states", self._on_state, QOS_LATEST)
-        self.create_subscription(Bool, "brake", self._on_brake, QOS_LATCHED)
+        incidents = QosIncidents(self.get_logger())  # inputs take publishers of any usual QoS
+        InputTopic(self, JointState, "joint_states", self._on_state, incidents=incidents)
+        InputTopic(self, Bool, "brake", self._on_brake, latched=True, reliable=True, incidents=incidents)
         self._braked: Optional[bool] = None
         self._t0: Optional[float] = None
         self._t_now = 0.0

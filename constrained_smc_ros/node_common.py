@@ -1,4 +1,14 @@
-"""What the three nodes share: QoS profiles, parameter declaration, and a clean spin/shutdown.
+"""What the three nodes share: QoS profiles, input subscriptions that take any publisher,
+parameter declaration, and a clean spin/shutdown.
+
+Inputs (:class:`InputTopic`): a publisher on an input topic may use any of the usual profiles,
+rclpy's default (reliable, volatile), sensor data (best effort) or latched (reliable, transient
+local); a DDS reader matches a writer only if it requests no more than the writer offers, so
+one reader cannot take all three and still get a latched publisher's last message.  Each input
+therefore has a best-effort volatile reader that every publisher matches, plus, where the topic
+carries a state rather than a stream, a reliable volatile reader (reliable delivery from
+reliable publishers) and a transient-local reader (a latched value reaches a node that starts
+later).  A message that reaches several of them is passed on once.
 
 Shutdown: rclpy's own signal handlers are off; SIGINT and SIGTERM set a flag, the spin loop
 returns, the node's ``on_exit()`` runs while the context is still valid (so the controller can
@@ -11,24 +21,151 @@ from __future__ import annotations
 import math
 import signal
 import sys
-from typing import Any, Callable, List, Optional, Sequence
+import time
+from collections import deque
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 
 #: joint_states, velocity_bounds, controller_state: reliable, keep last 10
 QOS_STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
-#: inputs of the control loop (joint_states, velocity_bounds): reliable, keep last 1, so a node
-#: that fell behind computes from the newest sample instead of working through a queue of old ones
-QOS_LATEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 #: commands: reliable, keep last 1 (only the newest torque matters)
 QOS_COMMAND = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 #: joint_reference, velocity_bounds_override, payload, brake, manager_status: latched
 QOS_LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+#: the reader every publisher matches (best effort, volatile): it requests the least of both policies
+def qos_any(depth: int) -> QoSProfile:
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def qos_reliable(depth: int) -> QoSProfile:
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+class QosIncidents:
+    """Input topics whose publishers cannot deliver: incompatible QoS (rclpy's event callback on
+    the reader every usual profile matches) or a wrong message type (seen in the ROS graph).
+    Counted per topic and reason, logged once each; a node reports :meth:`summary` as ERROR."""
+
+    def __init__(self, logger) -> None:
+        self._logger = logger
+        self.counts: Dict[Tuple[str, str], int] = {}
+
+    def add(self, topic: str, reason: str, count: int = 1) -> None:
+        key = (topic, reason)
+        if key not in self.counts:
+            self._logger.error(f"{topic}: {reason}: messages from that publisher are not received")
+            self.counts[key] = 0
+        self.counts[key] += count
+
+    def qos_event(self, topic: str):
+        """An ``incompatible_qos`` callback for ``topic``'s catch-all reader."""
+        def on_event(event) -> None:
+            policy = getattr(event.last_policy_kind, "name", str(event.last_policy_kind))
+            self.add(topic, "publisher with incompatible QoS, policy " + policy.replace("RMW_QOS_POLICY_", ""),
+                     max(1, int(event.total_count_change)))
+        return on_event
+
+    def summary(self) -> List[str]:
+        return [f"{topic}: {reason} ({n})" for (topic, reason), n in sorted(self.counts.items())]
+
+
+def _ignore_event(_event) -> None:
+    """The companion readers (reliable, transient local) are incompatible with some publishers by
+    design; the catch-all reader takes those, so their events are not incidents."""
+
+
+class InputTopic:
+    """The subscriptions of one input topic; ``callback(msg)`` once per message.
+
+    ``latched``: the topic carries a state (a set-point, a bound, the brake): add a
+    transient-local reader so that a latched publisher's last message reaches a node started
+    later.  ``reliable``: add a reliable volatile reader, so that a reliable volatile publisher's
+    single message (an override) is delivered reliably rather than best effort.  A stream
+    (joint states, torques) has only the catch-all reader, keep last ``depth``: a node that fell
+    behind computes from the newest sample.
+
+    With several readers a message matched by more than one arrives more than once: a message
+    equal to one that another reader passed on within ``dedup_window_s``, and that this reader
+    has not delivered yet, is that message's copy and is dropped.  (A value that comes back later
+    through the same reader, A B A, is passed on again.)
+    """
+
+    def __init__(self, node: Node, msg_type, topic: str, callback: Callable[[Any], None], *,
+                 latched: bool = False, reliable: bool = False, depth: int = 1,
+                 incidents: Optional[QosIncidents] = None, dedup_window_s: float = 1.0) -> None:
+        self.topic = topic
+        self.msg_type = msg_type
+        on_qos = incidents.qos_event(topic) if incidents is not None else None
+        profiles = [qos_any(depth)]
+        if reliable:
+            profiles.append(qos_reliable(depth))
+        if latched:
+            profiles.append(QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                       history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.subscriptions = []
+        if len(profiles) == 1:
+            events = SubscriptionEventCallbacks(incompatible_qos=on_qos) if on_qos else None
+            self.subscriptions.append(node.create_subscription(msg_type, topic, callback, profiles[0],
+                                                               event_callbacks=events))
+            return
+        # messages passed on: [message, monotonic time, readers that delivered it, its CDR bytes]
+        recent: deque = deque(maxlen=16)
+        window = float(dedup_window_s)
+
+        def reader(k: int) -> Callable[[Any], None]:
+            def on_message(msg) -> None:
+                now = time.monotonic()
+                raw = None
+                for entry in recent:
+                    if k in entry[2] or now - entry[1] >= window:
+                        continue
+                    if entry[0] != msg:  # NaN != NaN: compare the serialized bytes as well
+                        if raw is None:
+                            raw = serialize_message(msg)
+                        if entry[3] is None:
+                            entry[3] = serialize_message(entry[0])
+                        if entry[3] != raw:
+                            continue
+                    entry[2].add(k)  # this reader's copy of a sample already passed on
+                    return
+                recent.append([msg, now, {k}, raw])
+                callback(msg)
+            return on_message
+
+        for k, qos in enumerate(profiles):
+            events = SubscriptionEventCallbacks(incompatible_qos=(on_qos if k == 0 and on_qos else _ignore_event))
+            self.subscriptions.append(node.create_subscription(msg_type, topic, reader(k), qos,
+                                                               event_callbacks=events))
+
+    def publishers(self, node: Node) -> Tuple[int, List[str]]:
+        """From the ROS graph: the number of publishers of this topic's type, and the types of
+        the others (a publisher of another type cannot deliver)."""
+        want = _type_name(self.msg_type)
+        count, wrong = 0, set()
+        for info in node.get_publishers_info_by_topic(node.resolve_topic_name(self.topic)):
+            if info.topic_type == want:
+                count += 1
+            else:
+                wrong.add(info.topic_type)
+        return count, sorted(wrong)
+
+
+def _type_name(msg_type) -> str:
+    """``pkg/msg/Type`` of a message class."""
+    module = msg_type.__module__.split(".")
+    return f"{module[0]}/msg/{msg_type.__name__}"
 
 
 class ParameterError(ValueError):
@@ -39,13 +176,16 @@ def declare(node: Node, name: str, default: Any, description: str, read_only: bo
     """Declare a parameter with a description and return its value.
 
     Numeric parameters accept integers as well as floats (``-p rate_hz:=500`` works); the
-    node's own checks then reject anything that is not a valid number.
+    node's own checks then reject anything that is not a valid number.  A list parameter set
+    to an empty list is returned as ``[]``.
     """
     numeric = isinstance(default, float) or (
         isinstance(default, list) and default and all(isinstance(v, float) for v in default))
     node.declare_parameter(name, default, ParameterDescriptor(
         description=description, read_only=read_only, dynamic_typing=bool(numeric)))
-    return node.get_parameter(name).value
+    value = node.get_parameter_or(name).value
+    # an empty list (``-p x:=[]``, ``x: []``) has no type in ROS 2 and arrives unset
+    return [] if value is None and isinstance(default, list) else value
 
 
 def check_positive(name: str, value: Any) -> float:

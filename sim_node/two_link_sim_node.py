@@ -30,10 +30,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 
 from constrained_smc_ros.node_common import (
-    QOS_COMMAND,
     QOS_LATCHED,
     QOS_STREAM,
+    InputTopic,
     ParameterError,
+    QosIncidents,
     check_array,
     check_joints,
     check_non_negative,
@@ -105,8 +106,10 @@ class TwoLinkSimNode(Node):
         self._js.name = list(joints)
         self._pub = self.create_publisher(JointState, "joint_states", QOS_STREAM)
         self._brake_pub = self.create_publisher(Bool, "brake", QOS_LATCHED)
-        self.create_subscription(Float64MultiArray, "effort_controller/commands", self._on_command, QOS_COMMAND)
-        self.create_subscription(Wrench, "payload", self._on_payload, QOS_LATCHED)
+        # inputs take publishers of any usual QoS (docs/topics.md)
+        incidents = QosIncidents(self.get_logger())
+        InputTopic(self, Float64MultiArray, "effort_controller/commands", self._on_command, incidents=incidents)
+        InputTopic(self, Wrench, "payload", self._on_payload, latched=True, reliable=True, incidents=incidents)
         self._publish_brake()
         self.create_timer(1.0 / rate, self._tick)
         self.get_logger().info(f"simulating from q = ({q0[0]:.4f}, {q0[1]:.4f}) rad, step {h:g} s, "

@@ -218,3 +218,49 @@ def test_a_bound_received_before_any_measurement_is_not_extrapolated() -> None:
     a = arb()
     a.update("a", 0.0, [1.0, 1.0, 1.0, 1.0, -2.0, 0.0, -2.0, 0.0], data_time=-math.inf)
     assert a.effective(0.01, data_time=5.0)[0] == pytest.approx([1.0, 1.0])
+
+
+# -- expected sources (issue 9): a bound not heard yet is never "no bound" ---------------------------
+def test_an_expected_source_counts_as_the_fallback_until_its_first_valid_message() -> None:
+    a = arb(fallback=0.3)
+    a.expect("a", True)
+    assert a.waiting("a") and not a.waiting("b")
+    assert a.effective(0.0) == ([0.3, 0.3], [0.3, 0.3], [0.0, 0.0], [0.0, 0.0])
+    assert a.limiting == ["a (waiting)"] * 4
+    with pytest.raises(ValueError):  # an invalid message is not a first bound
+        a.update("a", 0.1, [math.nan, 1.0])
+    assert a.waiting("a") and a.effective(0.1)[0] == [0.3, 0.3]
+    a.update("a", 0.2, [1.0, 0.1])
+    assert not a.waiting("a")
+    up, lo, _, _ = a.effective(0.2)  # the rise from the fallback is rate limited (eq. 11)
+    assert up == pytest.approx([0.3 + ETA_DOT_MAX * 0.1, 0.1]) and lo == up
+    assert a.effective(10.0)[0] == [1.0, 0.1]
+
+
+def test_a_clear_is_a_valid_first_message_and_an_unexpected_source_is_no_bound() -> None:
+    a = arb(fallback=0.3)
+    assert a.effective(0.0)[0] == [2.0, 3.0]  # nobody expected: the ceiling
+    a.expect("b", True)
+    assert a.effective(0.0)[0] == [0.3, 0.3]
+    a.update("b", 0.0, [])
+    assert not a.waiting("b")
+    assert a.effective(100.0)[0] == [2.0, 3.0]
+
+
+def test_a_fallback_above_the_ceiling_or_a_tighter_source_is_not_raised() -> None:
+    a = arb(fallback=2.5)  # above joint 1's ceiling 2.0
+    a.expect("a", True)
+    a.update("b", 0.0, [0.1, 0.2])
+    assert a.effective(0.0)[0] == [0.1, 0.2]
+    a.update("b", 1.0, [])
+    assert a.effective(100.0)[0] == [2.0, 2.5]
+    assert a.limiting[:2] == ["max_velocity", "a (waiting)"]
+
+
+def test_a_source_no_longer_expected_before_it_spoke_releases_the_fallback() -> None:
+    a = arb(fallback=0.3)
+    a.expect("a", True)
+    assert a.effective(0.0)[0] == [0.3, 0.3]
+    a.expect("a", False)  # its publisher left without a word
+    assert not a.waiting("a")
+    assert a.effective(100.0)[0] == [2.0, 3.0]

@@ -87,7 +87,8 @@ class Robot:
     """The probe as the robot: joint states at ``rate_hz`` from a timer, the reference latched,
     and collectors (receive time, value) for commands, controller_state and diagnostics."""
 
-    def __init__(self, domain_id: int, q=Q, qd=QD, w=W, rate_hz: float = 100.0, feed: bool = True) -> None:
+    def __init__(self, domain_id: int, q=Q, qd=QD, w=W, rate_hz: float = 100.0, feed: bool = True,
+                 clear_bounds: bool = True) -> None:
         self.probe = Probe(domain_id)
         node = self.probe.node
         self.q, self.qd, self.feeding = q, qd, feed
@@ -95,7 +96,12 @@ class Robot:
         self.bad_state_pub = node.create_publisher(JointState, "joint_states", 10)
         self.ref_pub = node.create_publisher(JointState, "joint_reference", QOS_LATCHED_10)
         self.override_pub = node.create_publisher(Float64MultiArray, "velocity_bounds_override", QOS_LATCHED_10)
-        self.bounds_pub = node.create_publisher(Float64MultiArray, "velocity_bounds", 10)
+        self.bounds_pub = node.create_publisher(Float64MultiArray, "velocity_bounds", QOS_LATCHED_10)
+        if clear_bounds:
+            # a bound topic with a publisher is waited for (its fallback) until it speaks: this
+            # robot says "no bound" on both, latched, so the law runs on the ceiling max_velocity
+            self.override_pub.publish(Float64MultiArray(data=[]))
+            self.bounds_pub.publish(Float64MultiArray(data=[]))
         stamped = lambda m: (time.monotonic(), m)  # noqa: E731
         self.commands = self.probe.collect(Float64MultiArray, "effort_controller/commands", 100,
                                            lambda m: (time.monotonic(), tuple(m.data)))
@@ -616,7 +622,9 @@ def test_diagnostics_rate_content_and_levels(node_env, domain_id, tmp_path):
         assert float(v["loop_period_max_ms"]) >= float(v["loop_period_median_ms"])
         assert 150 < int(v["loop_steps_last_s"]) < 300
         assert float(v["state_age_s"]) < 0.5
-        assert v["velocity_bounds.age_s"] == "inf"
+        # both bound topics said "no bound" (the robot's latched clears): none is waited for
+        assert math.isfinite(float(v["velocity_bounds.age_s"])) and v["velocity_bounds.waiting"] == "false"
+        assert v["velocity_bounds_override.waiting"] == "false"
     finally:
         close_all(robot, ctrl)
 
