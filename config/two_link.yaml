@@ -30,6 +30,9 @@
     bound_margin: 0.06981317007977318   # 4 deg/s, eq. (66)
     max_velocity: [3.141592653589793, 3.141592653589793]
     fallback_velocity_bound: 0.2
+    # until each of these has sent its first bound it counts as fallback_velocity_bound (so does
+    # any bound topic with a publisher): the manager's funnel may come after the set-point
+    required_bound_sources: [velocity_bounds]
     velocity_bounds_timeout: 0.1
     velocity_bounds_override_timeout: 0.0
     state_timeout: 0.05

@@ -25,6 +25,7 @@ from typing import Dict, List, Optional, Tuple
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import State, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
@@ -90,7 +91,7 @@ class ConstrainedSmcController(LifecycleNode):
         self._reject_logged: Dict[str, float] = {}
         self._inputs: Dict[str, InputTopic] = {}
         self._graph_timer = None
-        self._poll_pending = False  # look at the graph before the first command of an activation
+        self._first_pending = False  # the first command of an activation: read the graph, log the bounds
         self._wrong_types_seen = set()
         self._stale = False
         self._steps_without_state = 0
@@ -272,7 +273,7 @@ class ConstrainedSmcController(LifecycleNode):
     def on_activate(self, state: State) -> TransitionCallbackReturn:
         """Start the control timer and diagnostics."""
         self._active = True
-        self._poll_pending = True
+        self._first_pending = True
         self._timer = self.create_timer(1.0 / self.cfg["rate"], self._tick)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
         self._graph_timer = self.create_timer(GRAPH_PERIOD_S, self._poll_graph)
@@ -315,6 +316,9 @@ class ConstrainedSmcController(LifecycleNode):
         if self._active:
             self._stop_timers()
             self.send_safe_command()
+            # the process exits next: give reliable readers (a ros2_control effort controller)
+            # the chance to acknowledge it, else a lost sample could not be repaired
+            self._cmd_pub.wait_for_all_acked(Duration(seconds=0.2))
 
     def send_safe_command(self) -> None:
         """Gravity compensation at the last valid pose (nothing if no state was ever received)."""
@@ -428,13 +432,19 @@ class ConstrainedSmcController(LifecycleNode):
 
     def _control(self, now: float) -> None:
         """One control step from the newest state, reference and bounds; publish the torque."""
-        if self._poll_pending:  # the first command of an activation: know who publishes bounds
+        first = self._first_pending
+        if first:  # the first command of an activation: know who publishes bounds right now
+            self._first_pending = False
             self._poll_graph()
         self._ticks[self._tick_count & 4095] = now
         self._tick_count += 1
         eff = self.arbiter.effective(now, self._stamp_state)
         self._eff = eff
         up, lo, upd, lod = eff
+        if first:
+            self.get_logger().info(
+                f"first command: bounds upper {[round(v, 4) for v in up]}, lower {[round(v, 4) for v in lo]} "
+                f"rad/s, set by {self.arbiter.limiting}")
         tau1, tau2 = self.ctrl.step(self._q, self._qd, self._w, up, lo, upd, lod)
         if not (math.isfinite(tau1) and math.isfinite(tau2)):  # cannot happen with finite inputs
             self.get_logger().error("non-finite torque computed: safe command instead",
@@ -457,7 +467,6 @@ class ConstrainedSmcController(LifecycleNode):
         """Who publishes on the inputs (GRAPH_PERIOD_S, and before the first command): a bound
         topic with a publisher is expected (its fallback until its first bound arrives), and a
         publisher of the wrong message type is an incident."""
-        self._poll_pending = False
         if self.arbiter is None:
             return
         required = self.cfg["required"]

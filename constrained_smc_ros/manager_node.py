@@ -30,6 +30,8 @@ from .node_common import (
     ParameterError,
     QosIncidents,
     check_joints,
+    subscriber_nodes,
+    volatile_publisher_events,
     check_positive,
     declare,
     run_node,
@@ -84,7 +86,8 @@ class WaypointManager(Node):
         except ValueError as exc:
             raise ParameterError(f"waypoint parameters: {exc}") from None
         self._ref_pub = self.create_publisher(JointState, "joint_reference", QOS_LATCHED)
-        self._bounds_pub = self.create_publisher(Float64MultiArray, "velocity_bounds", QOS_STREAM)
+        self._bounds_pub = self.create_publisher(Float64MultiArray, "velocity_bounds", QOS_STREAM,
+                                                 event_callbacks=volatile_publisher_events(self.get_logger()))
         self._payload_pub = self.create_publisher(Wrench, "payload", QOS_LATCHED)
         self._status_pub = self.create_publisher(String, "manager_status", QOS_LATCHED)
         incidents = QosIncidents(self.get_logger())  # inputs take publishers of any usual QoS
@@ -101,7 +104,7 @@ class WaypointManager(Node):
         # start gate: publish the first set-point (which starts the motion) once joint_reference
         # and velocity_bounds each have min_subscribers (the controller; a recorder too)
         self.min_subscribers = int(declare(self, "min_subscribers", 1,
-                                           "start when joint_reference and velocity_bounds have this many subscribers", True))
+                                           "start when joint_reference and velocity_bounds have this many subscribing nodes", True))
         self.start_timeout = check_positive("start_timeout", declare(
             self, "start_timeout", 10.0, "start anyway after this long (s), with a warning", True))
         self._started = False
@@ -112,8 +115,10 @@ class WaypointManager(Node):
             "waypoints: " + ", ".join(f"{w.name} ({w.x:.3f}, {w.y:.3f}) m" for w in waypoints))
 
     def _try_start(self) -> None:
-        ready = (self._ref_pub.get_subscription_count() >= self.min_subscribers
-                 and self._bounds_pub.get_subscription_count() >= self.min_subscribers)
+        ready = (min(self._ref_pub.get_subscription_count(), subscriber_nodes(self, "joint_reference"))
+                 >= self.min_subscribers
+                 and min(self._bounds_pub.get_subscription_count(), subscriber_nodes(self, "velocity_bounds"))
+                 >= self.min_subscribers)
         late = time.monotonic() - self._t_created > self.start_timeout
         if not (ready or late):
             return

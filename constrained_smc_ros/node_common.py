@@ -27,7 +27,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -115,6 +115,7 @@ class InputTopic:
             profiles.append(QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                        history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.subscriptions = []
+        self.copies_dropped = 0  # copies of a message passed on through another reader
         if len(profiles) == 1:
             events = SubscriptionEventCallbacks(incompatible_qos=on_qos) if on_qos else None
             self.subscriptions.append(node.create_subscription(msg_type, topic, callback, profiles[0],
@@ -139,6 +140,7 @@ class InputTopic:
                         if entry[3] != raw:
                             continue
                     entry[2].add(k)  # this reader's copy of a sample already passed on
+                    self.copies_dropped += 1
                     return
                 recent.append([msg, now, {k}, raw])
                 callback(msg)
@@ -160,6 +162,24 @@ class InputTopic:
             else:
                 wrong.add(info.topic_type)
         return count, sorted(wrong)
+
+
+def subscriber_nodes(node: Node, topic: str) -> int:
+    """Nodes (not readers: an :class:`InputTopic` has up to three) subscribed to ``topic``."""
+    return len({(i.node_namespace, i.node_name)
+                for i in node.get_subscriptions_info_by_topic(node.resolve_topic_name(topic))})
+
+
+def volatile_publisher_events(logger) -> PublisherEventCallbacks:
+    """Event callbacks for this package's volatile publishers on topics that an
+    :class:`InputTopic` with a transient-local companion reads (``velocity_bounds``): that
+    reader's durability mismatch is by design (the catch-all reader takes the messages); any
+    other incompatible subscription is logged as rclpy would."""
+    def on_incompatible(event) -> None:
+        policy = getattr(event.last_policy_kind, "name", str(event.last_policy_kind))
+        if "DURABILITY" not in policy:
+            logger.warn(f"a subscription requests QoS this publisher does not offer, policy {policy}")
+    return PublisherEventCallbacks(incompatible_qos=on_incompatible)
 
 
 def _type_name(msg_type) -> str:

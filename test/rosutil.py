@@ -138,6 +138,7 @@ class Probe:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.lock = threading.Lock()
+        self.subscriptions: Dict[str, object] = {}
         self._stop = False
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -160,8 +161,14 @@ class Probe:
             with self.lock:
                 out.append(item)
 
-        self.node.create_subscription(msg_type, topic, cb, qos)
+        self.subscriptions[topic] = self.node.create_subscription(msg_type, topic, cb, qos)
         return out
+
+    def wait_matched(self, topic: str, timeout: float = 30.0, procs: Sequence["NodeProcess"] = ()) -> float:
+        """Wait until the subscription made by :meth:`collect` on ``topic`` has matched a
+        publisher (discovery of a new process can take seconds); return the seconds it took."""
+        sub = self.subscriptions[topic]
+        return wait_for(lambda: sub.get_publisher_count() > 0, timeout, f"probe matched on {topic}", procs=procs)
 
     def close(self) -> None:
         self._stop = True

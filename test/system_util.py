@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 from constrained_smc_ros.two_link import TwoLinkParams
 from constrained_smc_ros.waypoints import PAPER_WAYPOINTS, WaypointSequencer, funnel_bound, make_waypoints
@@ -17,8 +17,11 @@ WAYPOINTS = make_waypoints(PAPER_WAYPOINTS, MODEL)
 
 def start_system(env: Dict[str, str], log_dir: Path, ns: str = "", summary: Optional[Path] = None,
                  controller_args: Sequence[str] = (), sim_args: Sequence[str] = (),
-                 manager_args: Sequence[str] = (), manager: bool = True) -> Dict[str, NodeProcess]:
-    """Simulator, controller and (optionally) manager as separate processes."""
+                 manager_args: Sequence[str] = (), manager: bool = True,
+                 before_manager: Optional[Callable[[List[NodeProcess]], None]] = None) -> Dict[str, NodeProcess]:
+    """Simulator, controller and (optionally) manager as separate processes.  The manager, whose
+    first set-point starts the motion, comes last, after ``before_manager(procs)`` returned
+    (e.g. a probe waiting until it receives the joint states: discovery can take seconds)."""
     remap = ["-r", f"__ns:={ns}"] if ns else []
     tag = ns.strip("/").replace("/", "_")
     procs = {
@@ -26,6 +29,13 @@ def start_system(env: Dict[str, str], log_dir: Path, ns: str = "", summary: Opti
         "controller": NodeProcess.module(f"controller{tag}", "constrained_smc_ros.controller_node", env, log_dir,
                                          remap + list(controller_args)),
     }
+    if before_manager is not None:
+        try:
+            before_manager(list(procs.values()))
+        except BaseException:
+            for p in procs.values():
+                p.close()
+            raise
     if manager:
         margs = remap + list(manager_args)
         if summary is not None:

@@ -547,7 +547,8 @@ def test_sigkill_of_the_controller_brakes_the_simulator_and_a_restart_completes_
         rows = probe.collect(JointState, "joint_states", 100, joint_state_row)
         brake = probe.collect(Bool, "brake", QOS_LATCHED, lambda m: (time.monotonic(), m.data))
         summary = tmp_path / "summary.json"
-        procs = start_system(node_env, tmp_path, summary=summary)
+        procs = start_system(node_env, tmp_path, summary=summary,
+                             before_manager=lambda ps: probe.wait_matched("joint_states", procs=ps))
         plist = list(procs.values())
         wait_for(lambda: rows and rows[-1][0] - rows[0][0] > 2.0 and abs(rows[-1][3]) > 0.3, 40,
                  "joint 1 moving, 2 s into the run", procs=plist)

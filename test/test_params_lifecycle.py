@@ -212,7 +212,8 @@ def test_sigint_and_sigterm_exit_0_within_1_s_and_the_controller_sends_a_last_sa
         rows = probe.collect(JointState, "joint_states", 100, joint_state_row)
         from std_msgs.msg import Float64MultiArray
         cmds = probe.collect(Float64MultiArray, "effort_controller/commands", 100, lambda m: tuple(m.data))
-        procs = start_system(node_env, tmp_path, manager_args=["-p", "keep_running:=true"])
+        procs = start_system(node_env, tmp_path, manager_args=["-p", "keep_running:=true"],
+                             before_manager=lambda ps: probe.wait_matched("joint_states", procs=ps))
         plist = list(procs.values())
         wait_for(lambda: rows and rows[-1][0] - rows[0][0] > 1.0 and abs(rows[-1][3]) > 0.2 and len(cmds) > 100,
                  40, "motion and commands", procs=plist)

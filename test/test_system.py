@@ -159,7 +159,8 @@ def test_override_bound_is_obeyed_quickly_and_held_until_cleared(node_env, domai
         cstate = probe.collect(Float64MultiArray, "controller_state", 100, lambda m: (time.monotonic(), tuple(m.data)))
         pub = probe.node.create_publisher(Float64MultiArray, "velocity_bounds_override", QOS_LATCHED)
         summary = tmp_path / "summary.json"
-        procs = start_system(node_env, tmp_path, summary=summary)
+        procs = start_system(node_env, tmp_path, summary=summary,
+                             before_manager=lambda ps: probe.wait_matched("joint_states", procs=ps))
         plist = list(procs.values())
         # during the motion: joint 1 well above the override bound (it cruises at ~1.5 rad/s)
         wait_for(lambda: rows and abs(rows[-1][3]) > 1.2, 30, "joint 1 faster than 1.2 rad/s", procs=plist)
