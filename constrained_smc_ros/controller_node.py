@@ -6,6 +6,12 @@ Node name ``constrained_smc_controller``.  Subscribes ``joint_states``, ``joint_
 forward controllers expect) from a timer at ``rate_hz`` using the newest state, its internal
 state on ``controller_state`` and health on ``/diagnostics``.
 
+Inputs take publishers of any usual QoS (:class:`~constrained_smc_ros.node_common.InputTopic`).
+A bound topic named in ``required_bound_sources``, or with a publisher (the graph is read every
+``GRAPH_PERIOD_S`` and before the first command of an activation), counts as
+``fallback_velocity_bound`` until its first valid message: a bound not heard yet is never "no
+bound".  Publishers of a wrong message type are reported as ERROR in ``/diagnostics``.
+
 Lifecycle: configure reads and checks the parameters, activate starts commanding, deactivate
 sends the safe command and stops; ``autostart`` (default true) goes to active by itself.
 
