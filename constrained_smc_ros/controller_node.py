@@ -60,9 +60,9 @@ from .waypoints import PAPER_MARGIN_RAD_S
 STATE_FIELDS = ("mode", "sigma_r", "sigma_c1", "sigma_c2", "l_upper", "l_lower", "eta_upper", "eta_lower",
                 "nu", "tau")
 SOURCES = ("velocity_bounds", "velocity_bounds_override")
-#: parameters that may change while running (validated, applied at the next control step)
 #: how often the ROS graph is read for bound publishers and wrong-typed publishers (s)
 GRAPH_PERIOD_S = 0.1
+#: parameters that may change while running (validated, applied at the next control step)
 RUNTIME = tuple(SMC_DEFAULTS) + ("bound_margin", "max_velocity", "fallback_velocity_bound")
 
 
@@ -98,7 +98,8 @@ class ConstrainedSmcController(LifecycleNode):
         self._inputs: Dict[str, InputTopic] = {}
         self._graph_timer = None
         self._first_pending = False  # the first command of an activation: read the graph, log the bounds
-        self._wrong_types_seen = set()
+        self._wrong_types: List[str] = []  # publishers of a wrong type on the inputs, now
+        self._wrong_types_logged = set()
         self._stale = False
         self._steps_without_state = 0
         self._tick_count = 0
@@ -246,7 +247,6 @@ class ConstrainedSmcController(LifecycleNode):
         for name in cfg["required"]:
             self.arbiter.expect(name, True)
         self.incidents = QosIncidents(self.get_logger())
-        self._wrong_types_seen = set()
         self._cmd_pub = self.create_publisher(Float64MultiArray, "effort_controller/commands", QOS_COMMAND)
         self._state_pub = self.create_publisher(Float64MultiArray, "controller_state", QOS_STREAM)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", QOS_STREAM)
@@ -476,14 +476,18 @@ class ConstrainedSmcController(LifecycleNode):
         if self.arbiter is None:
             return
         required = self.cfg["required"]
+        wrong_types = []
         for topic, inp in self._inputs.items():
             count, wrong = inp.publishers(self)
             if topic in SOURCES:
                 self.arbiter.expect(topic, topic in required or count > 0)
             for t in wrong:
-                if (topic, t) not in self._wrong_types_seen:
-                    self._wrong_types_seen.add((topic, t))
-                    self.incidents.add(topic, f"publisher of type {t}, not {inp.msg_type.__name__}")
+                text = f"{topic}: publisher of type {t}, not {inp.msg_type.__name__}"
+                wrong_types.append(text)
+                if text not in self._wrong_types_logged:  # once per topic and type
+                    self._wrong_types_logged.add(text)
+                    self.get_logger().error(text + ": its messages are not received")
+        self._wrong_types = wrong_types
 
     # -- diagnostics --------------------------------------------------------------------------
     def _loop_stats(self) -> Tuple[float, float, int]:
@@ -519,7 +523,7 @@ class ConstrainedSmcController(LifecycleNode):
             elif self.arbiter.timed_out(name, now):
                 level = max(level, DiagnosticStatus.WARN)
                 messages.append(f"{name} timed out: fallback bound")
-        incidents = self.incidents.summary()
+        incidents = self._wrong_types + self.incidents.summary()
         if incidents:
             level = DiagnosticStatus.ERROR
             messages += incidents
@@ -561,8 +565,8 @@ class ConstrainedSmcController(LifecycleNode):
         for name in SOURCES:
             values.append(KeyValue(key=f"{name}.age_s", value=f"{self.arbiter.age_s(name, now):.4f}"))
             values.append(KeyValue(key=f"{name}.waiting", value=str(self.arbiter.waiting(name)).lower()))
-        for k, ((topic, reason), count) in enumerate(sorted(self.incidents.counts.items())):
-            values.append(KeyValue(key=f"incident.{k}", value=f"{topic}: {reason} ({count})"))
+        for k, text in enumerate(incidents):
+            values.append(KeyValue(key=f"incident.{k}", value=text))
         for topic, count in self.rejected.items():
             values.append(KeyValue(key=f"rejected.{topic}", value=str(count)))
         status = DiagnosticStatus(level=level, name=f"{self.get_name()}: constrained SMC",

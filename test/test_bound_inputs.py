@@ -226,6 +226,11 @@ def test_a_publisher_of_the_wrong_type_is_an_error_in_diagnostics(node_env, doma
         # logged once, and the wrong-typed publisher does not make the override expected
         assert ctrl.output().count("publisher of type std_msgs/msg/Float32MultiArray") == 1
         assert values["velocity_bounds_override.waiting"] == "false"
+        # gone: the error clears
+        other.node.destroy_publisher(pub)
+        t1 = time.monotonic()
+        wait_diag(robot, lambda lv, m, v: lv < ERROR and not any(k.startswith("incident.") for k in v), 20,
+                  "the error cleared", procs=[ctrl], since=t1)
     finally:
         other.close()
         robot.close()
