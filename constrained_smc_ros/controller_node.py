@@ -441,7 +441,7 @@ class ConstrainedSmcController(LifecycleNode):
         first = self._first_pending
         if first:  # the first command of an activation: know who publishes bounds right now
             self._first_pending = False
-            self._poll_graph()
+            self._poll_graph(everything=True)
         self._ticks[self._tick_count & 4095] = now
         self._tick_count += 1
         eff = self.arbiter.effective(now, self._stamp_state)
@@ -469,15 +469,18 @@ class ConstrainedSmcController(LifecycleNode):
             ]
             self._state_pub.publish(self._state_msg)
 
-    def _poll_graph(self) -> None:
-        """Who publishes on the inputs (GRAPH_PERIOD_S, and before the first command): a bound
-        topic with a publisher is expected (its fallback until its first bound arrives), and a
-        publisher of the wrong message type is an incident."""
+    def _poll_graph(self, everything: bool = False) -> None:
+        """Who publishes on the bound topics (every GRAPH_PERIOD_S, and before the first command;
+        on every input with ``everything``, at the diagnostics rate): a bound topic with a
+        publisher is expected (its fallback until its first bound arrives), and a publisher of
+        the wrong message type is an incident.  About 60 us per topic."""
         if self.arbiter is None:
             return
         required = self.cfg["required"]
-        wrong_types = []
+        wrong_types = [w for w in self._wrong_types if not everything and w.split(":", 1)[0] not in SOURCES]
         for topic, inp in self._inputs.items():
+            if not everything and topic not in SOURCES:
+                continue
             count, wrong = inp.publishers(self)
             if topic in SOURCES:
                 self.arbiter.expect(topic, topic in required or count > 0)
@@ -503,6 +506,7 @@ class ConstrainedSmcController(LifecycleNode):
         return periods[len(periods) // 2], periods[-1], len(periods)
 
     def _publish_diagnostics(self) -> None:
+        self._poll_graph(everything=True)
         now = time.monotonic()
         level = DiagnosticStatus.OK
         messages: List[str] = []
