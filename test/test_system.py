@@ -158,6 +158,9 @@ def test_override_bound_is_obeyed_quickly_and_held_until_cleared(node_env, domai
         rows = probe.collect(JointState, "joint_states", 100, joint_state_row)
         cstate = probe.collect(Float64MultiArray, "controller_state", 100, lambda m: (time.monotonic(), tuple(m.data)))
         pub = probe.node.create_publisher(Float64MultiArray, "velocity_bounds_override", QOS_LATCHED)
+        # nothing to limit yet, said once (latched): a bound topic whose publisher has not spoken
+        # counts as the fallback bound
+        pub.publish(Float64MultiArray(data=[]))
         summary = tmp_path / "summary.json"
         procs = start_system(node_env, tmp_path, summary=summary,
                              before_manager=lambda ps: probe.wait_matched("joint_states", procs=ps))
