@@ -42,21 +42,22 @@ QOS_LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, histor
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-#: the reader every publisher matches (best effort, volatile): it requests the least of both policies
 def qos_any(depth: int) -> QoSProfile:
+    """The reader every publisher matches (best effort, volatile): it requests the least of both."""
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST,
                       durability=DurabilityPolicy.VOLATILE)
 
 
 def qos_reliable(depth: int) -> QoSProfile:
+    """A reliable volatile reader: reliable and latched publishers match it."""
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                       durability=DurabilityPolicy.VOLATILE)
 
 
 class QosIncidents:
     """Input topics whose publishers cannot deliver: incompatible QoS (rclpy's event callback on
-    the reader every usual profile matches) or a wrong message type (seen in the ROS graph).
-    Counted per topic and reason, logged once each; a node reports :meth:`summary` as ERROR."""
+    the reader every usual profile matches), or any other reason a node adds.  Counted per topic
+    and reason, logged once each; a node reports :meth:`summary` as ERROR."""
 
     def __init__(self, logger) -> None:
         self._logger = logger
