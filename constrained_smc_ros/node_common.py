@@ -100,12 +100,14 @@ class InputTopic:
     With several readers a message matched by more than one arrives more than once: a message
     equal to one that another reader passed on within ``dedup_window_s``, and that this reader
     has not delivered yet, is that message's copy and is dropped.  (A value that comes back later
-    through the same reader, A B A, is passed on again.)
+    through the same reader, A B A, is passed on again.)  The window is long because a copy can
+    come late: a transient-local reader that the writer has matched but that has not yet matched
+    the writer gets the sample as history once it does, seconds later on a loaded host.
     """
 
     def __init__(self, node: Node, msg_type, topic: str, callback: Callable[[Any], None], *,
                  latched: bool = False, reliable: bool = False, depth: int = 1,
-                 incidents: Optional[QosIncidents] = None, dedup_window_s: float = 1.0) -> None:
+                 incidents: Optional[QosIncidents] = None, dedup_window_s: float = 10.0) -> None:
         self.topic = topic
         self.msg_type = msg_type
         on_qos = incidents.qos_event(topic) if incidents is not None else None

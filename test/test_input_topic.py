@@ -57,6 +57,10 @@ def test_every_profile_is_heard_once_in_order_including_nan_and_repeated_values(
         for name, pub in pubs.items():
             want = PROFILES[name][1]
             wait_for(lambda: pub.get_subscription_count() == want, 30, f"{name} publisher matched by {want} readers")
+        # and matched on the readers' side too (matching is per side; a transient-local reader that
+        # matches late gets the last sample as history, a late copy)
+        for sub, want in zip(listener.topic.subscriptions, (3, 2, 1)):  # best effort, reliable, transient local
+            wait_for(lambda: sub.get_publisher_count() == want, 30, f"reader matched {want} publishers")
         sequence = [("latched", [0.5]), ("default", [0.4]), ("sensor", [0.5]),   # A B A through other readers
                     ("latched", [math.nan, 1.0]), ("default", [math.nan, 1.0]),  # NaN: equal bytes, not ==
                     ("default", [0.4]), ("latched", []), ("sensor", [0.3])]
@@ -87,6 +91,8 @@ def test_a_latched_value_reaches_a_subscriber_that_starts_later(domain_id):
         listener = Listener(domain_id)
         wait_for(lambda: listener.got, 30, "the latched value")
         wait_for(lambda: pub.get_subscription_count() == 3, 30, "all three readers matched")
+        wait_for(lambda: all(s.get_publisher_count() == 1 for s in listener.topic.subscriptions), 30,
+                 "each reader matched the publisher")
         assert listener.got == [[0.25, 0.25]]
     finally:
         talker.close()
