@@ -236,3 +236,45 @@ def test_a_publisher_of_the_wrong_type_is_an_error_in_diagnostics(node_env, doma
         robot.close()
         ctrl.stop()
         ctrl.close()
+
+
+# -- across the lifecycle -------------------------------------------------------------------------------------
+def test_a_required_source_is_waited_for_exactly_as_its_fallback_across_deactivate_and_activate(
+        node_env, domain_id, tmp_path):
+    """No bound publisher at all, ``velocity_bounds`` required (the config): every torque is the
+    core's torque for the fallback bound, before and after deactivate/activate, with a WARN
+    naming the source; the first funnel message ends the wait."""
+    from lifecycle_msgs.msg import Transition
+    from test_faults import PI, assert_close, expected_tau
+    from test_params_lifecycle import change_state
+
+    qd = (0.3, -0.3)  # above the fallback's manifold (0.2 - 0.07): the constraint law acts
+    robot = Robot(domain_id, qd=qd, clear_bounds=False)
+    robot.probe.node.destroy_publisher(robot.bounds_pub)  # nobody publishes bounds
+    robot.probe.node.destroy_publisher(robot.override_pub)
+    ctrl = start_controller(node_env, tmp_path, "velocity_bounds_timeout:=0.0")
+    try:
+        wait_for(lambda: len(robot.cmds()) >= 5, 30, "commands", procs=[ctrl])
+        waiting = expected_tau(qd=qd, bound=FALLBACK)
+        assert_close(robot.cmds()[-1], waiting)
+        assert expected_tau(qd=qd, bound=PI) != waiting  # the bound matters at this state
+        t0 = time.monotonic()
+        _, msg, v = wait_diag(robot, lambda lv, m, v: "velocity_bounds: waiting for its first bound" in m, 10,
+                              "WARN naming the source", procs=[ctrl], since=t0)
+        assert v["velocity_bounds.waiting"] == "true" and v["bound.limiting"].startswith("velocity_bounds (waiting)")
+        assert change_state(robot, Transition.TRANSITION_DEACTIVATE)
+        assert change_state(robot, Transition.TRANSITION_ACTIVATE)
+        t1 = time.monotonic()
+        wait_for(lambda: len(robot.cmds(t1)) >= 5, 10, "commands after re-activation", procs=[ctrl])
+        assert_close(robot.cmds()[-1], waiting)
+        # the funnel speaks: its bound 2.0 (under the ceiling pi) replaces the fallback, reached at
+        # the rise limit eta_dot_max; latched and held (timeout 0 here)
+        pub = robot.probe.node.create_publisher(Float64MultiArray, "velocity_bounds", LATCHED)
+        pub.publish(Float64MultiArray(data=[2.0, 2.0]))
+        wait_for(lambda: any(s[4] == 2.0 for s in robot.ctrl_states()), 10, "funnel bound 2.0", procs=[ctrl])
+        wait_for(lambda: abs(robot.cmds()[-1][0] - expected_tau(qd=qd, bound=2.0)[0]) < 1e-9, 5,
+                 "the torque for the funnel's bound", procs=[ctrl])
+    finally:
+        robot.close()
+        ctrl.stop()
+        ctrl.close()
