@@ -121,9 +121,10 @@ def test_two_namespaces_in_one_domain_complete_without_crosstalk(node_env, domai
         launched.append(b)
         node = probe.node
 
-        def graph_complete() -> bool:
+        def graph_complete() -> bool:  # the probe discovers endpoints one by one: wait for all of them
             return all(node.count_publishers(f"/{ns}/{topic}") >= 1 for ns in ("robot1", "robot2")
-                       for topic in ("effort_controller/commands", "joint_states", "velocity_bounds"))
+                       for topic in ("effort_controller/commands", "joint_states", "velocity_bounds")) and all(
+                node.count_subscribers(f"/{ns}/effort_controller/commands") >= 1 for ns in ("robot1", "robot2"))
 
         wait_for(graph_complete, 30, "both systems in the graph", procs=[a, b])
         # Each topic of one robot has exactly that robot's endpoints: no crosstalk.
