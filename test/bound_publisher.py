@@ -7,14 +7,18 @@ PROFILE: ``default`` (rclpy's default: reliable, volatile, keep last 10), ``sens
 data: best effort), ``latched`` (reliable, transient local, keep last 1).  DATA: comma-separated
 floats, ``-`` for empty data (clear).  It prints ``ready`` once a subscription has matched (at
 once with ``--now``), then publishes the next DATA on each SIGUSR1 (the first at once with
-``--now``), printing ``published K``; it exits 0 on SIGINT.
+``--now``), printing ``published K``, and with ``--repeat-hz`` republishes it at that rate (a
+best-effort sample sent before the reader has matched the writer is lost for good, so
+best-effort data comes as a stream); it exits 0 on SIGINT.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
+import time
 
 import rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
@@ -34,6 +38,8 @@ def main() -> int:
     ap.add_argument("profile", choices=sorted(PROFILES))
     ap.add_argument("data", nargs="+")
     ap.add_argument("--now", action="store_true", help="publish the first DATA at once, matched or not")
+    ap.add_argument("--repeat-hz", type=float, default=0.0,
+                    help="republish the newest DATA at this rate (a stream, as best-effort data is sent)")
     args = ap.parse_args()
     items = [[] if d == "-" else [float(v) for v in d.split(",")] for d in args.data]
     state = {"pending": 1 if args.now else 0, "stop": False}
@@ -46,12 +52,18 @@ def main() -> int:
         rclpy.spin_once(node, timeout_sec=0.01)
     print("ready", flush=True)
     sent = 0
+    period = 1.0 / args.repeat_hz if args.repeat_hz > 0.0 else math.inf
+    t_next = math.inf
     while not state["stop"]:
         while sent < min(state["pending"], len(items)):
             pub.publish(Float64MultiArray(data=items[sent]))
             sent += 1
+            t_next = time.monotonic() + period
             print(f"published {sent}", flush=True)
-        rclpy.spin_once(node, timeout_sec=0.01)
+        if sent and time.monotonic() >= t_next:
+            pub.publish(Float64MultiArray(data=items[sent - 1]))
+            t_next += period
+        rclpy.spin_once(node, timeout_sec=0.005)
     node.destroy_node()
     rclpy.try_shutdown()
     return 0

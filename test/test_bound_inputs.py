@@ -33,10 +33,14 @@ LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 def bound_publisher(name: str, env, log_dir: Path, topic: str, profile: str, *data: str,
                     now: bool = False) -> NodeProcess:
     """``test/bound_publisher.py`` in its own process: publishes the next ``data`` on each
-    :func:`publish_next` (the first at once if ``now``)."""
+    :func:`publish_next` (the first at once if ``now``).  Best effort (``sensor``) is a 20 Hz
+    stream, as such data is sent: one best-effort sample can be lost for good (it is when it
+    goes out before the reader has matched the writer)."""
     argv = [sys.executable, str(REPO / "test" / "bound_publisher.py"), topic, profile, *data]
     if now:
         argv.append("--now")
+    if profile == "sensor":
+        argv += ["--repeat-hz", "20"]
     return NodeProcess(name, argv, env, log_dir)
 
 
