@@ -98,7 +98,7 @@ class ConstrainedSmcController(LifecycleNode):
         self._inputs: Dict[str, InputTopic] = {}
         self._graph_timer = None
         self._first_pending = False  # the first command of an activation: read the graph, log the bounds
-        self._wrong_types: List[str] = []  # publishers of a wrong type on the inputs, now
+        self._wrong_types: Dict[str, List[str]] = {}  # input topic -> its wrong-typed publishers, now
         self._wrong_types_logged = set()
         self._stale = False
         self._steps_without_state = 0
@@ -477,20 +477,18 @@ class ConstrainedSmcController(LifecycleNode):
         if self.arbiter is None:
             return
         required = self.cfg["required"]
-        wrong_types = [w for w in self._wrong_types if not everything and w.split(":", 1)[0] not in SOURCES]
         for topic, inp in self._inputs.items():
             if not everything and topic not in SOURCES:
                 continue
             count, wrong = inp.publishers(self)
             if topic in SOURCES:
                 self.arbiter.expect(topic, topic in required or count > 0)
-            for t in wrong:
-                text = f"{topic}: publisher of type {t}, not {inp.msg_type.__name__}"
-                wrong_types.append(text)
+            texts = [f"{topic}: publisher of type {t}, not {inp.msg_type.__name__}" for t in wrong]
+            for text in texts:
                 if text not in self._wrong_types_logged:  # once per topic and type
                     self._wrong_types_logged.add(text)
                     self.get_logger().error(text + ": its messages are not received")
-        self._wrong_types = wrong_types
+            self._wrong_types[topic] = texts
 
     # -- diagnostics --------------------------------------------------------------------------
     def _loop_stats(self) -> Tuple[float, float, int]:
@@ -527,7 +525,7 @@ class ConstrainedSmcController(LifecycleNode):
             elif self.arbiter.timed_out(name, now):
                 level = max(level, DiagnosticStatus.WARN)
                 messages.append(f"{name} timed out: fallback bound")
-        incidents = self._wrong_types + self.incidents.summary()
+        incidents = [t for texts in self._wrong_types.values() for t in texts] + self.incidents.summary()
         if incidents:
             level = DiagnosticStatus.ERROR
             messages += incidents

@@ -42,16 +42,16 @@ QOS_LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, histor
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def qos_any(depth: int) -> QoSProfile:
-    """The reader every publisher matches (best effort, volatile): it requests the least of both."""
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST,
-                      durability=DurabilityPolicy.VOLATILE)
+#: the input reader every publisher matches (best effort, volatile: it requests the least of both),
+#: keep last 1, so a node that fell behind computes from the newest sample
+QOS_ANY = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST,
+                     durability=DurabilityPolicy.VOLATILE)
 
 
-def qos_reliable(depth: int) -> QoSProfile:
-    """A reliable volatile reader: reliable and latched publishers match it."""
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                      durability=DurabilityPolicy.VOLATILE)
+def _policy_name(event) -> str:
+    """The last incompatible policy of an rclpy QoS event, e.g. ``DURABILITY``."""
+    policy = getattr(event.last_policy_kind, "name", str(event.last_policy_kind))
+    return policy.replace("RMW_QOS_POLICY_", "")
 
 
 class QosIncidents:
@@ -73,8 +73,7 @@ class QosIncidents:
     def qos_event(self, topic: str):
         """An ``incompatible_qos`` callback for ``topic``'s catch-all reader."""
         def on_event(event) -> None:
-            policy = getattr(event.last_policy_kind, "name", str(event.last_policy_kind))
-            self.add(topic, "publisher with incompatible QoS, policy " + policy.replace("RMW_QOS_POLICY_", ""),
+            self.add(topic, "publisher with incompatible QoS, policy " + _policy_name(event),
                      max(1, int(event.total_count_change)))
         return on_event
 
@@ -94,8 +93,7 @@ class InputTopic:
     transient-local reader so that a latched publisher's last message reaches a node started
     later.  ``reliable``: add a reliable volatile reader, so that a reliable volatile publisher's
     single message (an override) is delivered reliably rather than best effort.  A stream
-    (joint states, torques) has only the catch-all reader, keep last ``depth``: a node that fell
-    behind computes from the newest sample.
+    (joint states, torques) has only the catch-all reader.  Every reader keeps the newest message.
 
     With several readers a message matched by more than one arrives more than once: a message
     equal to one that another reader passed on within ``dedup_window_s``, and that this reader
@@ -106,17 +104,16 @@ class InputTopic:
     """
 
     def __init__(self, node: Node, msg_type, topic: str, callback: Callable[[Any], None], *,
-                 latched: bool = False, reliable: bool = False, depth: int = 1,
+                 latched: bool = False, reliable: bool = False,
                  incidents: Optional[QosIncidents] = None, dedup_window_s: float = 10.0) -> None:
         self.topic = topic
         self.msg_type = msg_type
         on_qos = incidents.qos_event(topic) if incidents is not None else None
-        profiles = [qos_any(depth)]
+        profiles = [QOS_ANY]
         if reliable:
-            profiles.append(qos_reliable(depth))
+            profiles.append(QOS_COMMAND)  # reliable, volatile, keep last 1
         if latched:
-            profiles.append(QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                       history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            profiles.append(QOS_LATCHED)
         self.subscriptions = []
         self.copies_dropped = 0  # copies of a message passed on through another reader
         if len(profiles) == 1:
@@ -179,8 +176,8 @@ def volatile_publisher_events(logger) -> PublisherEventCallbacks:
     reader's durability mismatch is by design (the catch-all reader takes the messages); any
     other incompatible subscription is logged as rclpy would."""
     def on_incompatible(event) -> None:
-        policy = getattr(event.last_policy_kind, "name", str(event.last_policy_kind))
-        if "DURABILITY" not in policy:
+        policy = _policy_name(event)
+        if policy != "DURABILITY":
             logger.warn(f"a subscription requests QoS this publisher does not offer, policy {policy}")
     return PublisherEventCallbacks(incompatible_qos=on_incompatible)
 
