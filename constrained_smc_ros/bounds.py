@@ -119,6 +119,9 @@ class BoundArbiter:
                 raise ValueError(f"timeout of bound source {name!r} must be >= 0 s, got {timeout!r}")
         self.n = n_joints
         self.ceiling = maxv + list(maxv)
+        #: what each of the 2N ceilings is called in ``limiting`` (a node sets "urdf_limit" where
+        #: the URDF's velocity limit is below ``max_velocity``)
+        self.ceiling_names: List[str] = ["max_velocity"] * (2 * n_joints)
         self.eta_dot_max = float(eta_dot_max)
         self.rise_rate = float(rise_rate)
         self.fallback = float(fallback)
@@ -195,7 +198,7 @@ class BoundArbiter:
         m = 2 * self.n
         target = list(self.ceiling)
         rate = [0.0] * m
-        limiting = ["max_velocity"] * m
+        limiting = list(self.ceiling_names)
         fallback = self.fallback
         for src in self.sources.values():
             if src.bounds is None:

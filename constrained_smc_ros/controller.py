@@ -1,7 +1,9 @@
 """The MIMO constrained controller of Section IV: Algorithm 1 per joint inside computed torque.
 
-``tau = B(q) nu + C(q, qdot) qdot + g(q)`` (eq. 62) with ``nu_j`` from Algorithm 1 (eqs. 63-65).
-Each joint's manifolds sit ``margin`` below its bounds: ``eta_j = l_j - margin`` (eq. 66).
+``tau = M(q) nu + C(q, qdot) qdot + g(q)`` (eq. 62, general form, from a
+:class:`~constrained_smc_ros.models.RobotModel`) with ``nu_j`` from Algorithm 1 (eqs. 63-65),
+one channel per joint.  Each joint's manifolds sit ``margin_j`` below its bounds:
+``eta_j = l_j - margin_j`` (eq. 66).
 
 Units: rad, rad/s, rad/s^2, N m.  No ROS and no I/O in this module.
 """
@@ -9,10 +11,10 @@ Units: rad, rad/s, rad/s^2, N m.  No ROS and no I/O in this module.
 from __future__ import annotations
 
 import math
-from typing import Optional, Sequence, Tuple
+from typing import List, Optional, Sequence, Tuple
 
+from .models import RobotModel
 from .smc import LawOutput, SmcParams, control_law_detail
-from .two_link import TwoLinkParams, computed_torque
 from .waypoints import PAPER_MARGIN_RAD_S
 
 
@@ -32,69 +34,85 @@ def manifold_offset(bound_rad_s: float, margin_rad_s: float, eta_floor_rad_s: fl
     return 0.5 * bound_rad_s, True
 
 
-class TwoLinkConstrainedController:
-    """Two joints, each with its own :class:`SmcParams`, wrapped by computed torque (eq. 62).
+def per_joint(name: str, value: "object | Sequence[object]", n: int) -> tuple:
+    """One value for every joint, or exactly ``n`` values (``ValueError`` otherwise)."""
+    if isinstance(value, (list, tuple)):
+        if len(value) != n:
+            raise ValueError(f"{name} must be one value or {n} (one per joint), got {len(value)}")
+        return tuple(value)
+    return (value,) * n
+
+
+def _positive(name: str, values: Sequence[float]) -> Tuple[float, ...]:
+    out = tuple(float(v) for v in values)
+    if not all(math.isfinite(v) and v > 0.0 for v in out):
+        raise ValueError(f"{name} must be > 0, got {list(values)!r}")
+    return out
+
+
+class ConstrainedController:
+    """``model.nv`` channels of Algorithm 1, each with its own :class:`SmcParams`, wrapped by
+    computed torque (eq. 62).
 
     Args:
-        params: one ``SmcParams`` for both joints or one per joint.
-        model: the nominal robot model used by computed torque.
-        margin_rad_s: ``l - eta`` of eq. (66), > 0.
+        params: one ``SmcParams`` for every joint or one per joint.
+        model: the nominal robot model (its joint order is the command order).
+        margin_rad_s: ``l - eta`` of eq. (66), > 0: one value or one per joint.
         eta_floor_rad_s: lowest ``eta`` used; default ``1.02 * eta_min`` (eq. 10 needs ``eta > eta_m``).
         effort_limits_nm: optional per-joint torque saturation; the guarantee then holds only while
             the law's demand stays inside the limits.
     """
 
-    n_joints = 2
-
     def __init__(
         self,
         params: "SmcParams | Sequence[SmcParams]",
-        model: Optional[TwoLinkParams] = None,
-        margin_rad_s: float = PAPER_MARGIN_RAD_S,
+        model: RobotModel,
+        margin_rad_s: "float | Sequence[float]" = PAPER_MARGIN_RAD_S,
         eta_floor_rad_s: Optional[float] = None,
         effort_limits_nm: Optional[Sequence[float]] = None,
     ) -> None:
-        if isinstance(params, SmcParams):
-            params = (params, params)
-        params = tuple(params)
-        if len(params) != 2 or not all(isinstance(p, SmcParams) for p in params):
-            raise ValueError("params must be one SmcParams or a sequence of two")
-        if not (math.isfinite(margin_rad_s) and margin_rad_s > 0.0):
-            raise ValueError(f"margin_rad_s must be > 0, got {margin_rad_s!r}")
-        self.params = params
-        self.model = model if model is not None else TwoLinkParams()
-        self.margin_rad_s = float(margin_rad_s)
-        if eta_floor_rad_s is None:
-            self.eta_floor = tuple(1.02 * p.eta_min for p in params)
-        else:
+        if not isinstance(model, RobotModel):
+            raise ValueError(f"model must be a RobotModel, got {type(model).__name__}")
+        self.model = model
+        self.n_joints = n = model.nv
+        self.set_params(params)
+        self.margin = _positive("margin_rad_s", per_joint("margin_rad_s", margin_rad_s, n))
+        if eta_floor_rad_s is not None:
             if not (math.isfinite(eta_floor_rad_s) and eta_floor_rad_s > 0.0):
                 raise ValueError(f"eta_floor_rad_s must be > 0, got {eta_floor_rad_s!r}")
-            for p in params:
+            for p in self.params:
                 if eta_floor_rad_s <= p.eta_min:
                     raise ValueError(
-                        f"eta_floor_rad_s must be > eta_min={p.eta_min} (eq. 10), got {eta_floor_rad_s!r}"
-                    )
-            self.eta_floor = (float(eta_floor_rad_s),) * 2
+                        f"eta_floor_rad_s must be > eta_min={p.eta_min} (eq. 10), got {eta_floor_rad_s!r}")
+            self.eta_floor = (float(eta_floor_rad_s),) * n
         if effort_limits_nm is not None:
             limits = tuple(float(v) for v in effort_limits_nm)
-            if len(limits) != 2 or not all(math.isfinite(v) and v > 0.0 for v in limits):
-                raise ValueError(f"effort_limits_nm must be two positive numbers, got {effort_limits_nm!r}")
-            self.effort_limits: Optional[Tuple[float, float]] = limits
+            if len(limits) != n or not all(v > 0.0 for v in limits):
+                raise ValueError(f"effort_limits_nm must be {n} values > 0 (inf = none), got {effort_limits_nm!r}")
+            self.effort_limits: Optional[Tuple[float, ...]] = limits
         else:
             self.effort_limits = None
         self.saturation_count = 0
         self.clamp_count = 0
-        self.last: Tuple[LawOutput, LawOutput] = (LawOutput(0.0, 0, 0.0, 0.0, 0.0),) * 2
-        self.last_eta: Tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self.peak_torque = [0.0] * n  # max |tau_j| commanded so far, N m (before saturation)
+        self.last: List[LawOutput] = [LawOutput(0.0, 0, 0.0, 0.0, 0.0)] * n
+        self.last_eta: List[float] = [0.0] * (2 * n)  # eta upper, eta lower per joint
+        self._nu = [0.0] * n
+        self._joints = range(n)
 
     def set_params(self, params: "SmcParams | Sequence[SmcParams]") -> None:
-        """Swap gains and boundary layers; they take effect at the next :meth:`step`."""
-        if isinstance(params, SmcParams):
-            params = (params, params)
-        params = tuple(params)
-        if len(params) != 2 or not all(isinstance(p, SmcParams) for p in params):
-            raise ValueError("params must be one SmcParams or a sequence of two")
-        self.params = params
+        """Swap gains and boundary layers (and the eta floor ``1.02 eta_min``); they take effect
+        at the next :meth:`step`."""
+        n = self.model.nv
+        seq = per_joint("params", params, n)
+        if not all(isinstance(p, SmcParams) for p in seq):
+            raise ValueError(f"params must be one SmcParams or {n}")
+        self.params = seq
+        self.eta_floor = tuple(1.02 * p.eta_min for p in seq)
+
+    def set_margin(self, margin_rad_s: "float | Sequence[float]") -> None:
+        """Set ``l - eta`` of eq. (66), rad/s (one value or one per joint)."""
+        self.margin = _positive("margin_rad_s", per_joint("margin_rad_s", margin_rad_s, self.n_joints))
 
     def step(
         self,
@@ -105,29 +123,40 @@ class TwoLinkConstrainedController:
         lower: Sequence[float],
         upper_dot: Sequence[float],
         lower_dot: Sequence[float],
-    ) -> Tuple[float, float]:
+    ) -> List[float]:
         """One control step: joint torques (N m) from the state and the effective bounds.
 
         ``upper``/``lower`` are the bound magnitudes ``l_c1``, ``l_c2`` per joint (rad/s),
         ``upper_dot``/``lower_dot`` their time derivatives (rad/s^2).
         """
-        margin = self.margin_rad_s
-        eu1, cu1 = manifold_offset(upper[0], margin, self.eta_floor[0])
-        el1, cl1 = manifold_offset(lower[0], margin, self.eta_floor[0])
-        eu2, cu2 = manifold_offset(upper[1], margin, self.eta_floor[1])
-        el2, cl2 = manifold_offset(lower[1], margin, self.eta_floor[1])
-        if cu1 or cl1 or cu2 or cl2:
+        margin, floor, params = self.margin, self.eta_floor, self.params
+        last, eta, nu = self.last, self.last_eta, self._nu
+        clamped = False
+        for j in self._joints:
+            m, f = margin[j], floor[j]
+            eu, cu = manifold_offset(upper[j], m, f)  # eq. (66)
+            el, cl = manifold_offset(lower[j], m, f)
+            clamped = clamped or cu or cl
+            # eq. (66): eta_dot = l_dot (the margin is constant).
+            r = control_law_detail(q[j], q_dot[j], w[j], eu, el, upper_dot[j], lower_dot[j], params[j])
+            last[j] = r
+            eta[2 * j] = eu
+            eta[2 * j + 1] = el
+            nu[j] = r[0]
+        if clamped:
             self.clamp_count += 1
-        # eq. (66): eta_dot = l_dot (the margin is constant).
-        r1 = control_law_detail(q[0], q_dot[0], w[0], eu1, el1, upper_dot[0], lower_dot[0], self.params[0])
-        r2 = control_law_detail(q[1], q_dot[1], w[1], eu2, el2, upper_dot[1], lower_dot[1], self.params[1])
-        self.last = (r1, r2)
-        self.last_eta = (eu1, el1, eu2, el2)
-        tau1, tau2 = computed_torque(q[0], q[1], q_dot[0], q_dot[1], r1[0], r2[0], self.model)  # eq. (62)
+        tau = self.model.computed_torque(q, q_dot, nu)  # eq. (62)
+        peak = self.peak_torque
         lim = self.effort_limits
-        if lim is not None:
-            if tau1 > lim[0] or tau1 < -lim[0] or tau2 > lim[1] or tau2 < -lim[1]:
-                self.saturation_count += 1
-                tau1 = max(-lim[0], min(lim[0], tau1))
-                tau2 = max(-lim[1], min(lim[1], tau2))
-        return tau1, tau2
+        saturated = False
+        for j in self._joints:
+            t = tau[j]
+            a = t if t >= 0.0 else -t
+            if a > peak[j]:
+                peak[j] = a
+            if lim is not None and a > lim[j]:
+                saturated = True
+                tau[j] = lim[j] if t > 0.0 else -lim[j]
+        if saturated:
+            self.saturation_count += 1
+        return tau

@@ -252,6 +252,23 @@ def check_array(name: str, value: Sequence[float], length: int, positive: bool =
     return values
 
 
+def check_per_joint(name: str, value: Any, n: int, minimum: float = 0.0, strict: bool = True) -> List[float]:
+    """One number for every joint, or ``n`` numbers (one per joint), each finite and ``> minimum``
+    (``>= minimum`` unless ``strict``); else :class:`ParameterError`."""
+    try:
+        values = [float(v) for v in (value if isinstance(value, (list, tuple)) else [value])]
+    except (TypeError, ValueError):
+        raise ParameterError(f"parameter '{name}' must be numbers, got {value!r}") from None
+    if len(values) == 1:
+        values = values * n
+    ok = all(math.isfinite(v) and (v > minimum if strict else v >= minimum) for v in values)
+    if len(values) != n or not ok:
+        rule = (">" if strict else ">=") + f" {minimum:g}"
+        raise ParameterError(f"parameter '{name}' must be one value or {n} (one per joint), each {rule}, "
+                             f"got {value!r}")
+    return values
+
+
 def make_executor(kind: str):
     """``events`` (rclpy.experimental.EventsExecutor, the default: fewer missed periods and
     a third of the CPU, see benchmarks/REPORT.md) or ``single`` (SingleThreadedExecutor)."""

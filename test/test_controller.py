@@ -6,7 +6,8 @@ import math
 
 import pytest
 
-from constrained_smc_ros.controller import TwoLinkConstrainedController, manifold_offset
+from constrained_smc_ros.controller import ConstrainedController, manifold_offset
+from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.smc import MODE_C1, MODE_TRACKING, SmcParams, control_law_detail
 from constrained_smc_ros.two_link import TwoLinkParams, computed_torque
 from constrained_smc_ros.waypoints import DEG, PAPER_MARGIN_RAD_S
@@ -39,6 +40,11 @@ def test_paper_funnel_never_clamps() -> None:
     assert not clamped and eta == pytest.approx(6.0 * DEG)
 
 
+def TwoLinkConstrainedController(params=None, **kw) -> ConstrainedController:
+    """The controller on the paper's two-link model."""
+    return ConstrainedController(params, TwoLinkModel(), **kw)
+
+
 def _args() -> tuple:
     return (0.2, -0.6), (0.3, -0.1), (0.5, -0.9), (1.0, 1.0), (1.0, 1.0), (0.0, 0.0), (0.0, 0.0)
 
@@ -51,7 +57,7 @@ def test_step_is_computed_torque_of_algorithm1() -> None:
     r1 = control_law_detail(q[0], qd[0], w[0], up[0] - m, lo[0] - m, upd[0], lod[0], P)
     r2 = control_law_detail(q[1], qd[1], w[1], up[1] - m, lo[1] - m, upd[1], lod[1], P)
     assert r1.mode == MODE_C1 and r2.mode == MODE_TRACKING  # 0.5 > 0.4 - margin
-    assert ctrl.last == (r1, r2)
+    assert ctrl.last == [r1, r2]
     assert ctrl.last_eta == pytest.approx((up[0] - m, lo[0] - m, up[1] - m, lo[1] - m))
     assert tau == pytest.approx(computed_torque(q[0], q[1], qd[0], qd[1], r1.u, r2.u, TwoLinkParams()))
     assert ctrl.saturation_count == 0 and ctrl.clamp_count == 0
@@ -71,7 +77,7 @@ def test_effort_saturation_counts() -> None:
     raw = free.step(*_args())
     assert abs(raw[0]) > 50.0 and abs(raw[1]) < 5000.0
     tau = ctrl.step(*_args())
-    assert tau == (math.copysign(50.0, raw[0]), pytest.approx(raw[1]))
+    assert tau == [math.copysign(50.0, raw[0]), pytest.approx(raw[1])]
     assert ctrl.saturation_count == 1
     ctrl.step(*_args())
     assert ctrl.saturation_count == 2  # counted per step
@@ -111,7 +117,7 @@ def test_set_params_takes_effect() -> None:
     ({"eta_floor_rad_s": -1.0}, "eta_floor_rad_s"),
     ({"effort_limits_nm": (10.0,)}, "effort_limits_nm"),
     ({"effort_limits_nm": (10.0, 0.0)}, "effort_limits_nm"),
-    ({"effort_limits_nm": (10.0, math.inf)}, "effort_limits_nm"),
+    ({"effort_limits_nm": (10.0, -1.0)}, "effort_limits_nm"),
 ])
 def test_controller_validation(kwargs: dict, match: str) -> None:
     kw = {"params": P, **kwargs}

@@ -22,7 +22,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 
-from constrained_smc_ros.controller import TwoLinkConstrainedController
+from constrained_smc_ros.controller import ConstrainedController
+from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.node_common import QOS_COMMAND, QOS_LATCHED
 from constrained_smc_ros.smc import DEFAULT_EPS, SmcParams
 from constrained_smc_ros.two_link import TwoLinkParams, gravity
@@ -51,9 +52,9 @@ OK, WARN, ERROR = 0, 1, 2
 def expected_tau(q=Q, qd=QD, w=W, bound: float = PI, smc: Optional[SmcParams] = None,
                  effort_limits=None) -> Tuple[float, float]:
     """What the controller must command for a constant state under a constant symmetric bound."""
-    ctrl = TwoLinkConstrainedController(smc or SmcParams(**DEFAULT_EPS), MODEL, PAPER_MARGIN_RAD_S,
-                                        effort_limits_nm=effort_limits)
-    return ctrl.step(q, qd, w, [bound, bound], [bound, bound], [0.0, 0.0], [0.0, 0.0])
+    ctrl = ConstrainedController(smc or SmcParams(**DEFAULT_EPS), TwoLinkModel(MODEL), PAPER_MARGIN_RAD_S,
+                                 effort_limits_nm=effort_limits)
+    return tuple(ctrl.step(q, qd, w, [bound, bound], [bound, bound], [0.0, 0.0], [0.0, 0.0]))
 
 
 def start_controller(node_env, tmp_path: Path, *params: str, name: str = "controller",

@@ -1,0 +1,8 @@
+"""Nominal robot models behind one interface (:class:`RobotModel`): the paper's two-link robot
+(Appendix I, no extra dependency) and any arm from its URDF (Pinocchio, imported on use).
+
+No ROS and no I/O in this package."""
+
+from .base import RobotModel, check_vector
+
+__all__ = ["RobotModel", "check_vector"]

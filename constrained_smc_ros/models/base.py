@@ -1,0 +1,76 @@
+"""What the controller needs of a nominal robot model.
+
+The controller (:mod:`constrained_smc_ros.controller`) runs one Algorithm 1 channel per joint
+and maps the virtual inputs ``nu`` (rad/s^2) to torques by computed torque, the general form
+of eq. (62): ``tau = M(q) nu + C(q, qdot) qdot + g(q)`` (N m), plus whatever the model knows of
+its joint friction.  A model has a fixed joint order (the controller's ``joints``, the command
+order), per-joint limits from its description, and the few terms the robustness check
+(:mod:`constrained_smc_ros.robustness`) needs.
+
+Units: rad (m for a prismatic joint), rad/s, rad/s^2, N m (N), kg m^2.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from typing import List, Optional, Sequence, Tuple
+
+
+def check_vector(name: str, values: Sequence[float], n: int, positive: bool = False,
+                 non_negative: bool = False) -> Tuple[float, ...]:
+    """``values`` as a tuple of ``n`` finite floats, or ``ValueError`` naming ``name``."""
+    try:
+        out = tuple(float(v) for v in values)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {n} numbers, got {values!r}") from None
+    if len(out) != n or not all(math.isfinite(v) for v in out):
+        raise ValueError(f"{name} must be {n} finite numbers, got {list(values)!r}")
+    if positive and not all(v > 0.0 for v in out):
+        raise ValueError(f"{name} must be > 0, got {list(out)}")
+    if non_negative and not all(v >= 0.0 for v in out):
+        raise ValueError(f"{name} must be >= 0, got {list(out)}")
+    return out
+
+
+class RobotModel(ABC):
+    """A nominal model of ``nv`` controlled joints.
+
+    Attributes:
+        joint_names: the controlled joints, in command order.
+        velocity_limits: per joint, rad/s; ``inf`` where the description gives none.
+        effort_limits: per joint, N m; ``inf`` where the description gives none.
+        position_lower, position_upper: per joint, rad; ``-inf``/``inf`` where none.
+    """
+
+    joint_names: Tuple[str, ...]
+    velocity_limits: Tuple[float, ...]
+    effort_limits: Tuple[float, ...]
+    position_lower: Tuple[float, ...]
+    position_upper: Tuple[float, ...]
+
+    @property
+    def nv(self) -> int:
+        """Number of controlled joints."""
+        return len(self.joint_names)
+
+    @abstractmethod
+    def computed_torque(self, q: Sequence[float], qd: Sequence[float], nu: Sequence[float]) -> List[float]:
+        """Eq. (62), general form: ``M(q) nu + C(q, qdot) qdot + g(q)`` plus the known joint friction, N m."""
+
+    @abstractmethod
+    def gravity(self, q: Sequence[float]) -> List[float]:
+        """``g(q)``, N m: the safe hold of the controller."""
+
+    @abstractmethod
+    def mass_matrix(self, q: Sequence[float]) -> List[List[float]]:
+        """``M(q)``, symmetric positive definite, kg m^2 (rows in joint order)."""
+
+    def bias(self, q: Sequence[float], qd: Sequence[float]) -> List[float]:
+        """``C(q, qdot) qdot + g(q)`` plus the known friction, N m (computed torque with ``nu = 0``)."""
+        return self.computed_torque(q, qd, [0.0] * self.nv)
+
+    def payload_jacobian(self, q: Sequence[float], link: Optional[str] = None) -> List[List[float]]:
+        """Rows ``x, y, z`` of the translational Jacobian (world frame) of ``link`` (default: the
+        tool end), m/rad: a force ``F`` there gives the joint torques ``J^T F``."""
+        raise NotImplementedError(f"{type(self).__name__} has no payload Jacobian")
