@@ -1,7 +1,7 @@
 """Controllers compared with the paper's in benchmarks/run.py, all on the same offline loop.
 
 Each class has the ``step(q, q_dot, w, upper, lower, upper_dot, lower_dot) -> (tau1, tau2)``
-interface of :class:`constrained_smc_ros.controller.TwoLinkConstrainedController`, so that
+interface of :class:`constrained_smc_ros.controller.ConstrainedController`, so that
 ``sim_node.offline.run_scenario(cfg, controller_factory=...)`` runs it through the same plant,
 waypoint manager, bound arbiter and funnel monitor (eq. 61).  Units: rad, rad/s, rad/s^2, N m.
 """
@@ -11,7 +11,8 @@ from __future__ import annotations
 import math
 from typing import Callable, List, Optional, Sequence, Tuple
 
-from constrained_smc_ros.controller import TwoLinkConstrainedController
+from constrained_smc_ros.controller import ConstrainedController
+from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.smc import LawOutput
 from constrained_smc_ros.two_link import TwoLinkParams, computed_torque
 from sim_node.offline import ScenarioConfig
@@ -29,7 +30,7 @@ class TrackingOnlyController:
     """
 
     def __init__(self, cfg: ScenarioConfig, model: TwoLinkParams) -> None:
-        self.inner = TwoLinkConstrainedController(cfg.smc, model, cfg.margin_rad_s)
+        self.inner = ConstrainedController(cfg.smc, TwoLinkModel(model), cfg.margin_rad_s)
         self._big = (UNBOUNDED_RAD_S, UNBOUNDED_RAD_S)
         self._zero = (0.0, 0.0)
 
@@ -119,7 +120,7 @@ class InstrumentedController:
     """
 
     def __init__(self, cfg: ScenarioConfig, model: TwoLinkParams) -> None:
-        self.inner = TwoLinkConstrainedController(cfg.smc, model, cfg.margin_rad_s)
+        self.inner = ConstrainedController(cfg.smc, TwoLinkModel(model), cfg.margin_rad_s)
         self.max_eta_dot = 0.0
         self.min_eta = math.inf
 

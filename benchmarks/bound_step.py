@@ -1,7 +1,7 @@
 """Bound-step study: recovery after a downward step of the velocity bound (issue 4).
 
 ROS-free closed loop of the core classes the nodes run: :class:`sim_node.plant.TwoLinkPlant`
-(true plant with friction), :class:`TwoLinkConstrainedController` (Algorithm 1 in computed
+(true plant with friction), :class:`ConstrainedController` (Algorithm 1 in computed
 torque, paper parameters), :class:`BoundArbiter` (the controller node's bound merging, with the
 bound published on ``velocity_bounds_override`` in the N layout, as a user would).
 
@@ -34,7 +34,8 @@ from typing import Dict, List, Optional, Sequence
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from constrained_smc_ros.bounds import BoundArbiter  # noqa: E402
-from constrained_smc_ros.controller import TwoLinkConstrainedController  # noqa: E402
+from constrained_smc_ros.controller import ConstrainedController
+from constrained_smc_ros.models.two_link import TwoLinkModel  # noqa: E402
 from constrained_smc_ros.smc import DEFAULT_EPS, SmcParams  # noqa: E402
 from constrained_smc_ros.two_link import TwoLinkParams  # noqa: E402
 from constrained_smc_ros.waypoints import PAPER_MARGIN_RAD_S, PAPER_WAYPOINTS, make_waypoints  # noqa: E402
@@ -74,7 +75,7 @@ def run_step(l1: float, loop: Loop, params: SmcParams, l0: float = L0, with_rate
     q0 = make_waypoints(PAPER_WAYPOINTS, model)[0].q
     plant = TwoLinkPlant(q0, model, FrictionParams())
     plant.brake_engaged = False
-    ctrl = TwoLinkConstrainedController(params, model, PAPER_MARGIN_RAD_S)
+    ctrl = ConstrainedController(params, TwoLinkModel(model), PAPER_MARGIN_RAD_S)
     arb = BoundArbiter(2, [math.pi, math.pi], params.eta_dot_max, {SOURCE: 0.0}, fallback=0.2)
     w = (q0[0] + 6.0, q0[1] + 6.0)
     n_sub = int(round(1.0 / (loop.rate_hz * loop.plant_step_s)))

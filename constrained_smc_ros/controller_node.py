@@ -6,6 +6,15 @@ Node name ``constrained_smc_controller``.  Subscribes ``joint_states``, ``joint_
 forward controllers expect) from a timer at ``rate_hz`` using the newest state, its internal
 state on ``controller_state`` and health on ``/diagnostics``.
 
+Joints: ``joints`` (any number, the command order).  ``joint_states`` is read by name, so it
+may carry other joints too (a gripper's); a controlled joint that is missing, non-finite or
+named twice rejects the message.  Model: ``model: two_link`` (Appendix I, ``model.*``
+parameters) or ``model: urdf`` (Pinocchio, from the ``robot_description`` parameter or, when it
+is empty, the latched ``robot_description`` topic); joints that are not controlled are locked in
+the model at their first measured positions.  A URDF's ``<limit velocity>`` is a ceiling always
+obeyed (with ``max_velocity`` and the bound topics, by min); ``<limit effort>`` is checked
+(peak commanded torque in diagnostics) and, with ``effort_limits: urdf``, saturates.
+
 Inputs take publishers of any usual QoS (:class:`~constrained_smc_ros.node_common.InputTopic`).
 A bound topic named in ``required_bound_sources``, or with a publisher (the graph is read every
 ``GRAPH_PERIOD_S`` and before the first command of an activation), counts as
@@ -35,26 +44,28 @@ from rclpy.duration import Duration
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import State, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from geometry_msgs.msg import Wrench
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from .bounds import BoundArbiter
-from .controller import TwoLinkConstrainedController
+from .controller import ConstrainedController
+from .models import RobotModel
+from .models.two_link import TwoLinkModel
 from .node_common import (
     QOS_COMMAND,
     QOS_STREAM,
     InputTopic,
     ParameterError,
     QosIncidents,
-    check_array,
     check_joints,
     check_non_negative,
+    check_per_joint,
     check_positive,
     declare,
     run_node,
 )
 from .params import MODEL_DEFAULTS, SMC_DEFAULTS, SMC_DESCRIPTIONS, model_from_values, smc_from_values
 from .smc import MODE_NAMES
-from .two_link import gravity
 from .waypoints import PAPER_MARGIN_RAD_S
 
 STATE_FIELDS = ("mode", "sigma_r", "sigma_c1", "sigma_c2", "l_upper", "l_lower", "eta_upper", "eta_lower",
@@ -62,12 +73,15 @@ STATE_FIELDS = ("mode", "sigma_r", "sigma_c1", "sigma_c2", "l_upper", "l_lower",
 SOURCES = ("velocity_bounds", "velocity_bounds_override")
 #: how often the ROS graph is read for bound publishers and wrong-typed publishers (s)
 GRAPH_PERIOD_S = 0.1
-#: parameters that may change while running (validated, applied at the next control step)
-RUNTIME = tuple(SMC_DEFAULTS) + ("bound_margin", "max_velocity", "fallback_velocity_bound")
+#: parameters that may change while running (validated, applied at the next control step);
+#: the per-joint overrides ``gains.<joint>.<name>`` of these may change too
+PER_JOINT = tuple(SMC_DEFAULTS) + ("bound_margin",)
+RUNTIME = PER_JOINT + ("max_velocity", "fallback_velocity_bound")
+MODELS = ("two_link", "urdf")
 
 
 class ConstrainedSmcController(LifecycleNode):
-    """Thin ROS shell around :class:`TwoLinkConstrainedController` and :class:`BoundArbiter`."""
+    """Thin ROS shell around :class:`ConstrainedController` and :class:`BoundArbiter`."""
 
     def __init__(self) -> None:
         super().__init__("constrained_smc_controller")
@@ -78,22 +92,27 @@ class ConstrainedSmcController(LifecycleNode):
         self._trigger_state = d["trigger"] == "state"
         self.stop_requested = False
         self.exit_code = 0
-        self.ctrl: Optional[TwoLinkConstrainedController] = None
+        self.ctrl: Optional[ConstrainedController] = None
+        self.cfg: Optional[Dict[str, object]] = None
+        self.model: Optional[RobotModel] = None
+        self._model_error = ""  # why the urdf model is not built yet (diagnostics)
+        self._locks_pending = False  # lock the uncontrolled joints at their first measured positions
+        self._pending_payload: Optional[Tuple[float, float, float]] = None  # a payload before the model
         self.arbiter: Optional[BoundArbiter] = None
         self._active = False
         self._timer = None
         self._diag_timer = None
         # newest accepted inputs
-        self._q: Optional[Tuple[float, float]] = None
-        self._qd: Tuple[float, float] = (0.0, 0.0)
+        self._q: Optional[List[float]] = None
+        self._qd: List[float] = []
         self._t_state = -math.inf
         self._stamp_state = -math.inf
         self._state_tag = 0
-        self._w: Optional[Tuple[float, float]] = None
+        self._w: Optional[List[float]] = None
         self._stamp_ref = -math.inf
-        self._name_cache: Dict[Tuple[str, ...], Tuple[int, ...]] = {}
+        self._name_cache: Dict[Tuple[str, ...], Optional[Tuple[int, ...]]] = {}
         self.rejected = {"joint_states": 0, "joint_reference": 0, "velocity_bounds": 0,
-                         "velocity_bounds_override": 0}
+                         "velocity_bounds_override": 0, "robot_description": 0, "payload": 0}
         self._reject_logged: Dict[str, float] = {}
         self._inputs: Dict[str, InputTopic] = {}
         self._graph_timer = None
@@ -120,6 +139,19 @@ class ConstrainedSmcController(LifecycleNode):
     def _declare_all(self) -> Dict[str, object]:
         d: Dict[str, object] = {}
         d["joints"] = declare(self, "joints", ["joint1", "joint2"], "joint names, command order", True)
+        d["model"] = declare(self, "model", "two_link",
+                             "nominal model: two_link (Appendix I, model.* parameters) or urdf (Pinocchio)", True)
+        d["robot_description"] = declare(self, "robot_description", "",
+                                         "URDF string for model urdf; empty: the latched robot_description topic",
+                                         True)
+        d["armature"] = declare(self, "armature", [0.0],
+                                "model urdf: rotor inertia per joint, kg m^2 (one value or one per joint)", True)
+        d["compensate_urdf_friction"] = declare(
+            self, "compensate_urdf_friction", True,
+            "model urdf: add the URDF's <dynamics damping friction> to the torque", True)
+        d["payload_link"] = declare(self, "payload_link", "",
+                                    "model urdf: a payload Wrench (world frame, N) on the payload topic acts at "
+                                    "this link and is compensated; '' = none", True)
         d["rate_hz"] = declare(self, "rate_hz", 1000.0, "control rate (Hz), > 0", True)
         d["executor"] = declare(self, "executor", "events", "events (EventsExecutor) or single", True)
         d["autostart"] = declare(self, "autostart", True, "configure and activate at start-up", True)
@@ -131,8 +163,9 @@ class ConstrainedSmcController(LifecycleNode):
             d[name] = declare(self, name, default, SMC_DESCRIPTIONS[name])
         d["bound_margin"] = declare(self, "bound_margin", PAPER_MARGIN_RAD_S,
                                     "l - eta of eq. (66) (rad/s), > 0")
-        d["max_velocity"] = declare(self, "max_velocity", [math.pi, math.pi],
-                                    "always-active velocity ceiling per joint (rad/s)")
+        d["max_velocity"] = declare(self, "max_velocity", [math.pi],
+                                    "always-active velocity ceiling (rad/s): one value or one per joint; "
+                                    "a URDF velocity limit below it wins")
         d["fallback_velocity_bound"] = declare(self, "fallback_velocity_bound", 0.2,
                                                "bound a timed-out source counts as (rad/s), > 0")
         d["velocity_bounds_timeout"] = declare(self, "velocity_bounds_timeout", 0.1,
@@ -144,12 +177,27 @@ class ConstrainedSmcController(LifecycleNode):
         d["velocity_bounds_override_timeout"] = declare(self, "velocity_bounds_override_timeout", 0.0,
                                                         "timeout of velocity_bounds_override (s); 0 = holds", True)
         d["state_timeout"] = declare(self, "state_timeout", 0.05, "no valid joint state for this long (s) -> safe hold", True)
-        d["effort_limits"] = declare(self, "effort_limits", [0.0, 0.0],
-                                     "per-joint torque saturation (N m); 0 = none", True)
+        d["effort_limits"] = declare(self, "effort_limits", [0.0],
+                                     "torque saturation (N m): one value or one per joint, 0 = none; "
+                                     "or 'urdf' for the URDF's <limit effort>", True)
         d["state_publish_divider"] = declare(self, "state_publish_divider", 10,
                                              "publish controller_state every n-th step", True)
         for name, default in MODEL_DEFAULTS.items():
             d["model." + name] = declare(self, "model." + name, default, f"nominal model {name}, Table II", True)
+        # per-joint overrides gains.<joint>.<name>, declared only where the user gave one
+        self._override_names: List[str] = []
+        joints = [str(j) for j in (d["joints"] or [])]
+        for full in sorted(getattr(self, "_parameter_overrides", {})):
+            if not full.startswith("gains."):
+                continue
+            parts = full.split(".")
+            if len(parts) != 3 or parts[1] not in joints or parts[2] not in PER_JOINT:
+                raise ParameterError(
+                    f"parameter '{full}': per-joint overrides are gains.<joint>.<name> with a joint of "
+                    f"{joints} and a name of {list(PER_JOINT)}")
+            default = SMC_DEFAULTS.get(parts[2], PAPER_MARGIN_RAD_S)
+            d[full] = declare(self, full, default, f"{parts[2]} of joint {parts[1]} (overrides {parts[2]})")
+            self._override_names.append(full)
         return d
 
     def _values(self, overrides: Optional[Dict[str, object]] = None) -> Dict[str, object]:
@@ -159,15 +207,27 @@ class ConstrainedSmcController(LifecycleNode):
         return values
 
     def _check(self, v: Dict[str, object]):
-        """Validate a complete parameter set; return the core objects or raise ParameterError."""
-        joints = check_joints("joints", v["joints"], expected=2)
+        """Validate a complete parameter set; return the core objects or raise ParameterError.
+        The urdf model itself is built by configure (or when robot_description arrives)."""
+        kind = str(v["model"])
+        if kind not in MODELS:
+            raise ParameterError(f"parameter 'model' must be one of {list(MODELS)}, got {kind!r}")
+        joints = check_joints("joints", v["joints"], expected=2 if kind == "two_link" else None)
+        n = len(joints)
         rate = check_positive("rate_hz", v["rate_hz"])
-        try:
-            smc = smc_from_values(v)
-        except ValueError as exc:
-            raise ParameterError(f"parameter '{str(exc).split()[0]}': {exc}") from None
-        margin = check_positive("bound_margin", v["bound_margin"])
-        maxv = check_array("max_velocity", v["max_velocity"], 2)
+        smc = []
+        for joint in joints:  # shared values, then gains.<joint>.<name> where given
+            values = dict(v)
+            for name in PER_JOINT:
+                values[name] = v.get(f"gains.{joint}.{name}", v[name])
+            try:
+                smc.append(smc_from_values(values))
+            except ValueError as exc:
+                where = f" (joint {joint})" if any(f"gains.{joint}." in k for k in self._override_names) else ""
+                raise ParameterError(f"parameter '{str(exc).split()[0]}'{where}: {exc}") from None
+        margin = [check_positive(f"gains.{j}.bound_margin", v.get(f"gains.{j}.bound_margin", v["bound_margin"]))
+                  for j in joints]
+        maxv = check_per_joint("max_velocity", v["max_velocity"], n)
         fallback = check_positive("fallback_velocity_bound", v["fallback_velocity_bound"])
         t_funnel = check_non_negative("velocity_bounds_timeout", v["velocity_bounds_timeout"])
         t_override = check_non_negative("velocity_bounds_override_timeout", v["velocity_bounds_override_timeout"])
@@ -176,26 +236,42 @@ class ConstrainedSmcController(LifecycleNode):
         unknown = [x for x in required if x not in SOURCES]
         if unknown:
             raise ParameterError(f"parameter 'required_bound_sources' may name {list(SOURCES)}, got {unknown}")
-        limits = check_array("effort_limits", v["effort_limits"], 2, positive=False)
-        if any(x < 0.0 for x in limits):
-            raise ParameterError(f"parameter 'effort_limits' must be >= 0 (0 = none), got {limits}")
+        limits = v["effort_limits"]
+        if isinstance(limits, str):
+            if limits != "urdf" or kind != "urdf":
+                raise ParameterError(f"parameter 'effort_limits' may be the string 'urdf' only with model urdf, "
+                                     f"else numbers (0 = none), got {limits!r}")
+        else:
+            limits = check_per_joint("effort_limits", limits, n, strict=False)
+            if any(x > 0.0 for x in limits) and not all(x > 0.0 for x in limits):
+                raise ParameterError(f"parameter 'effort_limits' must be all > 0 or all 0, got {limits}")
         divider = int(v["state_publish_divider"])
         if divider < 1:
             raise ParameterError(f"parameter 'state_publish_divider' must be >= 1, got {divider}")
-        try:
-            model = model_from_values({k: v["model." + k] for k in MODEL_DEFAULTS})
-        except ValueError as exc:
-            raise ParameterError(f"parameter 'model.{str(exc).split()[0]}': {exc}") from None
+        armature = check_per_joint("armature", v["armature"], n, strict=False)
+        payload_link = str(v["payload_link"])
+        if kind == "two_link":
+            if any(armature) or payload_link:
+                raise ParameterError("parameters 'armature' and 'payload_link' need model urdf "
+                                     "(the two-link model of Table II has neither)")
+            try:
+                two_link = model_from_values({k: v["model." + k] for k in MODEL_DEFAULTS})
+            except ValueError as exc:
+                raise ParameterError(f"parameter 'model.{str(exc).split()[0]}': {exc}") from None
+        else:
+            two_link = None
         stale_steps = max(1, int(math.ceil(state_timeout * rate)))
-        return dict(joints=joints, rate=rate, stale_steps=stale_steps, smc=smc, margin=margin, maxv=maxv, fallback=fallback,
-                    t_funnel=t_funnel, t_override=t_override, state_timeout=state_timeout,
-                    limits=limits, divider=divider, model=model, required=tuple(required))
+        return dict(kind=kind, joints=joints, rate=rate, stale_steps=stale_steps, smc=smc, margin=margin,
+                    maxv=maxv, fallback=fallback, t_funnel=t_funnel, t_override=t_override,
+                    state_timeout=state_timeout, limits=limits, divider=divider, two_link=two_link,
+                    armature=armature, payload_link=payload_link, description=str(v["robot_description"]),
+                    compensate=bool(v["compensate_urdf_friction"]), required=tuple(required))
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         changes = {p.name: p.value for p in params}
-        if self.ctrl is None:  # not configured yet: configure will check them
+        if self.cfg is None:  # not configured yet: configure will check them
             return SetParametersResult(successful=True)
-        bad = [n for n in changes if n not in RUNTIME]
+        bad = [n for n in changes if n not in RUNTIME and n not in self._override_names]
         if bad:
             return SetParametersResult(successful=False, reason=f"parameter(s) {bad} can only be set at start-up")
         try:
@@ -205,16 +281,69 @@ class ConstrainedSmcController(LifecycleNode):
         self._pending_params = cfg  # applied at the next control step
         return SetParametersResult(successful=True)
 
+    def _ceiling(self, cfg) -> Tuple[List[float], List[str]]:
+        """Per joint: min(max_velocity, the model's velocity limit) and which one it is."""
+        limits = self.model.velocity_limits if self.model is not None else (math.inf,) * len(cfg["maxv"])
+        ceiling = [min(a, b) for a, b in zip(cfg["maxv"], limits)]
+        names = ["urdf_limit" if b < a else "max_velocity" for a, b in zip(cfg["maxv"], limits)]
+        return ceiling, names
+
     def _apply_runtime(self, cfg) -> None:
-        self.ctrl.set_params(cfg["smc"])
-        self.ctrl.margin_rad_s = cfg["margin"]
-        self.ctrl.eta_floor = (1.02 * cfg["smc"].eta_min,) * 2
+        if self.ctrl is not None:
+            self.ctrl.set_params(cfg["smc"])
+            self.ctrl.set_margin(cfg["margin"])
         a = self.arbiter
-        a.ceiling = cfg["maxv"] + list(cfg["maxv"])
+        ceiling, names = self._ceiling(cfg)
+        a.ceiling = ceiling + list(ceiling)
+        a.ceiling_names = names + list(names)
         a.fallback = cfg["fallback"]
-        a.eta_dot_max = cfg["smc"].eta_dot_max
-        a.rise_rate = cfg["smc"].eta_dot_max
+        a.eta_dot_max = min(p.eta_dot_max for p in cfg["smc"])
+        a.rise_rate = a.eta_dot_max
         self.cfg = cfg
+
+    def _fail(self, text: str) -> TransitionCallbackReturn:
+        self._config_error = text
+        if not self._starting:  # at start-up, run_node prints the one error line
+            self.get_logger().error(text)
+        return TransitionCallbackReturn.FAILURE
+
+    def _build_model(self, cfg, description: str) -> RobotModel:
+        """The nominal model (ValueError with the reason if the URDF does not fit ``joints``)."""
+        if cfg["kind"] == "two_link":
+            return TwoLinkModel(cfg["two_link"], cfg["joints"])
+        from .models.urdf import UrdfModel  # Pinocchio: only for model urdf
+
+        return UrdfModel(description, cfg["joints"], armature=cfg["armature"],
+                         compensate_friction=cfg["compensate"])
+
+    def _install_model(self, model: RobotModel) -> None:
+        """Build the controller on ``model``; set ceilings and effort limits from it."""
+        cfg = self.cfg
+        self.model = model
+        limits = cfg["limits"]
+        if limits == "urdf":
+            effort = list(model.effort_limits)
+            if not all(math.isfinite(x) for x in effort):
+                missing = [j for j, x in zip(cfg["joints"], effort) if not math.isfinite(x)]
+                self.get_logger().warn(f"effort_limits urdf: no <limit effort> for {missing}: not saturated")
+        else:
+            effort = list(limits) if all(x > 0.0 for x in limits) else None
+        if effort is not None and any(math.isfinite(x) for x in effort):
+            self.get_logger().warn(
+                f"effort limits {[round(x, 3) for x in effort]} N m: the velocity guarantee holds only while "
+                "the law's torque demand stays inside them")
+        else:
+            effort = None
+        self.ctrl = ConstrainedController(cfg["smc"], model, cfg["margin"], effort_limits_nm=effort)
+        self._apply_runtime(cfg)
+        self._locks_pending = bool(getattr(model, "locked_joint_names", ()))
+        if self._pending_payload is not None and cfg["payload_link"]:
+            model.set_payload(cfg["payload_link"], self._pending_payload)
+        ceiling, names = self._ceiling(cfg)
+        self.get_logger().info(
+            f"model {cfg['kind']}: joints {cfg['joints']}, velocity ceiling "
+            f"{[round(c, 4) for c in ceiling]} rad/s ({', '.join(sorted(set(names)))}), effort limits "
+            f"{[round(x, 3) for x in model.effort_limits]} N m")
 
     # -- lifecycle ----------------------------------------------------------------------------
     def on_configure(self, state: State) -> TransitionCallbackReturn:
@@ -222,30 +351,24 @@ class ConstrainedSmcController(LifecycleNode):
         try:
             cfg = self._check(self._values())
         except ParameterError as exc:
-            self._config_error = str(exc)
-            if not self._starting:  # at start-up, run_node prints the one error line
-                self.get_logger().error(str(exc))
-            return TransitionCallbackReturn.FAILURE
+            return self._fail(str(exc))
         self.cfg = cfg
         self.joints = cfg["joints"]
-        limits = cfg["limits"]
-        effort_limits = limits if all(x > 0.0 for x in limits) else None
-        if any(x > 0.0 for x in limits) and effort_limits is None:
-            self._config_error = f"parameter 'effort_limits' must be all > 0 or all 0, got {limits}"
-            if not self._starting:
-                self.get_logger().error(self._config_error)
-            return TransitionCallbackReturn.FAILURE
-        if effort_limits is not None:
-            self.get_logger().warn(
-                f"effort limits {effort_limits} N m: the velocity guarantee holds only while the "
-                "law's torque demand stays inside them")
-        self.ctrl = TwoLinkConstrainedController(cfg["smc"], cfg["model"], cfg["margin"],
-                                                 effort_limits_nm=effort_limits)
-        self.arbiter = BoundArbiter(2, cfg["maxv"], cfg["smc"].eta_dot_max,
+        n = len(self.joints)
+        self.arbiter = BoundArbiter(n, cfg["maxv"], min(p.eta_dot_max for p in cfg["smc"]),
                                     {"velocity_bounds": cfg["t_funnel"], "velocity_bounds_override": cfg["t_override"]},
                                     fallback=cfg["fallback"])
         for name in cfg["required"]:
             self.arbiter.expect(name, True)
+        self.model = self.ctrl = None
+        self._model_error = ""
+        if cfg["kind"] == "two_link" or cfg["description"]:
+            try:
+                self._install_model(self._build_model(cfg, cfg["description"]))
+            except (ValueError, ImportError) as exc:
+                return self._fail(f"model {cfg['kind']}: {exc}")
+        else:
+            self._model_error = "waiting for robot_description"
         self.incidents = QosIncidents(self.get_logger())
         self._cmd_pub = self.create_publisher(Float64MultiArray, "effort_controller/commands", QOS_COMMAND)
         self._state_pub = self.create_publisher(Float64MultiArray, "controller_state", QOS_STREAM)
@@ -263,17 +386,26 @@ class ConstrainedSmcController(LifecycleNode):
                                                    lambda m: self._on_bounds("velocity_bounds_override", m),
                                                    latched=True, reliable=True, incidents=inc),
         }
+        if self.model is None:
+            self._inputs["robot_description"] = InputTopic(self, String, "robot_description", self._on_description,
+                                                           latched=True, reliable=True, incidents=inc)
+        if cfg["payload_link"]:
+            self._inputs["payload"] = InputTopic(self, Wrench, "payload", self._on_payload,
+                                                 latched=True, reliable=True, incidents=inc)
         self._io = [self._cmd_pub, self._state_pub, self._diag_pub]
         for topic in self._inputs.values():
             self._io += topic.subscriptions
         self._cmd = Float64MultiArray()
         self._state_msg = Float64MultiArray()
         k = len(STATE_FIELDS)
-        self._state_msg.layout.dim = [MultiArrayDimension(label="joint", size=2, stride=2 * k),
+        self._state_msg.layout.dim = [MultiArrayDimension(label="joint", size=n, stride=n * k),
                                       MultiArrayDimension(label=",".join(STATE_FIELDS), size=k, stride=1)]
+        self._state_buf = [0.0] * (n * k)
         self.get_logger().info(
-            f"configured: joints {self.joints}, {cfg['rate']:g} Hz, a0 = {cfg['smc'].a0:.4g} 1/s, "
-            f"margin {cfg['margin']:.4f} rad/s")
+            f"configured: joints {self.joints}, {cfg['rate']:g} Hz, a0 = "
+            f"{', '.join(f'{p.a0:.4g}' for p in cfg['smc'][:1])} 1/s, margin "
+            f"{', '.join(f'{m:.4f}' for m in sorted(set(cfg['margin'])))} rad/s"
+            + ("" if self.model is not None else "; waiting for robot_description"))
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: State) -> TransitionCallbackReturn:
@@ -302,7 +434,7 @@ class ConstrainedSmcController(LifecycleNode):
                 self.destroy_subscription(entity)
         self._io = []
         self._inputs = {}
-        self.ctrl = self.arbiter = None
+        self.ctrl = self.arbiter = self.model = self.cfg = None
         self._q, self._w, self._eff = None, None, None
         self._t_state = self._stamp_state = self._stamp_ref = -math.inf
         self._stale = False
@@ -330,25 +462,28 @@ class ConstrainedSmcController(LifecycleNode):
         """Gravity compensation at the last valid pose (nothing if no state was ever received)."""
         if self._q is None or self.ctrl is None:
             return
-        g1, g2 = gravity(self._q[0], self._q[1], self.ctrl.model)
-        self._cmd.data = [g1, g2]
+        self._cmd.data = self.model.gravity(self._q)
         self._cmd.layout.data_offset = 0  # not built from a state
         self._cmd_pub.publish(self._cmd)
 
     # -- inputs -------------------------------------------------------------------------------
     def _index(self, names) -> Optional[Tuple[int, ...]]:
+        """Where each controlled joint is in a message's ``name`` list; ``None`` if one is
+        missing or named twice (other joints may be there)."""
         key = tuple(names)
-        idx = self._name_cache.get(key)
-        if idx is None:
-            if len(set(key)) != len(key) or any(n not in self.joints for n in key):
-                return None
-            try:
-                idx = tuple(key.index(j) for j in self.joints)
-            except ValueError:
-                return None
-            if len(self._name_cache) < 16:
-                self._name_cache[key] = idx
+        if key in self._name_cache:
+            return self._name_cache[key]
+        idx: Optional[Tuple[int, ...]] = None
+        if all(key.count(j) == 1 for j in self.joints):
+            idx = tuple(key.index(j) for j in self.joints)
+        if len(self._name_cache) < 16:
+            self._name_cache[key] = idx
         return idx
+
+    def _names_problem(self, names) -> str:
+        missing = [j for j in self.joints if j not in names]
+        twice = sorted({j for j in self.joints if list(names).count(j) > 1})
+        return (f"missing {missing}" if missing else f"named twice {twice}") + f" of joints {self.joints}"
 
     def _reject(self, topic: str, why: str) -> None:
         """Count a rejected message; log at most one line per second per topic (rclpy's own
@@ -362,24 +497,27 @@ class ConstrainedSmcController(LifecycleNode):
     def _on_state(self, msg: JointState) -> None:
         idx = self._index(msg.name)
         if idx is None:
-            return self._reject("joint_states", f"names {list(msg.name)} do not match joints {self.joints}")
+            return self._reject("joint_states", self._names_problem(msg.name))
         n = len(msg.name)
         pos, vel = msg.position, msg.velocity
         if len(pos) != n or len(vel) != n:
             return self._reject("joint_states", f"{n} names but {len(pos)} positions, {len(vel)} velocities")
-        q1, q2, v1, v2 = pos[idx[0]], pos[idx[1]], vel[idx[0]], vel[idx[1]]
-        if not (math.isfinite(q1) and math.isfinite(q2) and math.isfinite(v1) and math.isfinite(v2)):
+        q = [pos[i] for i in idx]
+        qd = [vel[i] for i in idx]
+        if not math.isfinite(math.fsum(q) + math.fsum(qd)):  # NaN or inf anywhere in a controlled joint
             return self._reject("joint_states", "non-finite position or velocity")
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         if stamp < self._stamp_state:
             return self._reject("joint_states", f"stamp {stamp:.6f} older than the last accepted one")
+        if self._locks_pending:
+            self._lock_joints(msg)
         self._stamp_state = stamp
         # tag of the state a command is built from (low 32 bits of its stamp in us), sent in the
         # command's layout.data_offset: lets a simulator pair each command with its state
         # (ros2_control's forward controllers read only `data`)
         self._state_tag = ((msg.header.stamp.sec * 1_000_000 + msg.header.stamp.nanosec // 1000) & 0xFFFFFFFF) or 1
-        self._q = (q1, q2)
-        self._qd = (v1, v2)
+        self._q = q
+        self._qd = qd
         self._t_state = time.monotonic()
         self._steps_without_state = 0
         if self._trigger_state and self._active and self._w is not None:
@@ -388,26 +526,72 @@ class ConstrainedSmcController(LifecycleNode):
                 self.get_logger().info("joint states are back: control resumed")
             self._control(self._t_state)
 
+    def _lock_joints(self, msg: JointState) -> None:
+        """Once: lock the joints the model does not control at their measured positions."""
+        self._locks_pending = False
+        names = self.model.locked_joint_names
+        measured = {n: p for n, p in zip(msg.name, msg.position) if n in names and math.isfinite(p)}
+        try:
+            self.model.set_locked_positions(measured)
+        except ValueError as exc:
+            self.get_logger().error(f"could not lock the uncontrolled joints: {exc}")
+            return
+        missing = [n for n in names if n not in measured]
+        self.get_logger().info(
+            f"uncontrolled joints locked in the model at {({n: round(p, 4) for n, p in measured.items()})} rad"
+            + (f"; not in joint_states, locked at 0: {missing}" if missing else ""))
+
     def _on_reference(self, msg: JointState) -> None:
         idx = self._index(msg.name)
         if idx is None:
-            return self._reject("joint_reference", f"names {list(msg.name)} do not match joints {self.joints}")
+            return self._reject("joint_reference", self._names_problem(msg.name))
         if len(msg.position) != len(msg.name):
             return self._reject("joint_reference", f"{len(msg.name)} names but {len(msg.position)} positions")
-        w1, w2 = msg.position[idx[0]], msg.position[idx[1]]
-        if not (math.isfinite(w1) and math.isfinite(w2)):
+        w = [msg.position[i] for i in idx]
+        if not math.isfinite(math.fsum(w)):
             return self._reject("joint_reference", "non-finite set-point")
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         if stamp < self._stamp_ref:
             return self._reject("joint_reference", "stamp older than the last accepted one")
         self._stamp_ref = stamp
-        self._w = (w1, w2)
+        self._w = w
 
     def _on_bounds(self, source: str, msg: Float64MultiArray) -> None:
         try:
             self.arbiter.update(source, time.monotonic(), msg.data, self._stamp_state)
         except ValueError as exc:
             self._reject(source, str(exc))
+
+    def _on_description(self, msg: String) -> None:
+        """The latched URDF: build the model once (a later change needs cleanup + configure)."""
+        if self.model is not None:
+            if msg.data != getattr(self, "_description", None):
+                self.get_logger().warn("robot_description changed: ignored until cleanup and configure",
+                                       throttle_duration_sec=10.0)
+            return
+        try:
+            model = self._build_model(self.cfg, msg.data)
+        except (ValueError, ImportError) as exc:
+            self._model_error = f"robot_description rejected: {exc}"
+            return self._reject("robot_description", str(exc))
+        self._description = msg.data
+        self._install_model(model)
+        self._model_error = ""
+        self._first_pending = True
+
+    def _on_payload(self, msg: Wrench) -> None:
+        """An announced payload: a world-frame force (N) at ``payload_link``, compensated."""
+        f = (msg.force.x, msg.force.y, msg.force.z)
+        if not all(math.isfinite(x) for x in f):
+            return self._reject("payload", "non-finite force")
+        if self.model is None:
+            self._pending_payload = f
+            return
+        try:
+            self.model.set_payload(self.cfg["payload_link"], f)
+        except ValueError as exc:
+            return self._reject("payload", str(exc))
+        self.get_logger().info(f"payload {[round(x, 3) for x in f]} N at {self.cfg['payload_link']}: compensated")
 
     # -- control loop (hot path) --------------------------------------------------------------
     def _tick(self) -> None:
@@ -418,7 +602,7 @@ class ConstrainedSmcController(LifecycleNode):
         if self._pending_params is not None:
             self._apply_runtime(self._pending_params)
             self._pending_params = None
-        if self._q is None or self._w is None:
+        if self._q is None or self._w is None or self.ctrl is None:
             return
         # Staleness counts control steps, so a pause of the whole machine (which also pauses the
         # publisher) is not mistaken for lost feedback.
@@ -438,6 +622,9 @@ class ConstrainedSmcController(LifecycleNode):
 
     def _control(self, now: float) -> None:
         """One control step from the newest state, reference and bounds; publish the torque."""
+        ctrl = self.ctrl
+        if ctrl is None:
+            return
         first = self._first_pending
         if first:  # the first command of an activation: know who publishes bounds right now
             self._first_pending = False
@@ -451,22 +638,24 @@ class ConstrainedSmcController(LifecycleNode):
             self.get_logger().info(
                 f"first command: bounds upper {[round(v, 4) for v in up]}, lower {[round(v, 4) for v in lo]} "
                 f"rad/s, set by {self.arbiter.limiting}")
-        tau1, tau2 = self.ctrl.step(self._q, self._qd, self._w, up, lo, upd, lod)
-        if not (math.isfinite(tau1) and math.isfinite(tau2)):  # cannot happen with finite inputs
+        tau = ctrl.step(self._q, self._qd, self._w, up, lo, upd, lod)
+        if not math.isfinite(math.fsum(tau)):  # cannot happen with finite inputs
             self.get_logger().error("non-finite torque computed: safe command instead",
                                     throttle_duration_sec=1.0)
             self.send_safe_command()
             return
-        self._cmd.data = [tau1, tau2]
+        self._cmd.data = tau
         self._cmd.layout.data_offset = self._state_tag
         self._cmd_pub.publish(self._cmd)
         if self._tick_count % self.cfg["divider"] == 0:
-            r1, r2 = self.ctrl.last
-            e = self.ctrl.last_eta
-            self._state_msg.data = [
-                float(r1.mode), r1.sigma_r, r1.sigma_c1, r1.sigma_c2, up[0], lo[0], e[0], e[1], r1.u, tau1,
-                float(r2.mode), r2.sigma_r, r2.sigma_c1, r2.sigma_c2, up[1], lo[1], e[2], e[3], r2.u, tau2,
-            ]
+            buf = self._state_buf
+            e = ctrl.last_eta
+            k = 0
+            for j, r in enumerate(ctrl.last):
+                buf[k:k + 10] = (float(r.mode), r.sigma_r, r.sigma_c1, r.sigma_c2, up[j], lo[j], e[2 * j],
+                                 e[2 * j + 1], r.u, tau[j])
+                k += 10
+            self._state_msg.data = buf
             self._state_pub.publish(self._state_msg)
 
     def _poll_graph(self, everything: bool = False) -> None:
@@ -529,7 +718,14 @@ class ConstrainedSmcController(LifecycleNode):
         if incidents:
             level = DiagnosticStatus.ERROR
             messages += incidents
-        ticks, sat, clamp = self._tick_count, self.ctrl.saturation_count, self.ctrl.clamp_count
+        ctrl = self.ctrl
+        if ctrl is None:
+            level = max(level, DiagnosticStatus.ERROR if "rejected" in self._model_error else DiagnosticStatus.WARN)
+            messages.append(self._model_error + ": no command")
+            sat = clamp = 0
+        else:
+            sat, clamp = ctrl.saturation_count, ctrl.clamp_count
+        ticks = self._tick_count
         t0, s0, c0 = self._diag_prev
         self._diag_prev = (ticks, sat, clamp)
         if sat > s0:
@@ -542,10 +738,7 @@ class ConstrainedSmcController(LifecycleNode):
                 f"eta clamped in {clamp - c0} steps: l - bound_margin <= eta_min; the manifold is held "
                 "above eta_min (eq. 10)")
         median, worst, n = self._loop_stats()
-        r1, r2 = self.ctrl.last
         values = [
-            KeyValue(key="mode." + self.joints[0], value=MODE_NAMES[r1.mode]),
-            KeyValue(key="mode." + self.joints[1], value=MODE_NAMES[r2.mode]),
             KeyValue(key="state_age_s", value=f"{now - self._t_state:.4f}"),
             KeyValue(key="loop_period_median_ms", value=f"{median * 1e3:.4f}"),
             KeyValue(key="loop_period_max_ms", value=f"{worst * 1e3:.4f}"),
@@ -554,8 +747,21 @@ class ConstrainedSmcController(LifecycleNode):
             KeyValue(key="saturation_steps_last_period", value=str(sat - s0)),
             KeyValue(key="eta_clamp_count", value=str(clamp)),
         ]
-        if self._eff is not None:  # effective bounds and their rates (rad/s, rad/s^2)
-            e = self.ctrl.last_eta
+        if ctrl is not None:
+            over = []
+            for j, joint in enumerate(self.joints):
+                limit = self.model.effort_limits[j]
+                peak = ctrl.peak_torque[j]
+                values += [KeyValue(key=f"mode.{joint}", value=MODE_NAMES[ctrl.last[j].mode]),
+                           KeyValue(key=f"peak_torque.{joint}", value=f"{peak:.6g}"),
+                           KeyValue(key=f"effort_limit.{joint}", value=f"{limit:.6g}")]
+                if peak > limit:
+                    over.append(f"{joint} {peak:.4g} > {limit:.4g} N m")
+            if over:  # the URDF's <limit effort>: the drive cannot give what the law asked
+                level = max(level, DiagnosticStatus.WARN)
+                messages.append("peak torque above the effort limit: " + ", ".join(over))
+        if self._eff is not None and ctrl is not None:  # effective bounds and their rates (rad/s, rad/s^2)
+            e = ctrl.last_eta
             for j, joint in enumerate(self.joints):
                 values += [KeyValue(key=f"bound.{joint}.upper", value=f"{self._eff[0][j]:.6g}"),
                            KeyValue(key=f"bound.{joint}.lower", value=f"{self._eff[1][j]:.6g}"),

@@ -3,7 +3,7 @@
 Run ``python -m sim_node.offline --help``.  The controller is sampled at ``--rate-hz`` with a
 zero-order hold of its torque; the plant (58) is integrated with RK4 at ``--plant-step-s``.
 The same core classes run inside the ROS nodes: ``WaypointSequencer`` (manager),
-``BoundArbiter`` and ``TwoLinkConstrainedController`` (controller), ``TwoLinkPlant`` (simulator).
+``BoundArbiter`` and ``ConstrainedController`` (controller), ``TwoLinkPlant`` (simulator).
 """
 
 from __future__ import annotations
@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional, Protocol, Sequence, Tuple
 
 from constrained_smc_ros.bounds import BoundArbiter
-from constrained_smc_ros.controller import TwoLinkConstrainedController
+from constrained_smc_ros.controller import ConstrainedController
+from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.smc import DEFAULT_EPS, SmcParams
 from constrained_smc_ros.trace import Trace
 from constrained_smc_ros.two_link import TwoLinkParams, forward_kinematics
@@ -77,7 +78,7 @@ class ScenarioConfig:
 
 
 class Controller(Protocol):
-    """What :func:`run_scenario` needs of a controller (``TwoLinkConstrainedController`` is one).
+    """What :func:`run_scenario` needs of a controller (``ConstrainedController`` is one).
 
     ``step`` gets the state, the set-points and the effective bounds and returns the torques;
     ``last`` (two ``LawOutput``) and ``last_eta`` are read only when the run is recorded.
@@ -102,7 +103,7 @@ def run_scenario(
     Args:
         cfg: the scenario.
         controller_factory: builds another controller to run through the same loop and monitor
-            (baselines); default the paper's :class:`TwoLinkConstrainedController`.
+            (baselines); default the paper's :class:`ConstrainedController`.
         measure_psi: also record ``max_abs_psi``, the largest ``|Psi_j|`` of eqs. (64)-(65)
             (:func:`sim_node.plant.computed_torque_uncertainty`) over every plant step.
     """
@@ -114,7 +115,7 @@ def run_scenario(
     plant = TwoLinkPlant(waypoints[0].q, model, friction)
     plant.brake_engaged = False  # the offline controller commands from t = 0
     if controller_factory is None:
-        ctrl: Controller = TwoLinkConstrainedController(cfg.smc, model, cfg.margin_rad_s)
+        ctrl: Controller = ConstrainedController(cfg.smc, TwoLinkModel(model), cfg.margin_rad_s)
     else:
         ctrl = controller_factory(cfg, model)
     arbiter = BoundArbiter(2, [100.0, 100.0], cfg.smc.eta_dot_max, {"velocity_bounds": 0.0}, fallback=1.0)

@@ -159,7 +159,9 @@ def test_an_override_of_each_profile_is_obeyed_within_0_5_s_held_and_released(no
         assert abs(during[0][3]) > 1.0  # the arm was cruising when the override came
         assert transient < 0.5
         held = [r for r in during if r[0] > t_set + transient]
-        assert len(held) > 1000 and all(abs(r[3]) < bound and abs(r[4]) < bound for r in held)
+        # not vacuous: states over most of the 2 s (a loaded probe may miss some of the 1 kHz stream)
+        assert len(held) > 200 and held[-1][0] - held[0][0] > 1.4
+        assert all(abs(r[3]) < bound and abs(r[4]) < bound for r in held)
         publish_next(setter, 3, plist)  # empty data: clear
         t_clear_wall = time.monotonic()
         # released: the controller's bound rises above the override, and joint 1 speeds up again
