@@ -22,7 +22,8 @@ text, ``--quick`` a short version for smoke tests.  Sections (numbers as in the 
 Sections 3, 3b and 4 start ROS processes (``benchmarks/node_timing.py`` helpers, the simulator and the
 manager) in their own ``ROS_DOMAIN_ID`` (``test/rosutil.DomainLease``); this process never imports
 rclpy, so the robustness grid's process pool forks a ROS-free process.  Each section is a
-function ``(quick) -> Section`` listed in :data:`SECTIONS`.
+function ``(quick) -> Section`` listed in :data:`SECTIONS`; shared helpers are in
+``benchmarks/common.py``, the scenario and its funnel limit ``T_min`` in ``benchmarks/scenario.py``.
 
 Usage: ``.venv/bin/python benchmarks/run.py [--quick] [--json FILE] [--markdown FILE] [--jobs 2]``.
 The machine is assumed shared and noisy: timings are medians of repeats within one run, and the
@@ -33,15 +34,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import statistics
 import sys
 import time
-from dataclasses import dataclass, field
 from multiprocessing import Pool
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, List, Optional, Tuple, Union
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
@@ -51,11 +50,27 @@ from benchmarks.baselines import (  # noqa: E402
     capture,
     pd_factory,
 )
+from benchmarks.common import (  # noqa: E402
+    MISSED_FACTOR,
+    NOMINAL_PERIOD_MS,
+    Section,
+    check_finite,
+    cpu_steal_ticks,
+    fmt,
+    load_avg,
+    load_rosutil,
+    loop_figures,
+    percentile,
+    render,
+    run_helpers,
+    stats_ms,
+)
+from benchmarks.scenario import funnel_t_min, paper_config  # noqa: E402
 from benchmarks.tune import TUNED, config_of, theory_checks  # noqa: E402
 from constrained_smc_ros.controller import TwoLinkConstrainedController  # noqa: E402
 from constrained_smc_ros.smc import DEFAULT_EPS, SmcParams, control_law  # noqa: E402
-from constrained_smc_ros.two_link import TwoLinkParams, forward_kinematics  # noqa: E402
-from constrained_smc_ros.waypoints import DEG, make_waypoints  # noqa: E402
+from constrained_smc_ros.two_link import TwoLinkParams  # noqa: E402
+from constrained_smc_ros.waypoints import DEG  # noqa: E402
 from sim_node.offline import ScenarioConfig, run_scenario  # noqa: E402
 
 #: PD baseline (b): kp (1/s^2), kd (1/s) critically damped, effort clamp per joint (N m).
@@ -67,34 +82,6 @@ GRID_PAYLOAD_KG = (0.0, 30.0, 60.0, 90.0, 120.0)
 GRID_FRICTION = (0.5, 1.0, 2.0, 3.0)
 QUICK_GRID_PAYLOAD_KG = (0.0, 120.0)
 QUICK_GRID_FRICTION = (1.0, 3.0)
-
-
-@dataclass
-class Section:
-    """One report section: its number, key in the JSON, title, figures and Markdown text."""
-
-    number: Union[int, str]
-    key: str
-    title: str
-    data: Dict[str, Any] = field(default_factory=dict)
-    lines: List[str] = field(default_factory=list)
-
-
-def paper_config(**overrides: Any) -> ScenarioConfig:
-    """Section IV with the paper's parameters and the project's boundary layers (``DEFAULT_EPS``)."""
-    return ScenarioConfig(smc=SmcParams(**DEFAULT_EPS), **overrides)
-
-
-def _pct(values: Sequence[float], q: float) -> float:
-    s = sorted(values)
-    return s[min(len(s) - 1, max(0, int(math.ceil(q * len(s))) - 1))]
-
-
-def _load() -> Optional[float]:
-    try:
-        return round(os.getloadavg()[0], 2)
-    except OSError:
-        return None
 
 
 # ----------------------------------------------------------------------------- section 1
@@ -137,7 +124,7 @@ def bench_control_law(quick: bool) -> Section:
                 f(y, yd, w, eu, el, eud, eld, p)
 
         ns = _time_batches(calls, batch, repeats)
-        rows["control_law, " + name] = {"median_us": statistics.median(ns) / 1e3, "p99_us": _pct(ns, 0.99) / 1e3}
+        rows["control_law, " + name] = {"median_us": statistics.median(ns) / 1e3, "p99_us": percentile(ns, 0.99) / 1e3}
 
     model = TwoLinkParams()
     ctrl = TwoLinkConstrainedController(p, model)
@@ -155,11 +142,11 @@ def bench_control_law(quick: bool) -> Section:
 
         ns = _time_batches(calls2, batch, repeats)
         rows["controller step, " + name] = {"median_us": statistics.median(ns) / 1e3,
-                                            "p99_us": _pct(ns, 0.99) / 1e3}
+                                            "p99_us": percentile(ns, 0.99) / 1e3}
     worst_law = max(v["median_us"] for k, v in rows.items() if k.startswith("control_law"))
     s = Section(1, "control_law", "Cost of the control law")
     s.data = {"batch": batch, "repeats": repeats, "loop_overhead_us": overhead / 1e3, "rows": rows,
-              "target_us": 5.0, "target_met": worst_law <= 5.0, "load_avg_1min": _load()}
+              "target_us": 5.0, "target_met": worst_law <= 5.0, "load_avg_1min": load_avg()}
     s.lines = [
         f"{repeats} batches of {batch} calls timed with `time.perf_counter_ns`; per-call time = batch "
         f"time / {batch} (loop included; an empty loop costs {overhead / 1e3:.3f} us per iteration). "
@@ -183,7 +170,7 @@ def bench_offline(quick: bool) -> Section:
     walls = []
     cpus = []
     metrics: Dict[str, Any] = {}
-    load0 = _load()
+    load0 = load_avg()
     for _ in range(runs):
         c0 = time.process_time()
         t0 = time.perf_counter()
@@ -199,7 +186,7 @@ def bench_offline(quick: bool) -> Section:
               "wall_max_s": max(walls), "real_time_factor_median": rtf, "real_time_factor_best": sim / min(walls),
               "cpu_median_s": cpu_med, "real_time_factor_cpu_median": sim / cpu_med,
               "target_rtf": 20.0, "target_met": rtf >= 20.0, "load_avg_1min_before": load0,
-              "load_avg_1min_after": _load(), "completed": bool(metrics["completed"])}
+              "load_avg_1min_after": load_avg(), "completed": bool(metrics["completed"])}
     s.lines = [
         f"`run_scenario(ScenarioConfig())` (A -> B -> C, friction, 80 kg at B, {metrics['rate_hz']:g} Hz "
         f"controller, {metrics['plant_step_s']:g} s RK4 step, {sim:g} s simulated), {runs} runs.",
@@ -219,30 +206,23 @@ def bench_offline(quick: bool) -> Section:
 
 # ----------------------------------------------------------------------------- section 0
 
-def _steal_ticks() -> Optional[int]:
-    try:
-        with open("/proc/stat") as f:
-            return int(f.readline().split()[8])
-    except (OSError, IndexError, ValueError):
-        return None
-
 
 def bench_host_floor(quick: bool) -> Section:
     """Section 0: what the host itself gives a 1 kHz loop (no ROS, no work): the timing floor."""
     duration = 1.0 if quick else 10.0
-    load0 = _load()
-    steal0 = _steal_ticks()
+    load0 = load_avg()
+    steal0 = cpu_steal_ticks()
     ts: List[int] = []
     t_end = time.perf_counter() + duration
     while time.perf_counter() < t_end:
         time.sleep(0.001)
         ts.append(time.perf_counter_ns())
-    steal1 = _steal_ticks()
+    steal1 = cpu_steal_ticks()
     periods = sorted((b - a) / 1e6 for a, b in zip(ts, ts[1:]))
     gaps = [p for p in periods if p > 5.0]
     s = Section(0, "host_floor", "Timing floor of the host (a 1 ms sleep loop, no ROS)")
-    s.data = {"duration_s": duration, "n": len(periods), "median_ms": _pct(periods, 0.5),
-              "p99_ms": _pct(periods, 0.99), "max_ms": periods[-1], "gaps_over_5ms": len(gaps),
+    s.data = {"duration_s": duration, "n": len(periods), "median_ms": percentile(periods, 0.5),
+              "p99_ms": percentile(periods, 0.99), "max_ms": periods[-1], "gaps_over_5ms": len(gaps),
               "time_in_gaps_over_5ms_s": sum(gaps) / 1e3,
               "steal_s": None if steal0 is None or steal1 is None else (steal1 - steal0) / os.sysconf("SC_CLK_TCK"),
               "load_avg_1min_before": load0}
@@ -254,7 +234,7 @@ def bench_host_floor(quick: bool) -> Section:
         "| period median (ms) | p99 (ms) | max (ms) | gaps > 5 ms | time in those gaps (s) | CPU steal (s) | load avg (1 min) |",
         "|---|---|---|---|---|---|---|",
         f"| {d['median_ms']:.3f} | {d['p99_ms']:.3f} | {d['max_ms']:.1f} | {d['gaps_over_5ms']} | "
-        f"{d['time_in_gaps_over_5ms_s']:.3f} | {_f(d['steal_s'])} | {load0} |",
+        f"{d['time_in_gaps_over_5ms_s']:.3f} | {fmt(d['steal_s'])} | {load0} |",
         "",
         "Gaps of tens of milliseconds (the host does not schedule the virtual CPU) bound the loop p99 and "
         "maximum of sections 3 and 4 from below; the 1.2 ms p99 target of issue 6 needs a host without them "
@@ -264,61 +244,6 @@ def bench_host_floor(quick: bool) -> Section:
 
 
 # ----------------------------------------------------------------------------- section 5
-
-
-def _segment_joint_time(d0: float, a_c: float, b_c: float) -> float:
-    """``int_0^d0 dDelta / l(Delta)`` with ``l = (a_c Delta^2 + b_c) * 2 pi / 360`` (eq. 61), closed form."""
-    return math.atan(d0 * math.sqrt(a_c / b_c)) / (DEG * math.sqrt(a_c * b_c))
-
-
-def _delta_at(d0: float, t: float, a_c: float, b_c: float) -> float:
-    """Distance left after ``t`` s of riding the bound: solves ``dDelta/dt = -l(Delta)`` (eq. 61)."""
-    th = math.atan(d0 * math.sqrt(a_c / b_c)) - DEG * math.sqrt(a_c * b_c) * t
-    return math.sqrt(b_c / a_c) * math.tan(th) if th > 0.0 else 0.0
-
-
-def funnel_t_min(cfg: ScenarioConfig) -> Dict[str, Any]:
-    """``T_min`` of the funnel: every joint moves exactly at its bound ``l_j`` of eq. (61).
-
-    Per segment (start waypoint -> goal), joint ``j`` needs ``int dDelta / l(Delta)`` from its
-    start distance ``Delta_0`` (rad) to 0; the segment takes the max over the joints.  Two end
-    points: to 0 (the waypoint itself), and to the first instant at which the end effector of that
-    bound-riding motion is within the switch distance (5 mm) of the goal, which is when the
-    manager switches.  Acceleration is unbounded in this limit (the velocity jumps to ``l``).
-    """
-    model = TwoLinkParams()
-    wps = make_waypoints(cfg.waypoints, model)
-    a_c, b_c = cfg.funnel_a_c, cfg.funnel_b_c
-    segs = []
-    for i in range(1, len(wps)):
-        s, g = wps[i - 1].q, wps[i].q
-        d0 = [abs(g[j] - s[j]) for j in range(2)]
-        sgn = [math.copysign(1.0, g[j] - s[j]) for j in range(2)]
-        tj = [_segment_joint_time(d, a_c, b_c) for d in d0]
-        t_zero = max(tj)
-
-        def dist(t: float) -> float:
-            q = [g[j] - sgn[j] * _delta_at(d0[j], t, a_c, b_c) for j in range(2)]
-            x, y = forward_kinematics(q[0], q[1], model)
-            return math.hypot(x - wps[i].x, y - wps[i].y) - cfg.switch_distance_m
-
-        # first sign change of dist on a 1 ms grid, then bisection
-        dt = 1e-3
-        t_hi = 0.0
-        while dist(t_hi) >= 0.0 and t_hi < t_zero:
-            t_hi += dt
-        t_hi = min(t_hi, t_zero)
-        t_lo = max(0.0, t_hi - dt)
-        for _ in range(60):
-            mid = 0.5 * (t_lo + t_hi)
-            if dist(mid) >= 0.0:
-                t_lo = mid
-            else:
-                t_hi = mid
-        segs.append({"segment": f"{wps[i - 1].name}->{wps[i].name}", "delta0_rad": d0, "t_joint_s": tj,
-                     "t_min_zero_s": t_zero, "t_min_switch_s": t_hi})
-    return {"segments": segs, "t_min_zero_s": sum(x["t_min_zero_s"] for x in segs),
-            "t_min_switch_s": sum(x["t_min_switch_s"] for x in segs)}
 
 
 def _instrumented_run(cfg: ScenarioConfig) -> Dict[str, Any]:
@@ -538,111 +463,6 @@ def bench_robustness(quick: bool, jobs: int = 2) -> Section:
 
 # ----------------------------------------------------------------------------- sections 3 and 4 (ROS)
 
-NODE_TIMING = os.path.join(os.path.dirname(os.path.abspath(__file__)), "node_timing.py")
-NOMINAL_PERIOD_MS = 1.0
-MISSED_FACTOR = 1.5
-
-
-def _rosutil():
-    """test/rosutil.py (DomainLease, ros_env, NodeProcess), imported lazily: sections 1-2, 5-7 need no ROS."""
-    tdir = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "test")
-    if tdir not in sys.path:
-        sys.path.insert(0, tdir)
-    import rosutil  # noqa: E402
-
-    return rosutil
-
-
-def _stats_ms(values_ns: Sequence[float]) -> Dict[str, Any]:
-    if not values_ns:
-        return {"n": 0, "median_ms": None, "p99_ms": None, "max_ms": None, "min_ms": None, "mean_ms": None}
-    v = [x / 1e6 for x in values_ns]
-    return {"n": len(v), "median_ms": statistics.median(v), "p99_ms": _pct(v, 0.99), "max_ms": max(v),
-            "min_ms": min(v), "mean_ms": statistics.fmean(v)}
-
-
-def _f(x: Optional[float], fmt: str = ".3f") -> str:
-    return "-" if x is None else format(x, fmt)
-
-
-def _read_json(path: str) -> Optional[Dict[str, Any]]:
-    try:
-        with open(path) as f:
-            return json.load(f)
-    except (OSError, ValueError):
-        return None
-
-
-def _run_helpers(specs: Sequence[Tuple[str, List[str]]], nodes: Sequence[Tuple[str, str, List[str]]],
-                 timeout_s: float, services: Sequence[Tuple[str, List[str]]] = ()
-                 ) -> Tuple[Dict[str, Optional[Dict[str, Any]]], Dict[str, str], float]:
-    """Start ROS node modules ``nodes`` (name, module, ros args), node_timing.py ``services`` (name,
-    argv; they run until stopped) and node_timing.py helpers ``specs`` (name, argv; ``{pid:NAME}``
-    in argv is replaced by that process's pid) in one fresh domain; wait for the helpers, stop
-    everything (SIGINT, newest first); return each helper's and service's JSON (a service writes
-    its JSON when stopped), each process's output, the load."""
-    import tempfile
-
-    ru = _rosutil()
-    lease = ru.DomainLease()
-    log_dir = tempfile.mkdtemp(prefix="csmc_bench_")
-    from pathlib import Path
-
-    env = ru.ros_env(lease.domain_id, Path(log_dir))
-    procs: Dict[str, Any] = {}
-    results: Dict[str, Optional[Dict[str, Any]]] = {}
-    outputs: Dict[str, str] = {}
-    service_out: Dict[str, str] = {}
-    try:
-        for name, module, ros_args in nodes:
-            procs[name] = ru.NodeProcess.module(name, module, env, Path(log_dir), ros_args)
-        def start(name: str, argv: List[str]) -> Tuple[Any, str]:
-            argv = [str(procs[a[5:-1]].proc.pid) if a.startswith("{pid:") else a for a in argv]
-            out = os.path.join(log_dir, name + ".json")
-            procs[name] = ru.NodeProcess(name, [ru.PYTHON, NODE_TIMING] + argv + ["--out", out], env, Path(log_dir))
-            return procs[name], out
-
-        for name, argv in services:
-            service_out[name] = start(name, argv)[1]
-        helpers = {name: start(name, argv) for name, argv in specs}
-        t_end = time.monotonic() + timeout_s
-        while time.monotonic() < t_end and any(h.alive() for h, _ in helpers.values()):
-            time.sleep(0.1)
-        load = _load()
-        for name, (h, out) in helpers.items():
-            results[name] = _read_json(out)
-    finally:
-        for p in reversed(list(procs.values())):
-            try:
-                p.stop(timeout=5.0)
-            except Exception:
-                pass
-        for name, p in procs.items():
-            try:
-                outputs[name] = p.output()
-            except Exception:
-                outputs[name] = ""
-            p.close()
-        for name, out in service_out.items():
-            results[name] = _read_json(out)
-        lease.release()
-        import shutil
-
-        shutil.rmtree(log_dir, ignore_errors=True)
-    return results, outputs, load  # type: ignore[return-value]
-
-
-def _loop_figures(r: Dict[str, Any]) -> Dict[str, Any]:
-    pc = r["tick_pc_ns"]
-    periods = [b - a for a, b in zip(pc, pc[1:])]
-    st = _stats_ms(periods)
-    span = (pc[-1] - pc[0]) / 1e9 if len(pc) > 1 else 0.0
-    missed = sum(1 for p in periods if p > MISSED_FACTOR * NOMINAL_PERIOD_MS * 1e6)
-    return {"ticks": len(pc), "achieved_hz": (len(pc) - 1) / span if span > 0 else 0.0,
-            "period": st, "missed_periods": missed,
-            "ticks_publishing": sum(1 for t in r["pub_wall_ns"] if t >= 0)}
-
-
 def _one_loop_run(kind: str, duration: float, config: str) -> Dict[str, Any]:
     nodes = [("sim", "sim_node.two_link_sim_node", ["--params-file", config, "-p", f"executor:={kind}",
                                                       "--disable-external-lib-logs"]),
@@ -652,14 +472,14 @@ def _one_loop_run(kind: str, duration: float, config: str) -> Dict[str, Any]:
     spec = [("controller", ["controller", "--executor", kind, "--trigger", "timer", "--duration", str(duration),
                             "--warmup", "0.5", "--params-file", config,
                             "--peer-pids", "{pid:sim}", "{pid:manager}"])]
-    res, outs, load = _run_helpers(spec, nodes, duration + 60.0)
+    res, outs, load = run_helpers(spec, nodes, duration + 60.0)
     r = res.get("controller")
     row: Dict[str, Any] = {"executor": kind, "load_avg_1min": load}
     if not r or "tick_pc_ns" not in r:
         row["error"] = (r or {}).get("error", "controller helper wrote no result") + ": " + \
             outs.get("controller", "")[-500:]
         return row
-    row.update(_loop_figures(r))
+    row.update(loop_figures(r))
     pc = r["tick_pc_ns"]
     row["_periods_ns"] = [b - a for a, b in zip(pc, pc[1:])]
     w = r["window_s"]
@@ -683,7 +503,7 @@ def bench_node_loop(quick: bool) -> Section:
     Full mode runs the two executors in the order single, events, events, single (drift in the
     machine's load over the section then weighs on both alike) and pools the two runs of each."""
     duration = 2.0 if quick else 10.0
-    config = str(_rosutil().CONFIG)
+    config = str(load_rosutil().CONFIG)
     order = ["single", "events"] if quick else ["single", "events", "events", "single"]
     runs = [_one_loop_run(kind, duration, config) for kind in order]
     agg: Dict[str, Dict[str, Any]] = {}
@@ -694,7 +514,7 @@ def bench_node_loop(quick: bool) -> Section:
         periods = [p for r in good for p in r["_periods_ns"]]
         agg[kind] = {
             "runs": len(good), "achieved_hz": statistics.fmean(r["achieved_hz"] for r in good),
-            "period": _stats_ms(periods),
+            "period": stats_ms(periods),
             "missed_periods": sum(r["missed_periods"] for r in good),
             "missed_fraction": sum(r["missed_periods"] for r in good) / max(1, len(periods)),
             **{k: statistics.fmean(r[k] for r in good if r[k] is not None)
@@ -743,7 +563,7 @@ def bench_node_loop(quick: bool) -> Section:
         p = r["period"]
         L.append(f"| {i} | {r['executor']} | {r['achieved_hz']:.1f} | {p['median_ms']:.3f} / {p['p99_ms']:.3f} / "
                  f"{p['max_ms']:.2f} | {r['missed_periods']} of {p['n']} | {r['cpu_controller_pct']:.0f} % | "
-                 f"{_f(r['cpu_sim_pct'], '.0f')} % | {_f(r['cpu_manager_pct'], '.0f')} % | "
+                 f"{fmt(r['cpu_sim_pct'], '.0f')} % | {fmt(r['cpu_manager_pct'], '.0f')} % | "
                  f"{r['cpu_system_pct']:.0f} % | {', '.join(r['reached']) or '-'} | {r['load_avg_1min']} |")
     if agg:
         L += ["", "Per executor (runs pooled: periods together, CPU averaged):", "",
@@ -758,7 +578,7 @@ def bench_node_loop(quick: bool) -> Section:
         mr = verdict["missed_ratio_events_over_single"]
         L += ["", f"Events / single in this run: controller CPU x{verdict['cpu_controller_ratio_events_over_single']:.2f}, "
               f"system CPU x{verdict['cpu_system_ratio_events_over_single']:.2f}, period p99 "
-              f"x{verdict['p99_ratio_events_over_single']:.2f}, missed periods x{_f(mr, '.2f')}.  "
+              f"x{verdict['p99_ratio_events_over_single']:.2f}, missed periods x{fmt(mr, '.2f')}.  "
               f"Better here: **{verdict['better']}**.  "
               "The EventsExecutor dispatches from a C++ event queue instead of rebuilding a wait set and "
               "walking every entity in Python on each `spin_once`, so each callback costs less CPU; with "
@@ -815,14 +635,14 @@ def _one_recorder_run(with_recorder: bool, duration: float, config: str) -> Dict
                             "--warmup", "0.5", "--params-file", config, "--peer-pids"] + peers + wait)]
     row: Dict[str, Any] = {"recorder": with_recorder}
     try:
-        res, outs, load = _run_helpers(spec, nodes, duration + 60.0, services)
+        res, outs, load = run_helpers(spec, nodes, duration + 60.0, services)
         row["load_avg_1min"] = load
         r, sim = res.get("controller"), res.get("sim")
         if not r or "tick_pc_ns" not in r or not sim or "pub_wall_ns" not in sim:
             row["error"] = ((r or {}).get("error") or (sim or {}).get("error") or "helper wrote no result") + \
                 ": " + (outs.get("controller", "") + outs.get("sim", ""))[-500:]
             return row
-        row.update(_loop_figures(r))
+        row.update(loop_figures(r))
         pc = r["tick_pc_ns"]
         row["_periods_ns"] = [b - a for a, b in zip(pc, pc[1:])]
         w = r["window_s"]
@@ -870,7 +690,7 @@ def bench_recorder_impact(quick: bool) -> Section:
 
     Full mode: without, with, with, without (10 s each); quick: without, with (2 s each)."""
     duration = 2.0 if quick else 10.0
-    config = str(_rosutil().CONFIG)
+    config = str(load_rosutil().CONFIG)
     order = [False, True] if quick else [False, True, True, False]
     runs = [_one_recorder_run(w, duration, config) for w in order]
     agg: Dict[str, Dict[str, Any]] = {}
@@ -885,7 +705,7 @@ def bench_recorder_impact(quick: bool) -> Section:
             return statistics.fmean(v) if v else None
 
         agg[arm] = {
-            "runs": len(good), "achieved_hz": mean("achieved_hz"), "period": _stats_ms(periods),
+            "runs": len(good), "achieved_hz": mean("achieved_hz"), "period": stats_ms(periods),
             "missed_periods": sum(r["missed_periods"] for r in good),
             "missed_fraction": sum(r["missed_periods"] for r in good) / max(1, len(periods)),
             **{k: mean(k) for k in ("cpu_controller_pct", "cpu_sim_pct", "cpu_manager_pct", "cpu_recorder_pct",
@@ -954,7 +774,7 @@ def bench_recorder_impact(quick: bool) -> Section:
             tot = f"{r['bag_joint_states_total']} / {r['bag_messages_total']}"
         L.append(f"| {i} | {arm} | {r['achieved_hz']:.1f} | {p['median_ms']:.3f} / {p['p99_ms']:.3f} / "
                  f"{p['max_ms']:.2f} | {r['missed_periods']} of {p['n']} | {r['cpu_controller_pct']:.0f} % | "
-                 f"{_f(r['cpu_sim_pct'], '.0f')} % | {_f(r['cpu_manager_pct'], '.0f')} % | "
+                 f"{fmt(r['cpu_sim_pct'], '.0f')} % | {fmt(r['cpu_manager_pct'], '.0f')} % | "
                  f"{_pc(r['cpu_recorder_pct'])} | {r['cpu_control_system_pct']:.0f} % | "
                  f"{r['cpu_system_pct']:.0f} % | {bagtxt} | {tot} | {r['load_avg_1min']} |")
     if agg:
@@ -973,11 +793,11 @@ def bench_recorder_impact(quick: bool) -> Section:
                      f"{r['cpu_control_system_pct']:.0f} % | {r['cpu_system_pct']:.0f} % | {bagtxt} |")
     if ratios:
         w = agg["with"]
-        L += ["", f"With / without in this run: period median x{_f(ratios['period_median'], '.3f')}, "
-              f"p99 x{_f(ratios['period_p99'], '.2f')}, max x{_f(ratios['period_max'], '.2f')}, missed periods "
-              f"x{_f(ratios['missed_fraction'], '.2f')}, controller CPU x{_f(ratios['cpu_controller'], '.2f')}, "
-              f"control-system CPU x{_f(ratios['cpu_control_system'], '.2f')}, whole-system CPU "
-              f"x{_f(ratios['cpu_system'], '.2f')}; the recorder itself used {_f(w['cpu_recorder_pct'], '.0f')} % "
+        L += ["", f"With / without in this run: period median x{fmt(ratios['period_median'], '.3f')}, "
+              f"p99 x{fmt(ratios['period_p99'], '.2f')}, max x{fmt(ratios['period_max'], '.2f')}, missed periods "
+              f"x{fmt(ratios['missed_fraction'], '.2f')}, controller CPU x{fmt(ratios['cpu_controller'], '.2f')}, "
+              f"control-system CPU x{fmt(ratios['cpu_control_system'], '.2f')}, whole-system CPU "
+              f"x{fmt(ratios['cpu_system'], '.2f')}; the recorder itself used {fmt(w['cpu_recorder_pct'], '.0f')} % "
               f"of a core.  Runs are sequential: the load column shows what else the machine did; the "
               f"recorder's CPU is taken from the same 2 cores the control loop runs on, so on a loaded machine "
               f"it is what the loop competes with."]
@@ -1043,9 +863,9 @@ def _latency_figures(c: Dict[str, Any], p: Dict[str, Any]) -> Dict[str, Any]:
             if k < len(got):
                 reaction.append(suffix_min[k] - st)
     return {"matched": len(total), "unmatched": unmatched, "states_sent_in_window": len(sent),
-            "states_used": len(used), "total": _stats_ms(total), "state_transport": _stats_ms(s_tr),
-            "wait_for_tick": _stats_ms(wait), "compute": _stats_ms(comp), "command_transport": _stats_ms(c_tr),
-            "per_state_wait_to_next_tick": _stats_ms(next_tick), "per_state_reaction": _stats_ms(reaction)}
+            "states_used": len(used), "total": stats_ms(total), "state_transport": stats_ms(s_tr),
+            "wait_for_tick": stats_ms(wait), "compute": stats_ms(comp), "command_transport": stats_ms(c_tr),
+            "per_state_wait_to_next_tick": stats_ms(next_tick), "per_state_reaction": stats_ms(reaction)}
 
 
 def bench_latency(quick: bool) -> Section:
@@ -1064,11 +884,11 @@ def bench_latency(quick: bool) -> Section:
         if os.path.exists(ready):
             os.remove(ready)
         spec = [("controller", ["controller", "--executor", kind, "--trigger", trigger, "--duration", str(duration),
-                                "--warmup", str(warmup), "--params-file", str(_rosutil().CONFIG),
+                                "--warmup", str(warmup), "--params-file", str(load_rosutil().CONFIG),
                                 "--ready-file", ready]),
                 ("probe", ["probe", "--executor", "events", "--period", repr(period), "--duration", str(duration),
                            "--warmup", str(warmup), "--tail", "0.5", "--ready-file", ready])]
-        res, outs, load = _run_helpers(spec, [], duration + 60.0)
+        res, outs, load = run_helpers(spec, [], duration + 60.0)
         if os.path.exists(ready):
             os.remove(ready)
         c, p = res.get("controller"), res.get("probe")
@@ -1131,29 +951,29 @@ def bench_latency(quick: bool) -> Section:
         t, a, w, k, b = r["total"], r["state_transport"], r["wait_for_tick"], r["compute"], r["command_transport"]
         nw, rx = r["per_state_wait_to_next_tick"], r["per_state_reaction"]
         L.append(f"| {key} | {r['matched']} | {r['states_used']} / {r['states_sent_in_window']} | "
-                 f"{_f(t['median_ms'])} / {_f(t['p99_ms'])} / {_f(t['max_ms'], '.2f')} | "
-                 f"{_f(a['median_ms'])} / {_f(a['p99_ms'])} | {_f(w['median_ms'])} / {_f(w['p99_ms'])} / "
-                 f"{_f(w['max_ms'], '.2f')} | {_f(k['median_ms'])} / {_f(k['p99_ms'])} | "
-                 f"{_f(b['median_ms'])} / {_f(b['p99_ms'])} | {_f(nw['median_ms'])} / {_f(nw['mean_ms'])} / {_f(nw['p99_ms'])} | "
-                 f"{_f(rx['median_ms'])} / {_f(rx['p99_ms'])} | {r['cpu_controller_pct']:.0f} % | {r['load_avg_1min']} |")
+                 f"{fmt(t['median_ms'])} / {fmt(t['p99_ms'])} / {fmt(t['max_ms'], '.2f')} | "
+                 f"{fmt(a['median_ms'])} / {fmt(a['p99_ms'])} | {fmt(w['median_ms'])} / {fmt(w['p99_ms'])} / "
+                 f"{fmt(w['max_ms'], '.2f')} | {fmt(k['median_ms'])} / {fmt(k['p99_ms'])} | "
+                 f"{fmt(b['median_ms'])} / {fmt(b['p99_ms'])} | {fmt(nw['median_ms'])} / {fmt(nw['mean_ms'])} / {fmt(nw['p99_ms'])} | "
+                 f"{fmt(rx['median_ms'])} / {fmt(rx['p99_ms'])} | {r['cpu_controller_pct']:.0f} % | {r['load_avg_1min']} |")
     if bound:
         nw = timer["per_state_wait_to_next_tick"]
         L += ["", f"Timer design: a state waits for the controller's next tick, uniform over one period when the "
               f"phases are unrelated, so that wait alone has a median of T/2 = {bound['half_period_ms']:.3f} ms "
-              f"(measured per state over the sweep: median {_f(nw['median_ms'])} ms, mean {_f(nw['mean_ms'])} ms: "
-              f"the sweep does not dwell equally on every phase; per command {_f(timer['wait_for_tick']['median_ms'])} "
+              f"(measured per state over the sweep: median {fmt(nw['median_ms'])} ms, mean {fmt(nw['mean_ms'])} ms: "
+              f"the sweep does not dwell equally on every phase; per command {fmt(timer['wait_for_tick']['median_ms'])} "
               f"ms, biased low as said).  In the real system the simulator publishes from its own 1 kHz timer, so "
               f"the phase, hence this wait, is a constant anywhere in [0, T) fixed at start-up: T/2 on average over "
               f"start-ups, up to T = 1 ms.  With the measured medians of the other parts "
               f"({bound['median_rest_ms']:.3f} ms: state transport + compute + command transport) the timer "
               f"design's median is about {bound['expected_median_ms']:.3f} ms (measured: "
-              f"{_f(timer['total']['median_ms'])} ms per command, {_f(timer['per_state_reaction']['median_ms'])} ms "
+              f"{fmt(timer['total']['median_ms'])} ms per command, {fmt(timer['per_state_reaction']['median_ms'])} ms "
               f"per state).  The issue's target median <= {target_ms} ms is out of reach of a 1 kHz timer "
               f"controller whatever the transport: T/2 = 0.5 ms is spent before any transport or compute.  "
               f"Only a higher controller rate (T/2 smaller) or computing on arrival removes that term."]
     if "total" in state and state["total"]["n"]:
-        L += ["", f"State-triggered (events): median {_f(state['total']['median_ms'])} ms, p99 "
-              f"{_f(state['total']['p99_ms'])} ms: target **{'met' if s.data['target_met_state_triggered'] else 'not met'}** "
+        L += ["", f"State-triggered (events): median {fmt(state['total']['median_ms'])} ms, p99 "
+              f"{fmt(state['total']['p99_ms'])} ms: target **{'met' if s.data['target_met_state_triggered'] else 'not met'}** "
               "in this run; what remains is the two DDS hops and the executor dispatch on both sides."]
     s.lines = L
     return s
@@ -1173,30 +993,6 @@ SECTIONS: List[Tuple[Union[int, str], Callable[[bool], Section]]] = [
 ]
 
 
-def render(sections: Sequence[Section], meta: Dict[str, Any]) -> str:
-    """The Markdown report."""
-    out = ["# Benchmarks of the constrained SMC", "",
-           f"Generated by `{meta['command']}` on {meta['date']} ({meta['python']}, {meta['machine']}, "
-           f"{meta['cpus']} CPUs, load average {meta['load_avg_start']} at start); total {meta['wall_s']:.1f} s.",
-           "Sections 1, 2, 5-7 are offline; 3, 3b and 4 run the ROS 2 nodes (rclpy, Fast DDS) as separate processes "
-           "in their own domain.  The machine is shared: each timing table carries the 1-minute load average "
-           "taken with it (2 cores: above 2 means other processes competed for the CPU).", ""]
-    for s in sections:
-        out += [f"## {s.number}. {s.title}", ""] + s.lines + [""]
-    return "\n".join(out)
-
-
-def _check_finite(obj: Any, path: str = "") -> None:
-    if isinstance(obj, float) and not math.isfinite(obj):
-        raise ValueError(f"non-finite number at {path}")
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            _check_finite(v, f"{path}.{k}")
-    elif isinstance(obj, (list, tuple)):
-        for i, v in enumerate(obj):
-            _check_finite(v, f"{path}[{i}]")
-
-
 def main(argv: Optional[List[str]] = None) -> int:
     """Run the sections, print the report, write ``--json`` / ``--markdown`` if asked."""
     ap = argparse.ArgumentParser(description="Benchmarks of the constrained SMC (Markdown report).")
@@ -1211,7 +1007,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     meta: Dict[str, Any] = {
         "command": "benchmarks/run.py" + (" --quick" if args.quick else ""),
         "date": time.strftime("%Y-%m-%d %H:%M:%S"), "python": platform.python_version(),
-        "machine": platform.machine(), "cpus": os.cpu_count(), "load_avg_start": _load(), "quick": args.quick,
+        "machine": platform.machine(), "cpus": os.cpu_count(), "load_avg_start": load_avg(), "quick": args.quick,
         "default_eps": dict(DEFAULT_EPS),
     }
     sections = []
@@ -1230,7 +1026,7 @@ def main(argv: Optional[List[str]] = None) -> int:
             f.write(text + "\n")
     if args.json:
         doc = {"meta": meta, "sections": {s.key: dict(s.data, number=s.number, title=s.title) for s in sections}}
-        _check_finite(doc)
+        check_finite(doc)
         with open(args.json, "w") as f:
             json.dump(doc, f, indent=1, sort_keys=True, allow_nan=False)
     return 0

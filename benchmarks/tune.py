@@ -1,8 +1,9 @@
 """Search for a parameter set that finishes the Section IV scenario close to the funnel's limit.
 
-The figure of merit is ``T / T_min`` of benchmarks/run.py section 5 (time to reach C over the
-time of a motion that rides exactly on the bound ``l`` of eq. 61).  A candidate is admissible
-only if, in the offline run at 1 kHz with the paper's plant, friction and 80 kg payload,
+The figure of merit is ``T / T_min`` of the report's section 5 (``benchmarks/section_time_to_finish.py``):
+time to reach C over the time of a motion that rides exactly on the bound ``l`` of eq. 61
+(``benchmarks.scenario.funnel_t_min``).  A candidate is admissible only if, in the offline run at
+1 kHz with the paper's plant, friction and 80 kg payload,
 
 * B and C are reached with zero plant steps at or above the bound (the monitor of
   ``sim_node.offline``) and ``max |qdot_j| / l_j <= RATIO_CAP`` (a safety distance to the bound);
@@ -31,6 +32,7 @@ from typing import Dict, List, Optional, Tuple
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
+from benchmarks.scenario import funnel_t_min  # noqa: E402
 from constrained_smc_ros.smc import SmcParams  # noqa: E402
 from constrained_smc_ros.waypoints import DEG  # noqa: E402
 from sim_node.offline import ScenarioConfig, run_scenario  # noqa: E402
@@ -108,8 +110,6 @@ def _job(args: Tuple[Dict[str, float], float]) -> Dict[str, object]:
 
 def search(jobs: int = 2, grid: Optional[Dict[str, Tuple[float, ...]]] = None) -> List[Dict[str, object]]:
     """Evaluate the grid around :data:`TUNED`; admissible results first, by ``T / T_min``."""
-    from benchmarks.run import funnel_t_min
-
     t_min = funnel_t_min(ScenarioConfig())["t_min_switch_s"]
     grid = grid or GRID
     names = list(grid)
