@@ -1,4 +1,5 @@
-"""Controllers compared with the paper's in benchmarks/run.py, all on the same offline loop.
+"""Controllers compared with the paper's in section 6 of benchmarks/run.py (``section_baselines``), all on
+the same offline loop.
 
 Each class has the ``step(q, q_dot, w, upper, lower, upper_dot, lower_dot) -> (tau1, tau2)``
 interface of :class:`constrained_smc_ros.controller.TwoLinkConstrainedController`, so that

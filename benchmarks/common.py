@@ -1,6 +1,7 @@
 """Helpers shared by the report sections of ``benchmarks/run.py`` (imports no section module).
 
-* :class:`Section`: what a section returns;
+* :class:`Section`, :class:`RunOptions`: what a section returns, what it is given
+  (every section module exposes ``run(opts: RunOptions) -> Section``);
 * statistics: :func:`percentile`, :func:`stats_ms` (ns in, ms out);
 * the host: :func:`load_avg` (1-minute load average), :func:`cpu_steal_ticks` (``/proc/stat``);
 * the ROS helper processes of sections 3, 3b and 4: :func:`run_helpers` (``node_timing.py`` and
@@ -38,6 +39,14 @@ class Section:
     title: str
     data: Dict[str, Any] = field(default_factory=dict)
     lines: List[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """What every section's ``run`` is given: ``--quick`` (short version) and ``--jobs`` (processes, at most 2)."""
+
+    quick: bool = False
+    jobs: int = 2
 
 
 # ----------------------------------------------------------------------------- statistics

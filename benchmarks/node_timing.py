@@ -1,8 +1,8 @@
 """Helper processes of benchmarks/run.py sections 3, 3b and 4 (ROS node loop timing, latency).
 
-Not imported by run.py (which stays free of rclpy so that its process pool can fork safely):
-run.py starts this file as separate processes, in its own ROS domain, and reads the JSON each
-one writes.
+Not imported by run.py or its section modules (which stay free of rclpy so that the process pool
+can fork safely): ``benchmarks.common.run_helpers`` starts this file as separate processes, in
+their own ROS domain, and reads the JSON each one writes.
 
 ``controller``: the real :class:`constrained_smc_ros.controller_node.ConstrainedSmcController`,
 subclassed only to timestamp (no change to what a tick computes or publishes):
