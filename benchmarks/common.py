@@ -5,7 +5,8 @@
 * statistics: :func:`percentile`, :func:`stats_ms` (ns in, ms out);
 * the host: :func:`load_avg` (1-minute load average), :func:`cpu_steal_ticks` (``/proc/stat``);
 * the ROS helper processes of sections 3, 3b and 4: :func:`run_helpers` (``node_timing.py`` and
-  node modules in a fresh ``ROS_DOMAIN_ID``), :func:`loop_figures` (tick periods of a 1 kHz loop);
+  node modules in a fresh ``ROS_DOMAIN_ID``), :func:`loop_figures`, :func:`pooled_periods`,
+  :func:`loop_cells` (tick periods of a 1 kHz loop), :func:`reached_waypoints` (manager log);
 * output: :func:`fmt` (table cells), :func:`render` (the Markdown report), :func:`check_finite`
   (the JSON holds finite numbers only).
 
@@ -178,6 +179,28 @@ def loop_figures(r: Dict[str, Any]) -> Dict[str, Any]:
     return {"ticks": len(pc), "achieved_hz": (len(pc) - 1) / span if span > 0 else 0.0,
             "period": st, "missed_periods": missed,
             "ticks_publishing": sum(1 for t in r["pub_wall_ns"] if t >= 0)}
+
+
+def pooled_periods(runs: Sequence[Dict[str, Any]]) -> Dict[str, Any]:
+    """Period statistics (ms), missed periods and their fraction over several runs taken together
+    (each run's raw tick periods in ns under ``_periods_ns``)."""
+    periods = [p for r in runs for p in r["_periods_ns"]]
+    missed = sum(r["missed_periods"] for r in runs)
+    return {"period": stats_ms(periods), "missed_periods": missed, "missed_fraction": missed / max(1, len(periods))}
+
+
+def loop_cells(r: Dict[str, Any], pooled: bool = False) -> str:
+    """Table cells: achieved rate (Hz) | period median / p99 / max (ms) | missed periods of
+    :func:`loop_figures` figures, or of :func:`pooled_periods` ones with the missed fraction (%)."""
+    p = r["period"]
+    missed = f"{r['missed_periods']} of {p['n']}" + (f" ({100 * r['missed_fraction']:.2f} %)" if pooled else "")
+    return f"{r['achieved_hz']:.1f} | {p['median_ms']:.3f} / {p['p99_ms']:.3f} / {p['max_ms']:.2f} | {missed}"
+
+
+def reached_waypoints(manager_output: str) -> List[str]:
+    """Names of the waypoints the manager logged as reached (``reached NAME ... at t = ...``), in order."""
+    return [ln.split("reached ")[1].split()[0] for ln in manager_output.splitlines()
+            if "reached " in ln and " at t = " in ln]
 
 
 # ----------------------------------------------------------------------------- output

@@ -13,7 +13,7 @@ import statistics
 from typing import Any, Dict
 
 from benchmarks.common import (MISSED_FACTOR, NOMINAL_PERIOD_MS, RunOptions, Section, fmt, load_rosutil,
-                               loop_figures, run_helpers, stats_ms)
+                               loop_cells, loop_figures, pooled_periods, reached_waypoints, run_helpers)
 
 NUMBER = 3
 KEY = "node_loop"
@@ -47,8 +47,7 @@ def _one_loop_run(kind: str, duration: float, config: str) -> Dict[str, Any]:
     row["cpu_manager_pct"] = 100.0 * peers[1] / w if peers[1] is not None else None
     row["cpu_system_pct"] = sum(x for x in (row["cpu_controller_pct"], row["cpu_sim_pct"],
                                             row["cpu_manager_pct"]) if x is not None)
-    row["reached"] = [ln.split("reached ")[1].split()[0] for ln in outs.get("manager", "").splitlines()
-                      if "reached " in ln and " at t = " in ln]
+    row["reached"] = reached_waypoints(outs.get("manager", ""))
     row["q_start"], row["q_end"] = r["q_start"], r["q_end"]
     row["stale_at_end"] = r["stale"]
     return row
@@ -68,12 +67,9 @@ def run(opts: RunOptions) -> Section:
         good = [r for r in runs if r["executor"] == kind and "error" not in r]
         if not good:
             continue
-        periods = [p for r in good for p in r["_periods_ns"]]
         agg[kind] = {
             "runs": len(good), "achieved_hz": statistics.fmean(r["achieved_hz"] for r in good),
-            "period": stats_ms(periods),
-            "missed_periods": sum(r["missed_periods"] for r in good),
-            "missed_fraction": sum(r["missed_periods"] for r in good) / max(1, len(periods)),
+            **pooled_periods(good),
             **{k: statistics.fmean(r[k] for r in good if r[k] is not None)
                for k in ("cpu_controller_pct", "cpu_sim_pct", "cpu_manager_pct", "cpu_system_pct")},
             "load_avg_1min": [r["load_avg_1min"] for r in good],
@@ -117,9 +113,7 @@ def run(opts: RunOptions) -> Section:
         if "error" in r:
             L.append(f"| {i} | {r['executor']} | error: {r['error'][:200]!r} | | | | | | | | {r['load_avg_1min']} |")
             continue
-        p = r["period"]
-        L.append(f"| {i} | {r['executor']} | {r['achieved_hz']:.1f} | {p['median_ms']:.3f} / {p['p99_ms']:.3f} / "
-                 f"{p['max_ms']:.2f} | {r['missed_periods']} of {p['n']} | {r['cpu_controller_pct']:.0f} % | "
+        L.append(f"| {i} | {r['executor']} | {loop_cells(r)} | {r['cpu_controller_pct']:.0f} % | "
                  f"{fmt(r['cpu_sim_pct'], '.0f')} % | {fmt(r['cpu_manager_pct'], '.0f')} % | "
                  f"{r['cpu_system_pct']:.0f} % | {', '.join(r['reached']) or '-'} | {r['load_avg_1min']} |")
     if agg:
@@ -127,9 +121,7 @@ def run(opts: RunOptions) -> Section:
               "| executor | achieved (Hz) | period median / p99 / max (ms) | missed | CPU controller | CPU system |",
               "|---|---|---|---|---|---|"]
         for kind, r in agg.items():
-            p = r["period"]
-            L.append(f"| {kind} | {r['achieved_hz']:.1f} | {p['median_ms']:.3f} / {p['p99_ms']:.3f} / "
-                     f"{p['max_ms']:.2f} | {r['missed_periods']} of {p['n']} ({100 * r['missed_fraction']:.2f} %) | "
+            L.append(f"| {kind} | {loop_cells(r, pooled=True)} | "
                      f"{r['cpu_controller_pct']:.0f} % | {r['cpu_system_pct']:.0f} % |")
     if verdict:
         mr = verdict["missed_ratio_events_over_single"]

@@ -13,7 +13,7 @@ import statistics
 from typing import Any, Dict, List, Optional
 
 from benchmarks.common import (MISSED_FACTOR, NOMINAL_PERIOD_MS, RunOptions, Section, fmt, load_rosutil,
-                               loop_figures, run_helpers, stats_ms)
+                               loop_cells, loop_figures, pooled_periods, reached_waypoints, run_helpers)
 
 NUMBER = "3b"
 KEY = "recorder_impact"
@@ -83,8 +83,7 @@ def _one_recorder_run(with_recorder: bool, duration: float, config: str) -> Dict
         control = [row["cpu_controller_pct"], cpu[0], cpu[1]]
         row["cpu_control_system_pct"] = sum(x for x in control if x is not None)
         row["cpu_system_pct"] = row["cpu_control_system_pct"] + (row["cpu_recorder_pct"] or 0.0)
-        row["reached"] = [ln.split("reached ")[1].split()[0] for ln in outs.get("manager", "").splitlines()
-                          if "reached " in ln and " at t = " in ln]
+        row["reached"] = reached_waypoints(outs.get("manager", ""))
         w0, w1 = r["window_wall_ns"]
         pub = [st for t, st in zip(sim["pub_wall_ns"], sim["pub_stamp_ns"]) if w0 <= t <= w1]
         row["joint_states_published_in_window"] = len(pub)
@@ -127,16 +126,13 @@ def run(opts: RunOptions) -> Section:
         good = [r for r in runs if r["recorder"] is flag and "error" not in r]
         if not good:
             continue
-        periods = [p for r in good for p in r["_periods_ns"]]
 
         def mean(k: str) -> Optional[float]:
             v = [r[k] for r in good if r.get(k) is not None]
             return statistics.fmean(v) if v else None
 
         agg[arm] = {
-            "runs": len(good), "achieved_hz": mean("achieved_hz"), "period": stats_ms(periods),
-            "missed_periods": sum(r["missed_periods"] for r in good),
-            "missed_fraction": sum(r["missed_periods"] for r in good) / max(1, len(periods)),
+            "runs": len(good), "achieved_hz": mean("achieved_hz"), **pooled_periods(good),
             **{k: mean(k) for k in ("cpu_controller_pct", "cpu_sim_pct", "cpu_manager_pct", "cpu_recorder_pct",
                                      "cpu_control_system_pct", "cpu_system_pct")},
             "joint_states_published_in_window": sum(r["joint_states_published_in_window"] for r in good),
@@ -192,7 +188,6 @@ def run(opts: RunOptions) -> Section:
         if "error" in r:
             L.append(f"| {i} | {arm} | error: {r['error'][:200]!r} | | | | | | | | | | | {r.get('load_avg_1min')} |")
             continue
-        p = r["period"]
         if not r["recorder"]:
             bagtxt, tot = f"- / {r['joint_states_published_in_window']}", "-"
         elif "bag_error" in r:
@@ -201,8 +196,7 @@ def run(opts: RunOptions) -> Section:
             bagtxt = (f"{r['joint_states_in_bag_of_window']} / {r['joint_states_published_in_window']} "
                       f"({r['joint_states_lost_in_window']})")
             tot = f"{r['bag_joint_states_total']} / {r['bag_messages_total']}"
-        L.append(f"| {i} | {arm} | {r['achieved_hz']:.1f} | {p['median_ms']:.3f} / {p['p99_ms']:.3f} / "
-                 f"{p['max_ms']:.2f} | {r['missed_periods']} of {p['n']} | {r['cpu_controller_pct']:.0f} % | "
+        L.append(f"| {i} | {arm} | {loop_cells(r)} | {r['cpu_controller_pct']:.0f} % | "
                  f"{fmt(r['cpu_sim_pct'], '.0f')} % | {fmt(r['cpu_manager_pct'], '.0f')} % | "
                  f"{_pc(r['cpu_recorder_pct'])} | {r['cpu_control_system_pct']:.0f} % | "
                  f"{r['cpu_system_pct']:.0f} % | {bagtxt} | {tot} | {r['load_avg_1min']} |")
@@ -212,12 +206,10 @@ def run(opts: RunOptions) -> Section:
               "CPU control | CPU system | joint_states bag / published in window (lost) |",
               "|---|---|---|---|---|---|---|---|---|"]
         for arm, r in agg.items():
-            p = r["period"]
             bagtxt = (f"{r['joint_states_in_bag_of_window']} / {r['joint_states_published_in_window']} "
                       f"({r['joint_states_lost_in_window']})" if "joint_states_in_bag_of_window" in r
                       else f"- / {r['joint_states_published_in_window']}")
-            L.append(f"| {arm} | {r['achieved_hz']:.1f} | {p['median_ms']:.3f} / {p['p99_ms']:.3f} / "
-                     f"{p['max_ms']:.2f} | {r['missed_periods']} of {p['n']} ({100 * r['missed_fraction']:.2f} %) | "
+            L.append(f"| {arm} | {loop_cells(r, pooled=True)} | "
                      f"{r['cpu_controller_pct']:.0f} % | {_pc(r['cpu_recorder_pct'])} | "
                      f"{r['cpu_control_system_pct']:.0f} % | {r['cpu_system_pct']:.0f} % | {bagtxt} |")
     if ratios:
