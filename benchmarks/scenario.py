@@ -16,6 +16,7 @@ from constrained_smc_ros.two_link import TwoLinkParams, forward_kinematics
 from constrained_smc_ros.waypoints import DEG, make_waypoints
 from sim_node.offline import ScenarioConfig
 
+
 def paper_config(**overrides: Any) -> ScenarioConfig:
     """Section IV with the paper's parameters and the project's boundary layers (``DEFAULT_EPS``)."""
     return ScenarioConfig(smc=SmcParams(**DEFAULT_EPS), **overrides)
@@ -74,3 +75,12 @@ def funnel_t_min(cfg: ScenarioConfig) -> Dict[str, Any]:
                      "t_min_zero_s": t_zero, "t_min_switch_s": t_hi})
     return {"segments": segs, "t_min_zero_s": sum(x["t_min_zero_s"] for x in segs),
             "t_min_switch_s": sum(x["t_min_switch_s"] for x in segs)}
+
+
+def panda_model(armature: float = 0.1):
+    """The Panda's 7 arm joints as a :class:`~constrained_smc_ros.models.urdf.UrdfModel` (fingers
+    locked), armature in kg m^2 per joint."""
+    from constrained_smc_ros.models.urdf import UrdfModel
+    from constrained_smc_ros.robots import PRESET_JOINTS, preset_urdf
+
+    return UrdfModel(preset_urdf("panda"), PRESET_JOINTS["panda"], armature=armature)

@@ -1,9 +1,11 @@
-"""Section 1, ``control_law``: cost of Algorithm 1 and of the two-joint controller step.
+"""Section 1, ``control_law``: cost of Algorithm 1 and of the controller step, 2 and 7 joints.
 
 Microseconds per :func:`constrained_smc_ros.smc.control_law` call (eqs. 32-36) in each mode (tracking,
-upper constraint c1 active, lower c2 active) and per ``TwoLinkConstrainedController.step`` (two laws
-plus computed torque, eq. 62): batches of calls timed with ``time.perf_counter_ns``, median and p99
-over the batches (us), the empty loop's cost per iteration shown apart.  Target <= 5 us per call.
+upper constraint c1 active, lower c2 active), per ``ConstrainedController.step`` on the two-link
+model (two laws plus computed torque, eq. 62) and on the Panda's URDF model (seven laws plus
+Pinocchio's RNEA): batches of calls timed with ``time.perf_counter_ns``, median and p99 over the
+batches (us), the empty loop's cost per iteration shown apart.  Targets: <= 5 us per call,
+<= 20 us per 7-joint step.
 """
 
 from __future__ import annotations
@@ -13,7 +15,9 @@ import time
 from typing import Any, Callable, Dict, List, Tuple
 
 from benchmarks.common import RunOptions, Section, load_avg, percentile
-from constrained_smc_ros.controller import TwoLinkConstrainedController
+from benchmarks.scenario import panda_model
+from constrained_smc_ros.controller import ConstrainedController
+from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.smc import DEFAULT_EPS, SmcParams, control_law
 from constrained_smc_ros.two_link import TwoLinkParams
 
@@ -35,7 +39,7 @@ def _time_batches(call: Callable[[int], None], batch: int, repeats: int) -> List
 
 
 def run(opts: RunOptions) -> Section:
-    """Section 1: us per ``control_law`` call and per ``TwoLinkConstrainedController.step``."""
+    """Section 1: us per ``control_law`` call and per ``ConstrainedController.step`` (2 and 7 joints)."""
     batch, repeats = (200, 30) if opts.quick else (1000, 300)
     p = SmcParams(**DEFAULT_EPS)
     # Representative inputs: tracking (sigma_c <= 0), upper constraint c1 active, lower c2 active.
@@ -61,15 +65,24 @@ def run(opts: RunOptions) -> Section:
         ns = _time_batches(calls, batch, repeats)
         rows["control_law, " + name] = {"median_us": statistics.median(ns) / 1e3, "p99_us": percentile(ns, 0.99) / 1e3}
 
-    model = TwoLinkParams()
-    ctrl = TwoLinkConstrainedController(p, model)
+    two = ConstrainedController(p, TwoLinkModel(TwoLinkParams()))
+    seven = ConstrainedController(p, panda_model())
+    q7 = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+    half = [0.5] * 7
+    zero = [0.0] * 7
     steps = {
-        "tracking": ((0.1, -0.5), (0.05, -0.02), (0.2, -0.4), (0.5, 0.5), (0.5, 0.5), (0.0, 0.0), (0.0, 0.0)),
-        "both joints constrained": ((0.1, -0.5), (0.6, -0.6), (1.0, -1.5), (0.5, 0.5), (0.5, 0.5),
-                                    (-0.3, 0.2), (-0.3, 0.2)),
+        "tracking": (two, ((0.1, -0.5), (0.05, -0.02), (0.2, -0.4), (0.5, 0.5), (0.5, 0.5), (0.0, 0.0),
+                           (0.0, 0.0))),
+        "both joints constrained": (two, ((0.1, -0.5), (0.6, -0.6), (1.0, -1.5), (0.5, 0.5), (0.5, 0.5),
+                                          (-0.3, 0.2), (-0.3, 0.2))),
+        "7 joints (Panda, RNEA), tracking": (seven, (q7, [0.05] * 7, [v + 0.2 for v in q7], half, half, zero,
+                                                     zero)),
+        "7 joints (Panda, RNEA), all constrained": (seven, (q7, [0.6, -0.6] * 3 + [0.6],
+                                                            [v + 1.0 for v in q7], half, half, [-0.3] * 7,
+                                                            [0.2] * 7)),
     }
-    for name, args in steps.items():
-        def calls2(n: int, args: Tuple[Any, ...] = args) -> None:
+    for name, (ctrl, args) in steps.items():
+        def calls2(n: int, args: Tuple[Any, ...] = args, ctrl: ConstrainedController = ctrl) -> None:
             f = ctrl.step
             q, qd, w, up, lo, upd, lod = args
             for _ in range(n):
@@ -79,9 +92,11 @@ def run(opts: RunOptions) -> Section:
         rows["controller step, " + name] = {"median_us": statistics.median(ns) / 1e3,
                                             "p99_us": percentile(ns, 0.99) / 1e3}
     worst_law = max(v["median_us"] for k, v in rows.items() if k.startswith("control_law"))
+    worst_7 = max(v["median_us"] for k, v in rows.items() if "7 joints" in k)
     s = Section(NUMBER, KEY, TITLE)
     s.data = {"batch": batch, "repeats": repeats, "loop_overhead_us": overhead / 1e3, "rows": rows,
-              "target_us": 5.0, "target_met": worst_law <= 5.0, "load_avg_1min": load_avg()}
+              "target_us": 5.0, "target_met": worst_law <= 5.0, "target_7_joint_step_us": 20.0,
+              "target_7_joint_met": worst_7 <= 20.0, "load_avg_1min": load_avg()}
     s.lines = [
         f"{repeats} batches of {batch} calls timed with `time.perf_counter_ns`; per-call time = batch "
         f"time / {batch} (loop included; an empty loop costs {overhead / 1e3:.3f} us per iteration). "
@@ -92,5 +107,7 @@ def run(opts: RunOptions) -> Section:
     ]
     s.lines += [f"| {k} | {v['median_us']:.3f} | {v['p99_us']:.3f} |" for k, v in rows.items()]
     s.lines += ["", f"Target <= 5 us per `control_law` call: **{'met' if s.data['target_met'] else 'not met'}** "
-                f"(slowest mode {worst_law:.3f} us). The controller step is two laws plus computed torque (62)."]
+                f"(slowest mode {worst_law:.3f} us). The controller step is one law per joint plus computed "
+                f"torque (62). Target <= 20 us per 7-joint step: "
+                f"**{'met' if s.data['target_7_joint_met'] else 'not met'}** ({worst_7:.3f} us)."]
     return s

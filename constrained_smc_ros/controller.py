@@ -131,14 +131,21 @@ class ConstrainedController:
         """
         margin, floor, params = self.margin, self.eta_floor, self.params
         last, eta, nu = self.last, self.last_eta, self._nu
+        law = control_law_detail
         clamped = False
         for j in self._joints:
-            m, f = margin[j], floor[j]
-            eu, cu = manifold_offset(upper[j], m, f)  # eq. (66)
-            el, cl = manifold_offset(lower[j], m, f)
-            clamped = clamped or cu or cl
+            # eq. (66), manifold_offset() written out (the hot loop): eta = l - margin above the floor
+            m, f, lu, ll = margin[j], floor[j], upper[j], lower[j]
+            eu = lu - m
+            if eu <= f:
+                eu = f if lu > f else 0.5 * lu
+                clamped = True
+            el = ll - m
+            if el <= f:
+                el = f if ll > f else 0.5 * ll
+                clamped = True
             # eq. (66): eta_dot = l_dot (the margin is constant).
-            r = control_law_detail(q[j], q_dot[j], w[j], eu, el, upper_dot[j], lower_dot[j], params[j])
+            r = law(q[j], q_dot[j], w[j], eu, el, upper_dot[j], lower_dot[j], params[j])
             last[j] = r
             eta[2 * j] = eu
             eta[2 * j + 1] = el

@@ -138,6 +138,7 @@ class UrdfModel(RobotModel):
         self._comp_damping = self.damping if self.compensate_friction else (0.0,) * self.nv
         self._comp_friction = self.friction if self.compensate_friction else (0.0,) * self.nv
         self._has_friction = any(self._comp_damping) or any(self._comp_friction)
+        self._comp = tuple(zip(self._comp_damping, self._comp_friction))
         # The controlled joints are the reduced model's only joints; their order there is the
         # URDF tree's.  The simple, fast case (revolute/prismatic, same order) copies vectors.
         self._identity = (model.nq == model.nv == self.nv and self._iq == tuple(range(self.nv)))
@@ -188,14 +189,21 @@ class UrdfModel(RobotModel):
 
     def computed_torque(self, q: Sequence[float], qd: Sequence[float], nu: Sequence[float]) -> List[float]:
         """Eq. (62), general form: ``rnea(q, qdot, nu)`` (with armature) + known friction - ``J^T F``, N m."""
-        qp = self._load_q(q)
-        tau = self._to_joint_order(pin.rnea(self.model, self.data, qp, self._load_v(self._v, qd),
-                                            self._load_v(self._a, nu)))
+        if self._identity:  # revolute/prismatic joints in tree order: plain copies (the hot path)
+            qp, v, a = self._q, self._v, self._a
+            qp[:] = q
+            v[:] = qd
+            a[:] = nu
+            tau = pin.rnea(self.model, self.data, qp, v, a).tolist()
+        else:
+            qp = self._load_q(q)
+            tau = self._to_joint_order(pin.rnea(self.model, self.data, qp, self._load_v(self._v, qd),
+                                                self._load_v(self._a, nu)))
         if self._has_friction:
             eps = self.friction_eps
-            for k in range(self.nv):
+            for k, (d, f) in enumerate(self._comp):
                 v = qd[k]
-                tau[k] += self._comp_damping[k] * v + self._comp_friction[k] * v / (abs(v) + eps)
+                tau[k] += d * v + f * v / (abs(v) + eps)
         if self._frame is not None:
             jt = pin.computeFrameJacobian(self.model, self.data, qp, self._frame, pin.LOCAL_WORLD_ALIGNED)
             load = self._to_joint_order(jt[:3].T @ self._force)
