@@ -54,6 +54,10 @@ class ScenarioConfig:
     waypoints: Sequence[Tuple[str, float, float]] = PAPER_WAYPOINTS
     switch_distance_m: float = PAPER_SWITCH_DISTANCE_M
     record: bool = False
+    #: the controller's nominal model from a URDF of the robot (Pinocchio) instead of eqs. (68)-(70);
+    #: ``nominal_armature`` per joint (kg m^2), e.g. ``config/two_link_table2.urdf`` with (0, 99)
+    nominal_urdf: Optional[str] = None
+    nominal_armature: Tuple[float, float] = (0.0, 0.0)
 
     def validate(self) -> int:
         """Check the values; return the number of plant steps per controller period."""
@@ -115,7 +119,13 @@ def run_scenario(
     plant = TwoLinkPlant(waypoints[0].q, model, friction)
     plant.brake_engaged = False  # the offline controller commands from t = 0
     if controller_factory is None:
-        ctrl: Controller = ConstrainedController(cfg.smc, TwoLinkModel(model), cfg.margin_rad_s)
+        if cfg.nominal_urdf is not None:
+            from constrained_smc_ros.models.urdf import UrdfModel  # Pinocchio, only here
+
+            nominal = UrdfModel(cfg.nominal_urdf, ["joint1", "joint2"], armature=cfg.nominal_armature)
+        else:
+            nominal = TwoLinkModel(model)
+        ctrl: Controller = ConstrainedController(cfg.smc, nominal, cfg.margin_rad_s)
     else:
         ctrl = controller_factory(cfg, model)
     arbiter = BoundArbiter(2, [100.0, 100.0], cfg.smc.eta_dot_max, {"velocity_bounds": 0.0}, fallback=1.0)
@@ -264,6 +274,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--friction-scale", type=float, default=1.0, help="scale of f_v and f_s of Table II")
     ap.add_argument("--margin-deg-s", type=float, default=4.0, help="l - eta of eq. (66), deg/s")
     ap.add_argument("--duration-s", type=float, default=30.0, help="cap on simulated time (s)")
+    ap.add_argument("--nominal-urdf", metavar="FILE",
+                    help="controller's model from this URDF (Pinocchio), e.g. config/two_link_table2.urdf")
+    ap.add_argument("--armature", default="0,0", help="with --nominal-urdf: armature per joint, kg m^2 "
+                    "(config/two_link_table2.urdf needs 0,99)")
     ap.add_argument("--json", action="store_true", help="print the metrics as one JSON line (last line)")
     ap.add_argument("--plot", metavar="FILE", help="write the Fig. 2 figure (PNG, SVG or PDF by extension)")
     ap.add_argument("--plot-modes", metavar="FILE", help="write the sliding-variable / mode figure")
@@ -282,6 +296,13 @@ def config_from_args(args: argparse.Namespace) -> ScenarioConfig:
         friction_scale=args.friction_scale, duration_s=args.duration_s,
         margin_rad_s=args.margin_deg_s * DEG, record=bool(args.plot or args.plot_modes),
     )
+    if args.nominal_urdf:
+        armature = [float(v) for v in str(args.armature).split(",")]
+        if len(armature) != 2:
+            raise ValueError(f"--armature needs two values, got {args.armature!r}")
+        with open(args.nominal_urdf, encoding="utf-8") as f:
+            cfg.nominal_urdf = f.read()
+        cfg.nominal_armature = (armature[0], armature[1])
     cfg.validate()
     return cfg
 

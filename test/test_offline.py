@@ -56,3 +56,18 @@ def test_bad_flags_exit_nonzero_with_one_error_line(flags: List[str], word: str)
 def test_unparsable_flag_exits_nonzero() -> None:
     rc, lines, err = run_offline("--rate-hz", "fast")
     assert rc != 0 and lines == [] and "--rate-hz" in err
+
+
+def test_the_table2_urdf_model_reaches_b_and_c_within_1_percent_of_the_built_in_model() -> None:
+    """Cross-check of the urdf model (issue 10): config/two_link_table2.urdf with armature (0, 99)."""
+    from pathlib import Path
+
+    from sim_node.offline import ScenarioConfig, run_scenario
+
+    urdf = (Path(__file__).resolve().parents[1] / "config" / "two_link_table2.urdf").read_text()
+    built_in, _ = run_scenario(ScenarioConfig())
+    via_urdf, _ = run_scenario(ScenarioConfig(nominal_urdf=urdf, nominal_armature=(0.0, 99.0)))
+    assert via_urdf["completed"] and via_urdf["reached"] == ["B", "C"]
+    for name in ("B", "C"):
+        assert via_urdf["t_waypoints"][name] == pytest.approx(built_in["t_waypoints"][name], rel=0.01)
+    assert max(via_urdf["max_velocity_ratio"]) < 1.0
