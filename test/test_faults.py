@@ -89,10 +89,10 @@ class Robot:
     and collectors (receive time, value) for commands, controller_state and diagnostics."""
 
     def __init__(self, domain_id: int, q=Q, qd=QD, w=W, rate_hz: float = 100.0, feed: bool = True,
-                 clear_bounds: bool = True) -> None:
+                 clear_bounds: bool = True, names: Sequence[str] = ("joint1", "joint2")) -> None:
         self.probe = Probe(domain_id)
         node = self.probe.node
-        self.q, self.qd, self.feeding = q, qd, feed
+        self.q, self.qd, self.feeding, self.names = q, qd, feed, tuple(names)
         self.state_pub = node.create_publisher(JointState, "joint_states", 10)
         self.bad_state_pub = node.create_publisher(JointState, "joint_states", 10)
         self.ref_pub = node.create_publisher(JointState, "joint_reference", QOS_LATCHED_10)
@@ -110,12 +110,12 @@ class Robot:
                                          lambda m: (time.monotonic(), tuple(m.data)))
         self.diags = self.probe.collect(DiagnosticArray, "/diagnostics", 10, stamped)
         if w is not None:
-            self.publish_reference(w)
+            self.publish_reference(w, self.names[:len(w)])
         node.create_timer(1.0 / rate_hz, self._feed)
 
     def _feed(self) -> None:
         if self.feeding:
-            self.state_pub.publish(joint_state(self.q, self.qd))
+            self.state_pub.publish(joint_state(self.q, self.qd, self.names))
 
     def publish_reference(self, w, names=("joint1", "joint2"), offset_s: float = 0.0) -> None:
         msg = JointState()
