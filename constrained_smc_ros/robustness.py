@@ -457,13 +457,15 @@ def check_gains(model: RobotModel, params: "SmcParams | Sequence[SmcParams]", ma
             verdict = ("the sampled law cannot hold the bound" if level == "error" else
                        f"above {KT_WARN_RATIO:g} of it, little room for a late sample")
             floor = _k_r(np.zeros(1), np.array([p.gamma_min]), [p])[0]
+            rate_hz = kr / (KT_WARN_RATIO * m)
+            target = KT_WARN_RATIO * m / period_s
             notes.append(
-                f"k_r T = {kr:.1f} rad/s^2 x {period_s * 1e3:g} ms = {kr * period_s:.4f} rad/s is {ratio:.2f} x the "
-                f"margin l - eta = {m:.4f} rad/s ({verdict}): raise the rate to >= {kr / (KT_WARN_RATIO * m):.0f} Hz, "
+                f"k_r T = {kr:.1f} rad/s^2 x {period_s * 1e3:g} ms = {kr * period_s:.4f} rad/s is {ratio:.2f} x "
+                f"the margin l - eta = {m:.4f} rad/s ({verdict}): raise the rate to >= {rate_hz:.0f} Hz, "
                 f"widen the margin to >= {kr * period_s / KT_WARN_RATIO:.4f} rad/s, or lower k_r below "
-                f"{KT_WARN_RATIO * m / period_s:.1f} rad/s^2 (now psi_max {p.psi_max:.3g} rad/s^2, gamma_min "
-                f"{p.gamma_min:.3g}, eta_dot_max {p.eta_dot_max:g} rad/s^2; psi_max 0 would give {floor:.1f}): "
-                "lower the stated uncertainty, add the drive's armature, or narrow the velocity bounds")
+                f"{target:.1f} rad/s^2 (now psi_max {p.psi_max:.3g} rad/s^2, gamma_min {p.gamma_min:.3g}, "
+                f"eta_dot_max {p.eta_dot_max:g} rad/s^2; psi_max 0 would give {floor:.1f}): lower the stated "
+                "uncertainty, add the drive's armature, or narrow the velocity bounds")
         if peaks[j] > limits[j]:
             level = "error" if level == "error" else "warn"
             notes.append(
