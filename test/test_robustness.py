@@ -234,15 +234,15 @@ def test_two_link_paper_friction_and_payload(eps: float) -> None:
     assert np.all(worst <= psi) and np.all(worst > 0.5 * psi)
 
 
-class _CoupledModel(RobotModel):
-    """Two joints, constant ``M = A + L`` with strongly coupled links, no gravity or Coriolis."""
+class _ConstantModel(RobotModel):
+    """Two joints with a constant ``M = A + L`` (armature ``A``, links ``L``), no gravity or Coriolis."""
 
-    def __init__(self, link_scale: float) -> None:
+    def __init__(self, links: "List[List[float]]", armature: "tuple[float, float]") -> None:
         self.joint_names = ("a", "b")
         self.velocity_limits = self.effort_limits = (math.inf, math.inf)
         self.position_lower, self.position_upper = (-math.inf,) * 2, (math.inf,) * 2
-        self.armature = (1.0, 1.0)
-        self._m = np.eye(2) + link_scale * np.array([[1.0, 0.999], [0.999, 1.0]])
+        self.armature = armature
+        self._m = np.diag(armature) + np.array(links)
 
     def computed_torque(self, q, qd, nu):  # type: ignore[no-untyped-def]
         return list(self._m @ np.array(nu, dtype=float))
@@ -254,9 +254,25 @@ class _CoupledModel(RobotModel):
         return self._m.tolist()
 
 
+def test_bounds_are_exact_for_uncoupled_joints() -> None:
+    """M = diag(a_j + (1 + delta) l_j): the worst drift of a friction F_j + D_j v_j is at
+    delta = -eps, (F_j + D_j v_j) / (a_j + (1 - eps) l_j), and Gamma_jj = M^_jj / M_jj reaches
+    1/(1 +- eps l_j / M^_jj); the derived bounds are these, exactly."""
+    a, links, eps = (1.0, 0.0), (1.0, 0.5), 0.2
+    model = _ConstantModel([[links[0], 0.0], [0.0, links[1]]], a)
+    unc = Uncertainty(mass_error=eps, joint_friction_nm=(0.3, 0.1), joint_damping_nm_s=0.05)
+    bounds = derive_channel_bounds(model, unc, (2.0, 1.0), [[0.0, 0.0]])
+    drift = (0.3 + 0.05 * 2.0, 0.1 + 0.05 * 1.0)
+    for j in range(2):
+        share = links[j] / (a[j] + links[j])
+        assert bounds[j].psi_max == pytest.approx(drift[j] / (a[j] + (1 - eps) * links[j]), rel=1e-12)
+        assert bounds[j].gamma_min == pytest.approx(1 / (1 + eps * share), rel=1e-12)
+        assert bounds[j].gamma_max == pytest.approx(1 / (1 - eps * share), rel=1e-12)
+
+
 def test_cross_coupling_fixed_point_converges_or_says_eps_is_too_large() -> None:
     samples = [[0.0, 0.0]]
-    model = _CoupledModel(100.0)
+    model = _ConstantModel((100.0 * np.array([[1.0, 0.999], [0.999, 1.0]])).tolist(), (1.0, 1.0))
     unc = Uncertainty(mass_error=0.1, joint_friction_nm=1.0, joint_damping_nm_s=0.0)
     bounds = derive_channel_bounds(model, unc, (1.0, 1.0), samples)
     nu = [p.k_r for p in params_from_uncertainty(SmcParams(), bounds)]
