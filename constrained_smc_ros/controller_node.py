@@ -32,6 +32,7 @@ is (up to the unknown payload and friction) while the drive's brake or command t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from array import array
@@ -64,6 +65,7 @@ from .node_common import (
     declare,
     run_node,
 )
+from .robustness import Uncertainty, check_gains, derive_channel_bounds, nominal_terms, sample_configurations
 from .params import MODEL_DEFAULTS, SMC_DEFAULTS, SMC_DESCRIPTIONS, model_from_values, smc_from_values
 from .smc import MODE_NAMES
 from .waypoints import PAPER_MARGIN_RAD_S
@@ -98,6 +100,8 @@ class ConstrainedSmcController(LifecycleNode):
         self._model_error = ""  # why the urdf model is not built yet (diagnostics)
         self._locks_pending = False  # lock the uncontrolled joints at their first measured positions
         self._pending_payload: Optional[Tuple[float, float, float]] = None  # a payload before the model
+        self._terms = None  # (key, samples, NominalTerms) of the robustness check, cached
+        self._checks = []  # the last robustness check (GainCheck per joint)
         self.arbiter: Optional[BoundArbiter] = None
         self._active = False
         self._timer = None
@@ -152,6 +156,29 @@ class ConstrainedSmcController(LifecycleNode):
         d["payload_link"] = declare(self, "payload_link", "",
                                     "model urdf: a payload Wrench (world frame, N) on the payload topic acts at "
                                     "this link and is compensated; '' = none", True)
+        d["uncertainty.derive"] = declare(
+            self, "uncertainty.derive", False,
+            "derive psi_max, gamma_min, gamma_max per joint from the uncertainty.* below and the model "
+            "(docs/theory.md); a gains.<joint>.<name> override still wins", True)
+        d["uncertainty.mass_error"] = declare(self, "uncertainty.mass_error", 0.1,
+                                              "relative error of the links' masses and inertias, in [0, 1)", True)
+        d["uncertainty.joint_friction_nm"] = declare(
+            self, "uncertainty.joint_friction_nm", [0.1], "Coulomb friction the model does not know (N m), "
+            "one value or one per joint", True)
+        d["uncertainty.joint_damping_nm_s"] = declare(
+            self, "uncertainty.joint_damping_nm_s", [0.1], "viscous friction the model does not know "
+            "(N m s/rad), one value or one per joint", True)
+        d["uncertainty.payload_kg"] = declare(self, "uncertainty.payload_kg", 0.0,
+                                              "a mass the tool may carry unannounced (kg)", True)
+        d["uncertainty.payload_link"] = declare(self, "uncertainty.payload_link", "",
+                                                "where that mass hangs; '' = the tool end", True)
+        d["uncertainty.samples"] = declare(self, "uncertainty.samples", 256,
+                                           "configurations sampled inside the joint limits for the "
+                                           "derivation and the start-up check", True)
+        d["robustness_check"] = declare(
+            self, "robustness_check", "refuse",
+            "start-up check of k_r T against the margin and of the peak torque against the effort limits: "
+            "refuse (an error stops the start), warn, or off", True)
         d["rate_hz"] = declare(self, "rate_hz", 1000.0, "control rate (Hz), > 0", True)
         d["executor"] = declare(self, "executor", "events", "events (EventsExecutor) or single", True)
         d["autostart"] = declare(self, "autostart", True, "configure and activate at start-up", True)
@@ -260,8 +287,29 @@ class ConstrainedSmcController(LifecycleNode):
                 raise ParameterError(f"parameter 'model.{str(exc).split()[0]}': {exc}") from None
         else:
             two_link = None
+        check = str(v["robustness_check"])
+        if check not in ("refuse", "warn", "off"):
+            raise ParameterError(f"parameter 'robustness_check' must be refuse, warn or off, got {check!r}")
+        try:
+            unc = Uncertainty(
+                mass_error=float(v["uncertainty.mass_error"]),
+                joint_friction_nm=check_per_joint("uncertainty.joint_friction_nm", v["uncertainty.joint_friction_nm"],
+                                                  n, strict=False),
+                joint_damping_nm_s=check_per_joint("uncertainty.joint_damping_nm_s",
+                                                   v["uncertainty.joint_damping_nm_s"], n, strict=False),
+                payload_kg=float(v["uncertainty.payload_kg"]),
+                payload_link=str(v["uncertainty.payload_link"]) or None)
+        except (TypeError, ValueError) as exc:
+            if isinstance(exc, ParameterError):
+                raise
+            raise ParameterError(f"parameter 'uncertainty.{str(exc).split()[0]}': {exc}") from None
+        samples = int(v["uncertainty.samples"])
+        if samples < 1:
+            raise ParameterError(f"parameter 'uncertainty.samples' must be >= 1, got {samples}")
+        overridden = {(j, name) for j in joints for name in PER_JOINT if f"gains.{j}.{name}" in v}
         stale_steps = max(1, int(math.ceil(state_timeout * rate)))
-        return dict(kind=kind, joints=joints, rate=rate, stale_steps=stale_steps, smc=smc, margin=margin,
+        return dict(kind=kind, check=check, unc=unc, derive=bool(v["uncertainty.derive"]), samples=samples,
+                    overridden=overridden, joints=joints, rate=rate, stale_steps=stale_steps, smc=smc, margin=margin,
                     maxv=maxv, fallback=fallback, t_funnel=t_funnel, t_override=t_override,
                     state_timeout=state_timeout, limits=limits, divider=divider, two_link=two_link,
                     armature=armature, payload_link=payload_link, description=str(v["robot_description"]),
@@ -276,7 +324,9 @@ class ConstrainedSmcController(LifecycleNode):
             return SetParametersResult(successful=False, reason=f"parameter(s) {bad} can only be set at start-up")
         try:
             cfg = self._check(self._values(changes))
-        except ParameterError as exc:
+            if self.model is not None:  # the same derivation and check as at start-up
+                cfg["smc"], _ = self._robust_params(cfg, self.model)
+        except (ParameterError, ValueError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self._pending_params = cfg  # applied at the next control step
         return SetParametersResult(successful=True)
@@ -316,22 +366,63 @@ class ConstrainedSmcController(LifecycleNode):
         return UrdfModel(description, cfg["joints"], armature=cfg["armature"],
                          compensate_friction=cfg["compensate"])
 
-    def _install_model(self, model: RobotModel) -> None:
-        """Build the controller on ``model``; set ceilings and effort limits from it."""
-        cfg = self.cfg
-        self.model = model
+    def _robust_params(self, cfg, model: RobotModel):
+        """Per-joint gains (derived from ``uncertainty.*`` if asked) and the start-up check of
+        :mod:`constrained_smc_ros.robustness`; ``ValueError`` if the check refuses them."""
+        limits = model.velocity_limits
+        ceiling = tuple(min(a, b) for a, b in zip(cfg["maxv"], limits))
+        key = (ceiling, cfg["samples"], cfg["unc"].payload_link)
+        if self._terms is None or self._terms[0] != key:
+            include = [self._q] if self._q is not None else []
+            samples = sample_configurations(model, cfg["samples"], include=include)
+            self._terms = (key, samples, nominal_terms(model, ceiling, samples, cfg["unc"].payload_link))
+        _, samples, terms = self._terms
+        smc = list(cfg["smc"])
+        if cfg["derive"]:
+            bounds = derive_channel_bounds(model, cfg["unc"], ceiling, samples, base=smc, terms=terms)
+            for j, (joint, b) in enumerate(zip(cfg["joints"], bounds)):
+                changes = {k: getattr(b, k) for k in ("psi_max", "gamma_min", "gamma_max")
+                           if (joint, k) not in cfg["overridden"]}
+                smc[j] = dataclasses.replace(smc[j], **changes)
+        checks = [] if cfg["check"] == "off" else check_gains(
+            model, smc, cfg["margin"], 1.0 / cfg["rate"], ceiling, samples,
+            effort_limits=self._effort_limits(cfg, model), terms=terms)
+        errors = [c.message for c in checks if c.level == "error"]
+        if errors and cfg["check"] == "refuse":
+            raise ValueError("robustness check (robustness_check: refuse): " + " | ".join(errors))
+        return smc, checks
+
+    @staticmethod
+    def _effort_limits(cfg, model: RobotModel) -> Optional[List[float]]:
         limits = cfg["limits"]
         if limits == "urdf":
-            effort = list(model.effort_limits)
-            if not all(math.isfinite(x) for x in effort):
-                missing = [j for j, x in zip(cfg["joints"], effort) if not math.isfinite(x)]
-                self.get_logger().warn(f"effort_limits urdf: no <limit effort> for {missing}: not saturated")
-        else:
-            effort = list(limits) if all(x > 0.0 for x in limits) else None
+            return list(model.effort_limits)
+        return list(limits) if all(x > 0.0 for x in limits) else None
+
+    def _install_model(self, model: RobotModel) -> None:
+        """Build the controller on ``model``; set ceilings and effort limits from it.
+        ``ValueError`` if the robustness check refuses the gains."""
+        cfg = self.cfg
+        self._terms = None
+        smc, checks = self._robust_params(cfg, model)
+        cfg["smc"] = smc
+        log = self.get_logger()
+        for c in checks:
+            if c.level != "ok":
+                (log.error if c.level == "error" else log.warn)(c.message)
+        if cfg["derive"]:
+            log.info("gains from the stated uncertainty: " + ", ".join(
+                f"{j} psi_max {p.psi_max:.3g}, gamma [{p.gamma_min:.3g}, {p.gamma_max:.3g}]"
+                for j, p in zip(cfg["joints"], smc)))
+        self._checks = checks
+        self.model = model
+        effort = self._effort_limits(cfg, model)
+        if cfg["limits"] == "urdf" and not all(math.isfinite(x) for x in effort):
+            missing = [j for j, x in zip(cfg["joints"], effort) if not math.isfinite(x)]
+            log.warn(f"effort_limits urdf: no <limit effort> for {missing}: not saturated")
         if effort is not None and any(math.isfinite(x) for x in effort):
-            self.get_logger().warn(
-                f"effort limits {[round(x, 3) for x in effort]} N m: the velocity guarantee holds only while "
-                "the law's torque demand stays inside them")
+            log.warn(f"effort limits {[round(x, 3) for x in effort]} N m: the velocity guarantee holds only "
+                     "while the law's torque demand stays inside them")
         else:
             effort = None
         self.ctrl = ConstrainedController(cfg["smc"], model, cfg["margin"], effort_limits_nm=effort)
@@ -574,8 +665,12 @@ class ConstrainedSmcController(LifecycleNode):
         except (ValueError, ImportError) as exc:
             self._model_error = f"robot_description rejected: {exc}"
             return self._reject("robot_description", str(exc))
+        try:
+            self._install_model(model)
+        except ValueError as exc:
+            self._model_error = f"robot_description rejected: {exc}"
+            return self._reject("robot_description", str(exc))
         self._description = msg.data
-        self._install_model(model)
         self._model_error = ""
         self._first_pending = True
 

@@ -33,7 +33,8 @@ OK, WARN, ERROR = 0, 1, 2
 
 def start(node_env, tmp_path, *params: str) -> NodeProcess:
     args = ["-p", "model:=urdf", "-p", f"joints:=[{', '.join(JOINTS)}]", "-p", "rate_hz:=250.0",
-            "-p", "state_timeout:=1.0", "-p", "max_velocity:=[3.0]", "-p", "armature:=[0.1]"]
+            "-p", "state_timeout:=1.0", "-p", "max_velocity:=[3.0]", "-p", "armature:=[0.1]",
+            "-p", "robustness_check:=warn"]  # 250 Hz: k_r T above the margin (test_refusal below)
     for p in params:
         args += ["-p", p]
     return NodeProcess.module("controller", CONTROLLER, node_env, tmp_path, args, params_file=None)
@@ -120,7 +121,8 @@ def test_a_urdf_that_lacks_a_joint_is_reported_and_nothing_is_commanded(node_env
         pub = robot.probe.node.create_publisher(String, "robot_description", latched)
         pub.publish(String(data=preset_urdf("ur5")))  # no joint1, joint2
         ctrl = NodeProcess.module("controller", CONTROLLER, node_env, tmp_path,
-                                  ["-p", "model:=urdf", "-p", "rate_hz:=100.0"], params_file=None)
+                                  ["-p", "model:=urdf", "-p", "rate_hz:=100.0", "-p", "robustness_check:=warn"],
+                                  params_file=None)
         level, message, values = wait_diag(robot, lambda lv, m, v: "robot_description rejected" in m, 30,
                                            "robot_description rejected", procs=[ctrl])
         assert level == ERROR and "'joint1' is not a movable joint" in message
@@ -129,3 +131,18 @@ def test_a_urdf_that_lacks_a_joint_is_reported_and_nothing_is_commanded(node_env
     finally:
         close_all(robot, ctrl)
     assert ctrl.returncode == 0 or ctrl.returncode == -signal.SIGINT
+
+
+def test_gains_that_do_not_fit_the_period_are_refused_with_the_reason(node_env, domain_id, tmp_path):
+    """At 250 Hz the paper's k_r T (0.18 rad/s) is 2.6 x the margin: the URDF is refused (nothing
+    commanded, an ERROR naming the joint, the numbers and the remedies)."""
+    robot = PandaRobot(domain_id)
+    ctrl = None
+    try:
+        ctrl = start(node_env, tmp_path, "robustness_check:=refuse")
+        level, message, values = wait_diag(robot, lambda lv, m, v: "robot_description rejected" in m, 60,
+                                           "robot_description rejected", procs=[ctrl])
+        assert level == ERROR and "panda_joint7: k_r T" in message and "raise the rate to >=" in message
+        assert robot.cmds() == []
+    finally:
+        close_all(robot, ctrl)

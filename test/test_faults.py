@@ -61,9 +61,10 @@ def start_controller(node_env, tmp_path: Path, *params: str, name: str = "contro
                      rate_hz: float = 250.0, state_timeout: float = 1.0) -> NodeProcess:
     """The controller from the config file, slower than 1 kHz to spare the 2 cores, with a
     state timeout long enough that a scheduling hiccup of the probe is not a lost robot, and
-    stepping on its own timer (these tests feed states from the probe at 100 Hz)."""
+    stepping on its own timer (these tests feed states from the probe at 100 Hz).  At 250 Hz the
+    paper's k_r T exceeds the margin, so the start-up check only warns (these tests check I/O)."""
     args: List[str] = ["-p", f"rate_hz:={rate_hz}", "-p", f"state_timeout:={state_timeout}",
-                       "-p", "trigger:=timer"]
+                       "-p", "trigger:=timer", "-p", "robustness_check:=warn"]
     for p in params:
         args += ["-p", p]
     return NodeProcess.module(name, CONTROLLER, node_env, tmp_path, args)
