@@ -1,13 +1,37 @@
-"""``manager_node``: sequences the waypoints of Table I (node ``waypoint_manager``).
+"""``manager_node``: sequences the waypoints (node ``waypoint_manager``).
 
-Publishes the set-point on ``joint_reference`` (transient local), and on every joint state the
-funnel bound of eq. (61) with its analytic time derivative on ``velocity_bounds`` (4N layout);
-switches at ``switch_distance`` (5 mm); publishes the payload (``payload``, Wrench) when
-``payload_at`` is reached; logs one line per waypoint.  Scenario time starts at the first joint
-state after the simulator's brake is released (``brake`` topic; a robot without that topic can
-set ``wait_for_brake_release: false`` and time starts at the first joint state).  When the last
+Two waypoint sources, one behaviour (:class:`~constrained_smc_ros.waypoints.Sequencer`):
+
+* ``waypoints_file`` empty (the default): the paper's Table I, Cartesian waypoints of the two-link
+  arm (``waypoint_names``, ``waypoints_x``, ``waypoints_y``, ``model.*``), switching at
+  ``switch_distance`` (5 mm), the funnel ``funnel_a_c``/``funnel_b_c`` and the payload
+  ``payload_force`` (``F_y``, N) at ``payload_at``; ``joints`` must name two joints.
+* ``waypoints_file`` a YAML file (format: :data:`~constrained_smc_ros.waypoints.WAYPOINT_FILE_FORMAT`):
+  joint-space waypoints of any arm, switching when ``max_j |w_j - q_j| < tolerance_rad``, the file's
+  funnel, and its payload (a weight in the world frame at a named link).  The controlled joints
+  are the file's; ``joints``, if given, must equal them.  The Table I parameters are ignored.
+
+Publishes the set-point on ``joint_reference`` (transient local, the controlled joints in command
+order), and on every accepted joint state the funnel bound of eq. (61) with its analytic time
+derivative on ``velocity_bounds`` (4N layout: upper, lower, their rates); publishes the payload
+(``payload``, Wrench, latched) when its waypoint is reached; logs one line per waypoint.
+``joint_states`` may carry other joints too; a message in which a controlled joint is missing,
+named twice, or has a non-finite position or velocity is rejected (counted in the status, one
+WARN per second at most).  Scenario time starts at the first joint state after the simulator's
+brake is released (``brake`` topic; a robot without that topic can set
+``wait_for_brake_release: false`` and time starts at the first joint state).  When the last
 waypoint is reached it publishes the final status on ``manager_status``, writes it as JSON to
 ``summary_path`` if set, and exits 0 (``keep_running: true`` keeps it alive).
+
+Status document (``manager_status`` and the summary), units s, m, rad, rad/s, N m:
+``state`` (waiting, running, done), ``active``, ``reached`` ({name: t}), ``waypoints`` (the
+goals), ``distance_m`` (Cartesian; None in joint space), ``distance_rad`` (joint space; None in
+Cartesian), ``max_velocity_ratio`` (per joint, max |qdot_j| / l_j, with l_j lowered to
+``velocity_limits`` where given), ``max_velocity_ratio_by_joint``, ``peak_velocity_rad_s``,
+``peak_torque_nm`` (per joint, max |effort_j| of the joint states since the start; None before an
+effort is seen), ``t_s``, ``t0_stamp_s``, ``completed``, ``joints``, ``waypoint_space``
+(cartesian or joint), ``waypoints_file``, ``payload_at``, ``payload_link``,
+``velocity_limits_rad_s``, ``rejected_joint_states``.
 """
 
 from __future__ import annotations
@@ -15,11 +39,14 @@ from __future__ import annotations
 import json
 import math
 import time
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 from geometry_msgs.msg import Wrench
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, String
 
@@ -43,48 +70,54 @@ from .waypoints import (
     PAPER_PAYLOAD_FORCE_N,
     PAPER_SWITCH_DISTANCE_M,
     PAPER_WAYPOINTS,
+    JointSpaceSequencer,
+    Sequencer,
     WaypointSequencer,
-    funnel_bound,
+    joint_indices,
+    load_joint_waypoints,
     make_waypoints,
 )
 
+PAPER_JOINTS = ["joint1", "joint2"]
+
+
+def _declare_optional(node: Node, name: str, kind: Optional[Parameter.Type], description: str) -> Optional[list]:
+    """Declare a read-only array parameter without a default; its value, or None if not given.
+    ``kind`` None: any type (integers as well as floats), checked by the caller."""
+    descriptor = ParameterDescriptor(description=description, read_only=True, dynamic_typing=kind is None)
+    node.declare_parameter(name, kind, descriptor)
+    try:
+        value = node.get_parameter(name).value
+    except ParameterUninitializedException:
+        return None
+    return None if value is None else list(value)
+
 
 class WaypointManager(Node):
-    """Thin ROS shell around :class:`WaypointSequencer` and the funnel of eq. (61)."""
+    """Thin ROS shell around a :class:`~constrained_smc_ros.waypoints.Sequencer` and the funnel of eq. (61)."""
 
     def __init__(self) -> None:
         super().__init__("waypoint_manager")
         self.executor_kind = declare(self, "executor", "events", "events or single", True)
         self.stop_requested = False
         self.exit_code = 0
-        self.joints = check_joints("joints", declare(self, "joints", ["joint1", "joint2"], "joint names", True), 2)
-        names = [str(n) for n in declare(self, "waypoint_names", [w[0] for w in PAPER_WAYPOINTS],
-                                         "waypoint names; the first is the start", True)]
-        xs = [float(v) for v in declare(self, "waypoints_x", [w[1] for w in PAPER_WAYPOINTS], "x (m), Table I", True)]
-        ys = [float(v) for v in declare(self, "waypoints_y", [w[2] for w in PAPER_WAYPOINTS], "y (m), Table I", True)]
-        if not (len(names) == len(xs) == len(ys)):
-            raise ParameterError(f"parameters 'waypoint_names', 'waypoints_x', 'waypoints_y' must have equal "
-                                 f"lengths, got {len(names)}, {len(xs)}, {len(ys)}")
-        self.switch_distance = check_positive("switch_distance", declare(
-            self, "switch_distance", PAPER_SWITCH_DISTANCE_M, "switch to the next waypoint below this (m)", True))
-        self.a_c = check_positive("funnel_a_c", declare(self, "funnel_a_c", PAPER_FUNNEL_A_C, "a_c of eq. (61)", True))
-        self.b_c = check_positive("funnel_b_c", declare(self, "funnel_b_c", PAPER_FUNNEL_B_C, "b_c of eq. (61) (deg/s)", True))
-        payload_at = str(declare(self, "payload_at", "B", "waypoint where the payload is picked up ('' = none)", True))
-        self.payload_force = float(declare(self, "payload_force", PAPER_PAYLOAD_FORCE_N, "F_y (N) of eq. (71)", True))
-        if not math.isfinite(self.payload_force):
-            raise ParameterError("parameter 'payload_force' must be finite")
+        joints_param = _declare_optional(self, "joints", Parameter.Type.STRING_ARRAY,
+                                         "controlled joint names, in command order (default: joint1, joint2; "
+                                         "with waypoints_file: the file's joints)")
+        self.waypoints_file = str(declare(self, "waypoints_file", "",
+                                          "joint-space waypoint file (YAML); '' = the paper's Table I", True))
+        self.joints, self.seq = (self._file_sequencer(joints_param) if self.waypoints_file
+                                 else self._paper_sequencer(joints_param))
+        n = len(self.joints)
+        limits = _declare_optional(self, "velocity_limits", None,
+                                   "per joint (rad/s), e.g. the URDF's <limit velocity>; the velocity ratio is "
+                                   "taken against min(l_j, limit_j); 0 = none for that joint")
+        self.velocity_limits = self._check_limits(limits, n)
         self.keep_running = bool(declare(self, "keep_running", False, "stay alive after the last waypoint", True))
         self.summary_path = str(declare(self, "summary_path", "", "write the final status as JSON here", True))
         self.wait_for_brake = bool(declare(self, "wait_for_brake_release", True, "start the clock at brake release", True))
         self.status_period = check_positive("status_period", declare(
             self, "status_period", 1.0, "period of the progress log line and status message (s)", True))
-        values = {k: declare(self, "model." + k, v, f"model {k}, Table II", True) for k, v in MODEL_DEFAULTS.items()}
-        try:
-            model = model_from_values(values)
-            waypoints = make_waypoints(list(zip(names, xs, ys)), model)
-            self.seq = WaypointSequencer(waypoints, model, self.switch_distance, payload_at or None)
-        except ValueError as exc:
-            raise ParameterError(f"waypoint parameters: {exc}") from None
         self._ref_pub = self.create_publisher(JointState, "joint_reference", QOS_LATCHED)
         self._bounds_pub = self.create_publisher(Float64MultiArray, "velocity_bounds", QOS_STREAM,
                                                  event_callbacks=volatile_publisher_events(self.get_logger()))
@@ -96,10 +129,14 @@ class WaypointManager(Node):
         self._braked: Optional[bool] = None
         self._t0: Optional[float] = None
         self._t_now = 0.0
-        self._max_ratio = [0.0, 0.0]
+        self._max_ratio = [0.0] * n
+        self._peak_velocity = [0.0] * n
+        self._peak_torque: Optional[List[float]] = None
         self._distance = math.nan
         self._bounds = Float64MultiArray()
-        self._idx = None
+        self._index_cache: Dict[Tuple[str, ...], Union[Tuple[int, ...], str]] = {}  # indices or why not
+        self.rejected_states = 0
+        self._reject_logged = -math.inf
         self._last_status_t = -math.inf
         # start gate: publish the first set-point (which starts the motion) once joint_reference
         # and velocity_bounds each have min_subscribers (the controller; a recorder too)
@@ -111,9 +148,65 @@ class WaypointManager(Node):
         self._t_created = time.monotonic()
         self._start_timer = self.create_timer(0.02, self._try_start)
         self._publish_status("waiting")
-        self.get_logger().info(
-            "waypoints: " + ", ".join(f"{w.name} ({w.x:.3f}, {w.y:.3f}) m" for w in waypoints))
+        self.get_logger().info("waypoints: " + self.seq.describe())
+        payload = self.seq.payload
+        if payload is not None and payload.link is not None:
+            self.get_logger().info(f"payload at {payload.at}: {payload.mass_kg:g} kg at link {payload.link}")
 
+    # -- configuration ------------------------------------------------------------------------
+    def _paper_sequencer(self, joints_param: Optional[List[str]]) -> Tuple[List[str], Sequencer]:
+        """The joints and Table I from the parameters (the default)."""
+        joints = check_joints("joints", PAPER_JOINTS if joints_param is None else joints_param, 2)
+        names = [str(n) for n in declare(self, "waypoint_names", [w[0] for w in PAPER_WAYPOINTS],
+                                         "waypoint names; the first is the start", True)]
+        xs = [float(v) for v in declare(self, "waypoints_x", [w[1] for w in PAPER_WAYPOINTS], "x (m), Table I", True)]
+        ys = [float(v) for v in declare(self, "waypoints_y", [w[2] for w in PAPER_WAYPOINTS], "y (m), Table I", True)]
+        if not (len(names) == len(xs) == len(ys)):
+            raise ParameterError(f"parameters 'waypoint_names', 'waypoints_x', 'waypoints_y' must have equal "
+                                 f"lengths, got {len(names)}, {len(xs)}, {len(ys)}")
+        switch_distance = check_positive("switch_distance", declare(
+            self, "switch_distance", PAPER_SWITCH_DISTANCE_M, "switch to the next waypoint below this (m)", True))
+        a_c = check_positive("funnel_a_c", declare(self, "funnel_a_c", PAPER_FUNNEL_A_C, "a_c of eq. (61)", True))
+        b_c = check_positive("funnel_b_c", declare(self, "funnel_b_c", PAPER_FUNNEL_B_C, "b_c of eq. (61) (deg/s)", True))
+        payload_at = str(declare(self, "payload_at", "B", "waypoint where the payload is picked up ('' = none)", True))
+        payload_force = float(declare(self, "payload_force", PAPER_PAYLOAD_FORCE_N, "F_y (N) of eq. (71)", True))
+        if not math.isfinite(payload_force):
+            raise ParameterError("parameter 'payload_force' must be finite")
+        values = {k: declare(self, "model." + k, v, f"model {k}, Table II", True) for k, v in MODEL_DEFAULTS.items()}
+        try:
+            model = model_from_values(values)
+            waypoints = make_waypoints(list(zip(names, xs, ys)), model)
+            return joints, WaypointSequencer(waypoints, model, switch_distance, payload_at or None,
+                                             funnel_a_c=a_c, funnel_b_c=b_c, payload_force_n=payload_force)
+        except ValueError as exc:
+            raise ParameterError(f"waypoint parameters: {exc}") from None
+
+    def _file_sequencer(self, joints_param: Optional[List[str]]) -> Tuple[List[str], Sequencer]:
+        """Joint-space waypoints from ``waypoints_file``; its joints are the controlled ones."""
+        try:
+            seq = JointSpaceSequencer(load_joint_waypoints(self.waypoints_file))
+        except ValueError as exc:
+            raise ParameterError(f"parameter 'waypoints_file': {exc}") from None
+        if joints_param is not None and list(joints_param) != list(seq.joints):
+            raise ParameterError(f"parameter 'joints' {list(joints_param)} differs from the joints "
+                                 f"{list(seq.joints)} of waypoints_file {self.waypoints_file!r}")
+        return list(seq.joints), seq
+
+    @staticmethod
+    def _check_limits(limits: Optional[Sequence[float]], n: int) -> Optional[List[float]]:
+        """``velocity_limits``: None, or n values >= 0 (0 = no limit, stored as inf)."""
+        if not limits:
+            return None
+        try:
+            values = [float(v) for v in limits]
+        except (TypeError, ValueError):
+            raise ParameterError(f"parameter 'velocity_limits' must be numbers, got {limits!r}") from None
+        if len(values) != n or not all(math.isfinite(v) and v >= 0.0 for v in values):
+            raise ParameterError(f"parameter 'velocity_limits' must be {n} numbers >= 0 (rad/s, 0 = none), "
+                                 f"got {values}")
+        return [v if v > 0.0 else math.inf for v in values]
+
+    # -- start --------------------------------------------------------------------------------
     def _try_start(self) -> None:
         ready = (min(self._ref_pub.get_subscription_count(), subscriber_nodes(self, "joint_reference"))
                  >= self.min_subscribers
@@ -133,22 +226,39 @@ class WaypointManager(Node):
         msg = JointState()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.name = list(self.joints)
-        msg.position = list(self.seq.target.q)
+        msg.position = [float(v) for v in self.seq.target.q]
         self._ref_pub.publish(msg)
 
+    # -- status -------------------------------------------------------------------------------
     def status(self, state: str) -> Dict[str, object]:
-        """The status document (also the launch script's summary)."""
+        """The status document (also the launch script's summary); keys in the module docstring."""
         reached = {n: round(t, 4) for n, t in self.seq.reached}
+        distance = None if math.isnan(self._distance) else round(self._distance, 5)
+        cartesian = self.seq.distance_unit == "m"
+        ratios = [round(r, 5) for r in self._max_ratio]
+        payload = self.seq.payload
         return {
             "state": state,
             "active": None if self.seq.done else self.seq.target.name,
             "reached": reached,
             "waypoints": [w.name for w in self.seq.waypoints[1:]],
-            "distance_m": None if math.isnan(self._distance) else round(self._distance, 5),
-            "max_velocity_ratio": [round(r, 5) for r in self._max_ratio],
+            "distance_m": distance if cartesian else None,
+            "max_velocity_ratio": ratios,
             "t_s": round(self._t_now, 4),
             "t0_stamp_s": self._t0,  # joint-state stamp (s) at which scenario time starts
             "completed": self.seq.done and max(self._max_ratio) < 1.0,
+            "joints": list(self.joints),
+            "waypoint_space": "cartesian" if cartesian else "joint",
+            "waypoints_file": self.waypoints_file or None,
+            "distance_rad": None if cartesian else distance,
+            "max_velocity_ratio_by_joint": dict(zip(self.joints, ratios)),
+            "peak_velocity_rad_s": [round(v, 5) for v in self._peak_velocity],
+            "peak_torque_nm": None if self._peak_torque is None else [round(v, 4) for v in self._peak_torque],
+            "velocity_limits_rad_s": (None if self.velocity_limits is None else
+                                      [v if math.isfinite(v) else None for v in self.velocity_limits]),
+            "payload_at": None if payload is None else payload.at,
+            "payload_link": None if payload is None else payload.link,
+            "rejected_joint_states": self.rejected_states,
         }
 
     def _publish_status(self, state: str) -> Dict[str, object]:
@@ -156,26 +266,55 @@ class WaypointManager(Node):
         self._status_pub.publish(String(data=json.dumps(doc)))
         return doc
 
+    def _ratios_text(self) -> str:
+        return ", ".join(f"{r:.3f}" for r in self._max_ratio)
+
+    # -- inputs -------------------------------------------------------------------------------
     def _on_brake(self, msg: Bool) -> None:
         self._braked = bool(msg.data)
+
+    def _reject(self, why: str) -> None:
+        """Count a rejected joint state; one WARN per second at most."""
+        self.rejected_states += 1
+        now = time.monotonic()
+        if now - self._reject_logged >= 1.0:
+            self._reject_logged = now
+            self.get_logger().warn(f"rejected joint_states: {why} ({self.rejected_states} so far)")
+
+    def _select(self, msg: JointState) -> Optional[Tuple[List[float], List[float], Optional[List[float]]]]:
+        """The controlled joints' positions, velocities and efforts (None if the message has
+        none for every joint) in ``joints`` order; None (and counted) if the message is rejected."""
+        key = tuple(msg.name)
+        idx = self._index_cache.get(key)
+        if idx is None:
+            try:
+                idx = joint_indices(key, self.joints)
+            except ValueError as exc:
+                idx = f"{exc} (joints {list(self.joints)}, message names {list(key)})"
+            if len(self._index_cache) < 16:
+                self._index_cache[key] = idx
+        if isinstance(idx, str):
+            self._reject(idx)
+            return None
+        n = len(key)
+        if len(msg.position) != n or len(msg.velocity) != n:
+            self._reject(f"{n} names but {len(msg.position)} positions, {len(msg.velocity)} velocities")
+            return None
+        q = [float(msg.position[i]) for i in idx]
+        qd = [float(msg.velocity[i]) for i in idx]
+        if not all(math.isfinite(v) for v in q) or not all(math.isfinite(v) for v in qd):
+            self._reject("non-finite position or velocity of a controlled joint")
+            return None
+        eff = [float(msg.effort[i]) for i in idx] if len(msg.effort) == n else None
+        return q, qd, eff
 
     def _on_state(self, msg: JointState) -> None:
         if self.seq.done:
             return
-        if self._idx is None or len(msg.name) != len(self._idx[1]) or list(msg.name) != self._idx[1]:
-            try:
-                self._idx = ([list(msg.name).index(j) for j in self.joints], list(msg.name))
-            except ValueError:
-                self.get_logger().warn(f"joint_states without joints {self.joints}", throttle_duration_sec=1.0)
-                self._idx = None
-                return
-        i = self._idx[0]
-        if len(msg.position) != len(msg.name) or len(msg.velocity) != len(msg.name):
+        sel = self._select(msg)
+        if sel is None:
             return
-        q = (msg.position[i[0]], msg.position[i[1]])
-        qd = (msg.velocity[i[0]], msg.velocity[i[1]])
-        if not all(math.isfinite(v) for v in q + qd):
-            return
+        q, qd, eff = sel
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         # the simulator reports effort 0 while braked: the first state with a torque is the start
         # (same stream, so no race with the separate brake topic)
@@ -183,17 +322,14 @@ class WaypointManager(Node):
                                  or any(e != 0.0 for e in msg.effort)):
             self._t0 = stamp
             self.get_logger().info(f"motion started: moving to {self.seq.target.name}")
+            self._check_start(q)
             self._publish_status("running")
         if self._t0 is not None:
             t = stamp - self._t0
             self._t_now = t
-            target = self.seq.target.q
-            for j in (0, 1):  # monitor |qdot_j| / l_j with the active waypoint's bound (eq. 61)
-                r = abs(qd[j]) / funnel_bound(target[j], q[j], self.a_c, self.b_c)
-                if r > self._max_ratio[j]:
-                    self._max_ratio[j] = r
+            self._monitor(q, qd, eff)
             reached = self.seq.update(t, q)
-            self._distance = self.seq.distance_m(q)
+            self._distance = self.seq.distance(q)
             if reached is not None:
                 self._on_reached(reached, t)
                 if self.seq.done:
@@ -202,20 +338,54 @@ class WaypointManager(Node):
                 self._last_status_t = t
                 doc = self._publish_status("running")
                 self.get_logger().info(
-                    f"t = {t:6.2f} s  -> {doc['active']}  distance {self._distance * 1e3:7.1f} mm  "
-                    f"max |qdot|/l = {self._max_ratio[0]:.3f}, {self._max_ratio[1]:.3f}")
-        bounds, rates = self.seq.funnel(q, qd, self.a_c, self.b_c)  # eq. (61), analytic rate
+                    f"t = {t:6.2f} s  -> {doc['active']}  distance {self.seq.distance_text(self._distance)}  "
+                    f"max |qdot|/l = {self._ratios_text()}")
+        bounds, rates = self.seq.funnel(q, qd)  # eq. (61), analytic rate
         self._bounds.data = bounds + bounds + rates + rates
         self._bounds_pub.publish(self._bounds)
 
+    def _monitor(self, q: Sequence[float], qd: Sequence[float], eff: Optional[Sequence[float]]) -> None:
+        """|qdot_j| / l_j with the active waypoint's bound (eq. 61), lowered to the joint's
+        velocity limit where given; peak |qdot_j| and peak |effort_j|."""
+        bounds = self.seq.bounds(q)
+        lim = self.velocity_limits
+        for j, v in enumerate(qd):
+            a = abs(v)
+            r = a / (bounds[j] if lim is None else min(bounds[j], lim[j]))
+            if r > self._max_ratio[j]:
+                self._max_ratio[j] = r
+            if a > self._peak_velocity[j]:
+                self._peak_velocity[j] = a
+        if eff is not None and all(math.isfinite(e) for e in eff):
+            if self._peak_torque is None:
+                self._peak_torque = [0.0] * len(eff)
+            for j, e in enumerate(eff):
+                if abs(e) > self._peak_torque[j]:
+                    self._peak_torque[j] = abs(e)
+
+    def _check_start(self, q: Sequence[float]) -> None:
+        """WARN if the robot does not start where the waypoints start (the file's ``start``)."""
+        start = self.seq.waypoints[0].q
+        errors = [abs(a - b) for a, b in zip(start, q)]
+        worst = max(range(len(errors)), key=errors.__getitem__)
+        if errors[worst] > 0.05:
+            self.get_logger().warn(
+                f"the robot starts {errors[worst]:.3f} rad from the start waypoint at joint {self.joints[worst]}: "
+                "is the simulator's initial position the waypoints' start?")
+
     def _on_reached(self, name: str, t: float) -> None:
-        self.get_logger().info(f"reached {name} at t = {t:.3f} s "
-                               f"(max |qdot|/l so far {self._max_ratio[0]:.3f}, {self._max_ratio[1]:.3f})")
-        if name == self.seq.payload_at:
+        self.get_logger().info(f"reached {name} at t = {t:.3f} s (max |qdot|/l so far {self._ratios_text()})")
+        payload = self.seq.payload
+        if payload is not None and name == payload.at:
             w = Wrench()
-            w.force.y = self.payload_force
+            w.force.x, w.force.y, w.force.z = (float(f) for f in payload.force_n)
             self._payload_pub.publish(w)
-            self.get_logger().info(f"payload picked up at {name}: F_y = {self.payload_force:.1f} N")
+            if payload.link is None:
+                self.get_logger().info(f"payload picked up at {name}: F_y = {payload.force_n[1]:.1f} N")
+            else:
+                self.get_logger().info(
+                    f"payload picked up at {name}: {payload.mass_kg:g} kg at link {payload.link}, force "
+                    f"({payload.force_n[0]:g}, {payload.force_n[1]:g}, {payload.force_n[2]:g}) N in the world frame")
         if self.seq.done:
             doc = self._publish_status("done")
             self.get_logger().info("scenario complete: " + json.dumps(doc))
