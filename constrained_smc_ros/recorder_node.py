@@ -2,7 +2,9 @@
 
 Subscriptions are raw (the CDR bytes are written as received, nothing is deserialized) and use
 the QoS of ``docs/topics.md``: reliable everywhere, transient local for the latched topics so the
-last message published before the recorder started is recorded too.  Each message is stamped
+last message published before the recorder started is recorded too.  Nothing depends on the
+number of joints: messages are recorded as they are, for any arm (``robot_description``, the
+URDF, is recorded too when a node publishes it).  Each message is stamped
 with its receive time (system clock, ns), as ``ros2 bag record`` does.  The bag is finalized
 (MCAP summary and ``metadata.yaml``) on SIGINT or SIGTERM.
 
@@ -59,6 +61,8 @@ RECORDED_TOPICS: List[RecordedTopic] = [
     RecordedTopic("brake", "std_msgs/msg/Bool", True, 1),
     RecordedTopic("manager_status", "std_msgs/msg/String", True, 1),
     RecordedTopic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", False, 50),
+    # the URDF (latched, as robot_state_publisher publishes it): plot_run draws its velocity limits
+    RecordedTopic("robot_description", "std_msgs/msg/String", True, 1),
 ]
 
 

@@ -1,4 +1,5 @@
-"""run_recorder (a real process) writes what was published; bag_io reads bags back into a Trace."""
+"""run_recorder (a real process) writes what was published; bag_io reads bags back into a Trace,
+of the paper's two-link run and of any N-joint arm."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import math
 import signal
 import time
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import pytest
@@ -18,6 +20,7 @@ from constrained_smc_ros.trace import FIELDS, Trace
 from sim_node.offline import ScenarioConfig, run_scenario
 
 from rosutil import NodeProcess, Probe, wait_for
+from trace_util import PANDA_JOINTS, synthetic_trace
 
 RECORDER = "constrained_smc_ros.recorder_node"
 N_JS = 300  # joint_states sent
@@ -185,7 +188,8 @@ def test_recorder_writes_what_was_published(domain_id: int, node_env, tmp_path: 
 
     # the bag: counts as sent, zero on the other recorded topics, payloads intact
     counts = topic_counts(bag)
-    for topic in ("/velocity_bounds", "/velocity_bounds_override", "/effort_controller/commands", "/brake"):
+    for topic in ("/velocity_bounds", "/velocity_bounds_override", "/effort_controller/commands", "/brake",
+                  "/robot_description"):
         assert counts.pop(topic) == 0
     assert counts == sent
     ts = get_typestore(Stores.ROS2_JAZZY)
@@ -236,7 +240,7 @@ def test_recorder_sigterm_finalizes_an_empty_bag(domain_id: int, node_env, tmp_p
         probe.close()
     assert (bag / "metadata.yaml").is_file()
     counts = topic_counts(bag)
-    assert len(counts) == 10 and set(counts.values()) == {0}
+    assert len(counts) == 11 and set(counts.values()) == {0}
 
 
 def test_recorder_refuses_an_existing_bag_path(node_env, tmp_path: Path) -> None:
@@ -249,3 +253,108 @@ def test_recorder_refuses_an_existing_bag_path(node_env, tmp_path: Path) -> None
         assert list(bag.iterdir()) == []
     finally:
         rec.close()
+
+
+# ---------------------------------------------------------------- N joints (issue 10)
+
+
+def _copy_bag(src: Path, dst: Path, drop: Sequence[str]) -> None:
+    """``src`` without the topics ``drop``."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    with Reader(src) as reader, Writer(dst, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=get_typestore(Stores.ROS2_JAZZY))
+                 for c in reader.connections if c.topic not in drop}
+        for c, t, raw in reader.messages():
+            if c.id in conns:
+                writer.write(conns[c.id], t, raw)
+
+
+def _assert_same(back: Trace, sent: Trace) -> None:
+    assert len(back) == len(sent)
+    for name in FIELDS:
+        np.testing.assert_allclose(np.asarray(getattr(back, name), dtype=float),
+                                   np.asarray(getattr(sent, name), dtype=float), atol=1e-9, err_msg=name)
+
+
+def test_seven_joint_round_trip_with_finger_joints(tmp_path: Path) -> None:
+    """A Panda-like trace, written with the two finger joints in every joint state (first, so
+    only a selection by name reads the arm), reads back exactly as a joint-space trace."""
+    sent = synthetic_trace()
+    assert sent.n_joints == 7 and not sent.is_paper_two_link
+    bag = tmp_path / "panda"
+    counts = write_trace_bag(sent, bag, extra_joints=["panda_finger_joint1", "panda_finger_joint2"],
+                             controller_decimation=1)
+    assert counts["/joint_states"] == counts["/controller_state"] == len(sent)
+    back = read_trace(bag)
+    _assert_same(back, sent)
+    assert back.joint_names == PANDA_JOINTS and not back.is_paper_two_link
+    assert back.waypoint_names == ["start", "B", "C"] and back.waypoint_xy == []
+    np.testing.assert_allclose(back.waypoint_q, sent.waypoint_q, atol=1e-12)
+    assert back.t_waypoints == pytest.approx(sent.t_waypoints, abs=1e-9)
+    assert back.t_payload == pytest.approx(sent.t_payload, abs=1e-9)
+    assert back.payload_link == "panda_link8"
+    assert all(e == () for e in back.ee)
+
+
+def test_seven_joint_names_without_the_manager_status(tmp_path: Path) -> None:
+    """Without manager_status the joints come from joint_reference; without that too, from the
+    joint states (every name: here the arm's, so the controller_state rows still fit)."""
+    sent = synthetic_trace()
+    full = tmp_path / "full"
+    write_trace_bag(sent, full, extra_joints=["panda_finger_joint1"])
+    no_status = tmp_path / "no_status"
+    _copy_bag(full, no_status, drop=["/manager_status"])
+    back = read_trace(no_status, window="all")
+    assert back.joint_names == PANDA_JOINTS
+    np.testing.assert_allclose(np.asarray(back.q), np.asarray(sent.q), atol=1e-12)
+    # joint_states only, with a finger joint: 8 names but 7 controller_state rows: left out
+    only_js = tmp_path / "only_js"
+    _copy_bag(full, only_js, drop=["/manager_status", "/joint_reference"])
+    with pytest.warns(UserWarning, match="one row per joint"):
+        back = read_trace(only_js, window="all")
+    assert back.joint_names == ["panda_finger_joint1"] + PANDA_JOINTS
+    assert np.all(np.isnan(np.asarray(back.l_upper))) and np.all(np.asarray(back.mode) == -1)
+    plain = tmp_path / "plain"
+    write_trace_bag(sent, plain)
+    only_arm = tmp_path / "only_arm"
+    _copy_bag(plain, only_arm, drop=["/manager_status", "/joint_reference"])
+    back = read_trace(only_arm, window="all")
+    assert back.joint_names == PANDA_JOINTS
+    np.testing.assert_allclose(np.asarray(back.l_upper), np.asarray(sent.l_upper), atol=1e-12)
+
+
+def test_two_joint_joint_space_trace_is_not_the_paper_trace(tmp_path: Path) -> None:
+    sent = synthetic_trace(joints=["shoulder", "elbow"], payload_link=None)
+    bag = tmp_path / "two"
+    write_trace_bag(sent, bag, controller_decimation=7)
+    back = read_trace(bag)
+    assert back.n_joints == 2 and not back.is_paper_two_link and back.joint_names == ["shoulder", "elbow"]
+    k = np.arange(len(sent))
+    np.testing.assert_array_equal(np.asarray(back.eta_upper), np.asarray(sent.eta_upper)[(k // 7) * 7])
+    assert back.payload_link is None
+
+
+def test_read_trace_skips_joint_states_without_a_controlled_joint(tmp_path: Path) -> None:
+    """A joint state that lacks a controlled joint (or names one twice) is not a sample."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    T = ts.types
+    JointState, Header, Time = T["sensor_msgs/msg/JointState"], T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    msgs = [(["a", "b", "f"], [1.0, 2.0, 9.0]), (["a", "f"], [1.5, 9.0]), (["a", "b", "a"], [3.0, 4.0, 5.0]),
+            (["f", "b", "a"], [9.0, 6.0, 5.0])]
+    with Writer(tmp_path / "b", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        ref = w.add_connection("/joint_reference", "sensor_msgs/msg/JointState", typestore=ts)
+        js = w.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=ts)
+        w.write(ref, 1, ts.serialize_cdr(JointState(header=Header(stamp=Time(sec=0, nanosec=0), frame_id=""),
+                                                    name=["a", "b"], position=np.array([0.0, 0.0]),
+                                                    velocity=np.zeros(0), effort=np.zeros(0)),
+                                         "sensor_msgs/msg/JointState"))
+        for i, (names, pos) in enumerate(msgs):
+            m = JointState(header=Header(stamp=Time(sec=i, nanosec=0), frame_id=""), name=names,
+                           position=np.array(pos), velocity=np.zeros(len(pos)), effort=np.zeros(0))
+            w.write(js, 10 + i, ts.serialize_cdr(m, "sensor_msgs/msg/JointState"))
+    back = read_trace(tmp_path / "b", window="all")
+    assert back.joint_names == ["a", "b"]
+    assert back.q == [(1.0, 2.0), (5.0, 6.0)] and back.t == [0.0, 3.0]
