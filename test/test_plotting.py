@@ -1,9 +1,11 @@
-"""plotting: the figure data equals the trace, the figures draw that data, files are written."""
+"""plotting: the figure data equals the trace, the figures draw that data, files are written; Fig. 2
+for the paper's two-link run, the joints figure for any N (a synthetic 7-joint trace)."""
 
 from __future__ import annotations
 
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +14,7 @@ from constrained_smc_ros import plot_run, plotting
 from constrained_smc_ros.trace import Trace
 from constrained_smc_ros.two_link import TwoLinkParams, forward_kinematics
 from sim_node.offline import ScenarioConfig, run_scenario
+from trace_util import synthetic_trace
 
 RAD2DEG = 180.0 / math.pi
 
@@ -174,3 +177,129 @@ def test_plot_run_arguments(tmp_path) -> None:
     with pytest.raises(SystemExit):
         plot_run.main(["--offline", "--out", str(tmp_path / "f.bmp")])
     assert plot_run.main([str(tmp_path / "missing_bag"), "--out", str(tmp_path / "f.png")]) == 2
+
+
+# ---------------------------------------------------------------- N joints (issue 10)
+
+PANDA_URDF = (Path(sys.prefix) / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" /
+              "site-packages" / "cmeel.prefix" / "share" / "example-robot-data" / "robots" /
+              "panda_description" / "urdf" / "panda.urdf")
+URDF = """<robot name="r">
+  <link name="l0"/><link name="l1"/><link name="l2"/>
+  <joint name="panda_joint1" type="revolute"><parent link="l0"/><child link="l1"/>
+    <limit lower="-1" upper="1" velocity="2.175" effort="87"/></joint>
+  <joint name="panda_joint7" type="revolute"><parent link="l1"/><child link="l2"/>
+    <limit lower="-1" upper="1" velocity="2.61" effort="12"/></joint>
+  <joint name="fixed" type="fixed"><parent link="l1"/><child link="l2"/></joint>
+</robot>"""
+
+
+@pytest.fixture(scope="module")
+def trace7() -> Trace:
+    return synthetic_trace()
+
+
+def test_joints_data_is_the_trace_in_rad_s(trace7: Trace) -> None:
+    limits = {"panda_joint1": 2.175, "panda_joint7": 2.61, "panda_finger_joint1": 0.2}
+    d = plotting.joints_data(trace7, limits)
+    np.testing.assert_array_equal(d["t_s"], trace7.t)
+    for j in range(1, 8):
+        for key in ("q_dot", "l_upper", "l_lower", "eta_upper", "eta_lower"):
+            np.testing.assert_array_equal(d[f"{key}{j}_rad_s"], col(getattr(trace7, key), j - 1), err_msg=key)
+    assert float(d["limit1_rad_s"]) == 2.175 and float(d["limit7_rad_s"]) == 2.61
+    assert not any(f"limit{j}_rad_s" in d for j in range(2, 7))  # joints the mapping does not name
+    np.testing.assert_array_equal(d["event_t_s"], [trace7.t_waypoints["B"], trace7.t_waypoints["C"], trace7.t_payload])
+    # limits as a sequence in joint order; None / 0 = none
+    d = plotting.joints_data(trace7, [1.0, None, 0.0, 2.0, 2.0, 2.0, 2.0])
+    assert float(d["limit1_rad_s"]) == 1.0 and "limit2_rad_s" not in d and "limit3_rad_s" not in d
+    with pytest.raises(ValueError, match="7 joints"):
+        plotting.joints_data(trace7, [1.0, 2.0])
+
+
+def test_joints_figure_draws_its_data(trace7: Trace) -> None:
+    limits = [2.175] * 4 + [2.61] * 3
+    d = plotting.joints_data(trace7, limits)
+    fig = plotting.make_joints(trace7, limits, title="panda")
+    visible = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(visible) == 7
+    t = d["t_s"]
+    for j in range(1, 8):
+        title = f"joint {j} (panda_joint{j}): velocity"
+        vel = lines_of(fig, title)
+        for y in (d[f"q_dot{j}_rad_s"], d[f"l_upper{j}_rad_s"], -d[f"l_lower{j}_rad_s"],
+                  d[f"eta_upper{j}_rad_s"], -d[f"eta_lower{j}_rad_s"]):
+            assert contains_line(vel, t, y)
+        ax = next(a for a in visible if a.get_title() == title)
+        assert "(rad/s)" in ax.get_ylabel()
+        short = [ln for ln in ax.get_lines() if len(ln.get_xdata()) == 2]
+        # the limit: two dashed black horizontal lines at +-limit over the whole run
+        lim = [ln for ln in short if ln.get_linestyle() == "--"]
+        assert sorted(float(ln.get_ydata()[0]) for ln in lim) == pytest.approx([-limits[j - 1], limits[j - 1]])
+        assert all(list(ln.get_xdata()) == [t[0], t[-1]] and ln.get_color() == "k" for ln in lim)
+        # the waypoint arrivals and the payload: vertical lines
+        vlines = {float(ln.get_xdata()[0]) for ln in short if ln.get_xdata()[0] == ln.get_xdata()[1]}
+        assert set(d["event_t_s"]) <= vlines
+        styles = {ln.get_linestyle() for ln in ax.get_lines() if len(ln.get_xdata()) == len(t)}
+        assert "--" in styles  # funnel and manifolds dashed
+    assert sum(ax.get_xlabel() == "t (s)" for ax in visible) == 2  # the lowest panel of each column
+
+
+def test_joints_figure_without_limits_and_for_few_joints() -> None:
+    tr = synthetic_trace(joints=["a", "b", "c"])
+    fig = plotting.make_joints(tr)
+    assert [ax.get_title() for ax in fig.axes] == [f"joint {j} ({n}): velocity" for j, n in ((1, "a"), (2, "b"), (3, "c"))]
+    assert all(len(ln.get_xdata()) != 2 or ln.get_xdata()[0] == ln.get_xdata()[1]
+               for ax in fig.axes for ln in ax.get_lines())  # only event lines are short: no limit drawn
+
+
+def test_modes_for_seven_joints(trace7: Trace) -> None:
+    d = plotting.modes_data(trace7)
+    fig = plotting.make_modes(trace7)
+    for j in range(1, 8):
+        np.testing.assert_array_equal(d[f"mode{j}"], [m[j - 1] for m in trace7.mode])
+        label = f"joint {j} (panda_joint{j})"
+        assert contains_line(lines_of(fig, f"{label}: active mode"), d["t_s"], d[f"mode{j}"].astype(float))
+        for key in ("sigma_r", "sigma_c1", "sigma_c2"):
+            assert contains_line(lines_of(fig, f"{label}: sliding variables"), d["t_s"], d[f"{key}{j}_rad_s"])
+    assert sum(ax.get_visible() for ax in fig.axes) == 14
+
+
+def test_fig2_refuses_an_arm_trace(trace7: Trace) -> None:
+    with pytest.raises(ValueError, match="two-link"):
+        plotting.fig2_data(trace7)
+
+
+def test_velocity_limits_from_urdf(tmp_path) -> None:
+    assert plotting.velocity_limits_from_urdf(URDF) == {"panda_joint1": 2.175, "panda_joint7": 2.61}
+    path = tmp_path / "r.urdf"
+    path.write_text(URDF)
+    assert plotting.velocity_limits_from_urdf(str(path)) == {"panda_joint1": 2.175, "panda_joint7": 2.61}
+    with pytest.raises(ValueError, match="not a URDF"):
+        plotting.velocity_limits_from_urdf("<robot>")
+    if PANDA_URDF.is_file():
+        limits = plotting.velocity_limits_from_urdf(str(PANDA_URDF))
+        assert limits == {**{f"panda_joint{j}": 2.175 for j in range(1, 5)},
+                          **{f"panda_joint{j}": 2.61 for j in range(5, 8)},
+                          "panda_finger_joint1": 0.2, "panda_finger_joint2": 0.2}
+
+
+def test_plot_run_picks_the_joints_figure_for_an_arm_bag(trace7: Trace, tmp_path, capsys) -> None:
+    from constrained_smc_ros.bag_io import write_trace_bag
+
+    bag = tmp_path / "panda_bag"
+    write_trace_bag(trace7, bag, extra_joints=["panda_finger_joint1", "panda_finger_joint2"])
+    urdf = tmp_path / "r.urdf"
+    urdf.write_text(URDF)
+    out, modes = tmp_path / "joints.png", tmp_path / "modes.png"
+    assert plot_run.main([str(bag), "--out", str(out), "--modes", str(modes), "--urdf", str(urdf)]) == 0
+    text = capsys.readouterr().out
+    assert "joints figure (7 joints, 2 velocity limits)" in text and "WP-B" in text
+    assert out.read_bytes().startswith(b"\x89PNG") and out.stat().st_size > 10_000 and modes.stat().st_size > 10_000
+    # the URDF recorded in the bag (robot_description) serves when --urdf is not given
+    bag2 = tmp_path / "panda_bag_urdf"
+    write_trace_bag(trace7, bag2, robot_description=URDF)
+    assert plot_run.main([str(bag2), "--out", str(tmp_path / "j2.svg")]) == 0
+    assert "joints figure (7 joints, 2 velocity limits)" in capsys.readouterr().out
+    assert plot_run.main([str(bag), "--out", str(tmp_path / "j3.pdf")]) == 0
+    assert "joints figure (7 joints, 0 velocity limits)" in capsys.readouterr().out
+    assert plot_run.main([str(bag), "--out", str(tmp_path / "j4.png"), "--urdf", str(tmp_path / "none.urdf")]) == 2
