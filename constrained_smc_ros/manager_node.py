@@ -106,6 +106,8 @@ class WaypointManager(Node):
                                          "with waypoints_file: the file's joints)")
         self.waypoints_file = str(declare(self, "waypoints_file", "",
                                           "joint-space waypoint file (YAML); '' = the paper's Table I", True))
+        self.joints: List[str]  # the controlled joints, in command order
+        self.seq: Sequencer
         self.joints, self.seq = (self._file_sequencer(joints_param) if self.waypoints_file
                                  else self._paper_sequencer(joints_param))
         n = len(self.joints)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
-from typing import Any, Dict, List, Mapping, Optional, Protocol, Sequence, Tuple, Union
+from typing import Any, List, Mapping, Optional, Protocol, Sequence, Tuple, Union
 
 from .two_link import TwoLinkParams, forward_kinematics, inverse_kinematics
 
@@ -163,6 +163,8 @@ class Sequencer(Protocol):
     def funnel(self, q: Sequence[float], q_dot: Sequence[float]) -> Tuple[List[float], List[float]]: ...
 
     def describe(self) -> str: ...
+
+    def distance_text(self, d: float) -> str: ...
 
 
 class _FunnelSequencer:

@@ -283,9 +283,10 @@ def test_velocity_limits_from_urdf(tmp_path) -> None:
                           "panda_finger_joint1": 0.2, "panda_finger_joint2": 0.2}
 
 
-def test_plot_run_picks_the_joints_figure_for_an_arm_bag(trace7: Trace, tmp_path, capsys) -> None:
+def test_plot_run_picks_the_joints_figure_for_an_arm_bag(tmp_path, capsys) -> None:
     from constrained_smc_ros.bag_io import write_trace_bag
 
+    trace7 = synthetic_trace(dt_s=0.01)  # 300 samples: the drawing, not the data, is under test
     bag = tmp_path / "panda_bag"
     write_trace_bag(trace7, bag, extra_joints=["panda_finger_joint1", "panda_finger_joint2"])
     urdf = tmp_path / "r.urdf"
@@ -300,6 +301,5 @@ def test_plot_run_picks_the_joints_figure_for_an_arm_bag(trace7: Trace, tmp_path
     write_trace_bag(trace7, bag2, robot_description=URDF)
     assert plot_run.main([str(bag2), "--out", str(tmp_path / "j2.svg")]) == 0
     assert "joints figure (7 joints, 2 velocity limits)" in capsys.readouterr().out
-    assert plot_run.main([str(bag), "--out", str(tmp_path / "j3.pdf")]) == 0
-    assert "joints figure (7 joints, 0 velocity limits)" in capsys.readouterr().out
+    assert plot_run.velocity_limits(plot_run.build_parser().parse_args([str(bag)])) is None  # neither
     assert plot_run.main([str(bag), "--out", str(tmp_path / "j4.png"), "--urdf", str(tmp_path / "none.urdf")]) == 2
