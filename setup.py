@@ -16,7 +16,7 @@ setup(
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/launch", glob("launch/*.sh")),
     ],
-    install_requires=["setuptools", "numpy", "matplotlib", "rosbags"],
+    install_requires=["setuptools", "numpy", "matplotlib", "rosbags", "PyYAML"],
     zip_safe=True,
     maintainer="constrained_smc_ros maintainers",
     maintainer_email="maintainers@constrained-smc-ros.invalid",
