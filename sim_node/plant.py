@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import List, Optional, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 from constrained_smc_ros.two_link import TwoLinkParams
 
@@ -119,6 +119,23 @@ class TwoLinkPlant:
         r2 = tau2 + fy * p.d2 * c12 + h * qd1 * qd1 - fv * qd2 - fs * s2 - p.g2 * c12
         det = b11 * b22 - b12 * b12
         return (b22 * r1 - b12 * r2) / det, (b11 * r2 - b12 * r1) / det
+
+    # -- the N-joint interface of sim_node.drive.DrivePlant --------------------------------------
+    def positions(self) -> Tuple[float, float]:
+        """``(q1, q2)`` in rad."""
+        return self.q1, self.q2
+
+    def velocities(self) -> Tuple[float, float]:
+        """``(qd1, qd2)`` in rad/s."""
+        return self.qd1, self.qd2
+
+    def efforts(self, tau: Sequence[float]) -> List[float]:
+        """The applied torques while ``tau`` is commanded: ``tau``, or 0 while braked (N m)."""
+        return [0.0, 0.0] if self.brake_engaged else [tau[0], tau[1]]
+
+    def advance_steps(self, tau: Sequence[float], h: float, n: int) -> None:
+        """:meth:`advance` with the torques as a sequence ``(tau1, tau2)``."""
+        self.advance(tau[0], tau[1], h, n)
 
     def step(self, tau1: float, tau2: float, h: float) -> None:
         """Advance by ``h`` seconds with constant torque (zero-order hold), RK4; or brake."""

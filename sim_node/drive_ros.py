@@ -1,0 +1,122 @@
+"""The ROS 2 side of :mod:`sim_node.drive`, shared by the simulator nodes.
+
+:func:`declare_drive_parameters` declares the drive's parameters (same names and defaults in
+every simulator); :class:`DriveTopics` puts a :class:`~sim_node.drive.Drive` on a node: it
+publishes ``joint_states`` (sensor_msgs/JointState, reliable keep-last 10) and ``brake``
+(std_msgs/Bool, latched), takes ``effort_controller/commands`` (std_msgs/Float64MultiArray, any
+usual publisher QoS; a wrong length or a non-finite torque is ignored with a throttled WARN;
+``layout.data_offset`` is the tag of the state the command was built from), and ticks the drive
+at ``publish_rate_hz``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64MultiArray
+
+from constrained_smc_ros.node_common import (
+    QOS_LATCHED,
+    QOS_STREAM,
+    InputTopic,
+    QosIncidents,
+    check_non_negative,
+    check_positive,
+    declare,
+)
+from sim_node.drive import Drive, DriveParams, DrivePlant
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """The drive parameters of a simulator node (s, Hz, rad/s^2)."""
+
+    executor: str
+    publish_rate_hz: float
+    max_catch_up: float
+    command_timeout: float
+    max_command_hold: float
+    brake_deceleration: float
+
+    def params(self, step_s: float) -> DriveParams:
+        return DriveParams(step_s=step_s, publish_period_s=1.0 / self.publish_rate_hz,
+                           command_timeout_s=self.command_timeout, max_command_hold_s=self.max_command_hold,
+                           max_catch_up_s=self.max_catch_up)
+
+
+def declare_drive_parameters(node: Node) -> DriveConfig:
+    """Declare and check ``executor``, ``publish_rate_hz``, ``max_catch_up``,
+    ``command_timeout``, ``max_command_hold`` and ``brake_deceleration`` (read-only)."""
+    executor = declare(node, "executor", "events", "events or single", True)
+    rate = check_positive("publish_rate_hz", declare(node, "publish_rate_hz", 1000.0, "joint_states rate (Hz)", True))
+    catch_up = check_positive("max_catch_up", declare(
+        node, "max_catch_up", 0.003, "longest wall-clock gap integrated at once (s); the rest is dropped", True))
+    timeout = check_positive("command_timeout", declare(
+        node, "command_timeout", 0.5, "watchdog: brake after this long without a command (s, wall clock)", True))
+    hold = check_non_negative("max_command_hold", declare(
+        node, "max_command_hold", 0.0,
+        "longest simulated time one command is held, then a late controller pauses the world "
+        "(s); 0 = one joint-state period", True))
+    brake = check_positive("brake_deceleration", declare(node, "brake_deceleration", 20.0,
+                                                         "holding brake deceleration (rad/s^2)", True))
+    return DriveConfig(executor, rate, catch_up, timeout, hold, brake)
+
+
+class DriveTopics:
+    """A :class:`Drive` of ``plant`` on ``node``: its topics, its timer and its log lines.
+
+    ``joint_names`` name the values of ``plant.positions()`` (every published joint);
+    commands carry ``n_commands`` torques.  :attr:`drive` is the drive, :attr:`pub` the
+    joint-state publisher, :attr:`incidents` the QoS incidents of the inputs (a node adds its
+    own inputs to it).
+    """
+
+    def __init__(self, node: Node, plant: DrivePlant, joint_names: Sequence[str], n_commands: int,
+                 config: DriveConfig, step_s: float) -> None:
+        self._node = node
+        self._log = node.get_logger()
+        self.pub = node.create_publisher(JointState, "joint_states", QOS_STREAM)
+        self._brake_pub = node.create_publisher(Bool, "brake", QOS_LATCHED)
+        self.drive = Drive(plant, n_commands, config.params(step_s), node.get_clock().now().nanoseconds,
+                           on_brake=self._on_brake, on_pause=self._on_pause)
+        self._js = JointState()
+        self._js.name = list(joint_names)
+        # inputs take publishers of any usual QoS (docs/topics.md)
+        self.incidents = QosIncidents(self._log)
+        InputTopic(node, Float64MultiArray, "effort_controller/commands", self._on_command, incidents=self.incidents)
+        self._publish_brake()
+        node.create_timer(1.0 / config.publish_rate_hz, self._tick)
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        if not self.drive.command(msg.data, msg.layout.data_offset):
+            self._log.warn(f"ignored command {list(msg.data)}: need {self.drive.n_commands} finite torques",
+                           throttle_duration_sec=1.0)
+
+    def _on_brake(self, engaged: bool) -> None:
+        self._publish_brake()
+        if engaged:
+            self._log.warn(f"no command for {self.drive.command_timeout} s: brake engaged")
+        else:
+            self._log.info("command received: brake released")
+
+    def _on_pause(self, paused_s: float, total_s: float) -> None:
+        self._log.warn(f"paused the simulated world for {paused_s * 1e3:.1f} ms (late controller or "
+                       f"scheduling gap; {total_s * 1e3:.0f} ms in all)", throttle_duration_sec=1.0)
+
+    def _publish_brake(self) -> None:
+        self._brake_pub.publish(Bool(data=self.drive.plant.brake_engaged))
+
+    def _tick(self) -> None:
+        s = self.drive.tick()
+        if s is None:
+            return
+        js = self._js
+        js.header.stamp.sec = s.stamp_ns // 1_000_000_000
+        js.header.stamp.nanosec = s.stamp_ns % 1_000_000_000
+        js.position = s.position
+        js.velocity = s.velocity
+        js.effort = s.effort
+        self.pub.publish(js)
