@@ -217,7 +217,7 @@ class Drive:
             if self._next_pub <= t:
                 self._next_pub = t + self._pub_period
         stamp_ns = self._stamp0_ns + int(t * 1e9)
-        tag = state_tag(stamp_ns)
+        tag = ((stamp_ns // 1000) & 0xFFFFFFFF) or 1  # state_tag(), inlined: this is the hot path
         tag_time = self._tag_time
         tag_time[tag] = t
         if len(tag_time) > self.TAGS_KEPT:

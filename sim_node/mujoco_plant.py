@@ -7,8 +7,10 @@
   (a payload may act at a fixed link such as ``panda_link8``).  With no mismatch, ``M(q)`` and
   ``g(q)`` are those of Pinocchio on the same URDF (to about 1e-14, ``test_mujoco_plant``).
   The URDF's ``<dynamics damping friction>`` become MuJoCo joint damping and friction loss, as
-  they are physical.  Contacts and MJCF actuators are disabled: the torques enter as
-  generalized forces (``qfrc_applied``) on the ``command_joints``, in that order.
+  they are physical, and so are its joint limits (MuJoCo's hard stops) and mimic joints
+  (equality constraints: the Panda's second finger).  Contacts and MJCF actuators are
+  disabled: the torques enter as generalized forces (``qfrc_applied``) on the
+  ``command_joints``, in that order.
 * **Initial pose.**  ``initial_positions`` for the command joints (within their ranges); every
   other joint starts at the model's reference position (0) if that is inside its range (by 1 %
   of the range), else in the middle of the range (the Panda's fingers: 0.02 m, half open).
@@ -30,10 +32,14 @@
   every joint's velocity falls to zero at ``brake_deceleration`` (rad/s^2, m/s^2 for a prismatic
   joint), the position advancing by the trapezoidal mean, then the joint stays locked.
 * **Integration.**  ``timestep`` <= 1 ms (default 1 ms: one command period, so the held torque
-  is constant over every step), ``integrator`` ``rk4`` by default (its error over a 2 s Panda
-  swing is 3e-12 rad/s, and 6e-6 rad/s with 0.1 N m friction loss, against 8e-4 rad/s for
-  MuJoCo's Euler at 1 ms; 32 us per step); ``euler`` and ``implicitfast`` treat damping
-  implicitly and cost about 9 us per step.
+  is constant over every step), ``integrator`` ``rk4`` by default.  Over a 2 s Panda swing
+  under sinusoidal torques its velocity error against RK4 at 25 us is 3e-12 rad/s (6e-6 rad/s
+  with 0.1 N m friction loss), against 8e-4 rad/s for MuJoCo's Euler at 1 ms and 4e-4 rad/s at
+  0.5 ms: a truth model that is exact to well below the controller's margins.  It costs about
+  30 us per 1 ms step for the Panda (real-time factor about 30, about 21 with friction loss and
+  a payload) against about 10 us for ``euler`` or ``implicitfast``, which also treat damping
+  implicitly.  With ``rk4`` (explicit damping) a joint's damping rate ``b h / m_eff`` must stay
+  below ``MAX_RK4_DAMPING_H``.
 
 Only hinge and slide joints (revolute, continuous, prismatic) are supported.  Units: rad, m,
 rad/s, m/s, N m, N, kg, kg m^2, s.
