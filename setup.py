@@ -27,6 +27,7 @@ setup(
         "console_scripts": [
             "controller_node = constrained_smc_ros.controller_node:main",
             "sim_node = sim_node.two_link_sim_node:main",
+            "mujoco_sim = sim_node.mujoco_sim_node:main",
             "manager_node = constrained_smc_ros.manager_node:main",
             "recorder_node = constrained_smc_ros.recorder_node:main",
             "plot_run = constrained_smc_ros.plot_run:main",

@@ -12,7 +12,7 @@ at ``publish_rate_hz``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Optional, Sequence
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -75,7 +75,7 @@ class DriveTopics:
     """
 
     def __init__(self, node: Node, plant: DrivePlant, joint_names: Sequence[str], n_commands: int,
-                 config: DriveConfig, step_s: float) -> None:
+                 config: DriveConfig, step_s: float, incidents: Optional[QosIncidents] = None) -> None:
         self._node = node
         self._log = node.get_logger()
         self.pub = node.create_publisher(JointState, "joint_states", QOS_STREAM)
@@ -85,7 +85,7 @@ class DriveTopics:
         self._js = JointState()
         self._js.name = list(joint_names)
         # inputs take publishers of any usual QoS (docs/topics.md)
-        self.incidents = QosIncidents(self._log)
+        self.incidents = incidents if incidents is not None else QosIncidents(self._log)
         InputTopic(node, Float64MultiArray, "effort_controller/commands", self._on_command, incidents=self.incidents)
         self._publish_brake()
         node.create_timer(1.0 / config.publish_rate_hz, self._tick)
