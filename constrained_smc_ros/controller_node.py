@@ -32,7 +32,6 @@ is (up to the unknown payload and friction) while the drive's brake or command t
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from array import array
@@ -65,7 +64,7 @@ from .node_common import (
     declare,
     run_node,
 )
-from .robustness import Uncertainty, check_gains, derive_channel_bounds, nominal_terms, sample_configurations
+from .robustness import Uncertainty, gains_for_model, nominal_terms, sample_configurations
 from .params import MODEL_DEFAULTS, SMC_DEFAULTS, SMC_DESCRIPTIONS, model_from_values, smc_from_values
 from .smc import MODE_NAMES
 from .waypoints import PAPER_MARGIN_RAD_S
@@ -377,20 +376,10 @@ class ConstrainedSmcController(LifecycleNode):
             samples = sample_configurations(model, cfg["samples"], include=include)
             self._terms = (key, samples, nominal_terms(model, ceiling, samples, cfg["unc"].payload_link))
         _, samples, terms = self._terms
-        smc = list(cfg["smc"])
-        if cfg["derive"]:
-            bounds = derive_channel_bounds(model, cfg["unc"], ceiling, samples, base=smc, terms=terms)
-            for j, (joint, b) in enumerate(zip(cfg["joints"], bounds)):
-                changes = {k: getattr(b, k) for k in ("psi_max", "gamma_min", "gamma_max")
-                           if (joint, k) not in cfg["overridden"]}
-                smc[j] = dataclasses.replace(smc[j], **changes)
-        checks = [] if cfg["check"] == "off" else check_gains(
-            model, smc, cfg["margin"], 1.0 / cfg["rate"], ceiling, samples,
-            effort_limits=self._effort_limits(cfg, model), terms=terms)
-        errors = [c.message for c in checks if c.level == "error"]
-        if errors and cfg["check"] == "refuse":
-            raise ValueError("robustness check (robustness_check: refuse): " + " | ".join(errors))
-        return smc, checks
+        keep = [(j, k) for j, joint in enumerate(cfg["joints"]) for k in ("psi_max", "gamma_min", "gamma_max")
+                if (joint, k) in cfg["overridden"]]
+        return gains_for_model(model, cfg["smc"], cfg["unc"], cfg["derive"], cfg["margin"], 1.0 / cfg["rate"],
+                               ceiling, samples, terms, self._effort_limits(cfg, model), keep, cfg["check"])
 
     @staticmethod
     def _effort_limits(cfg, model: RobotModel) -> Optional[List[float]]:

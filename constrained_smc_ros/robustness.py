@@ -17,6 +17,7 @@ Units: rad, rad/s, rad/s^2, N m, N m s/rad, kg, kg m^2, s.  Plain Python and num
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple, Union
@@ -475,3 +476,34 @@ def check_gains(model: RobotModel, params: "SmcParams | Sequence[SmcParams]", ma
         message = f"{name}: " + "; ".join(notes) if notes else ""
         out.append(GainCheck(name, kr, ratio, peaks[j], limits[j], level, message))
     return out
+
+
+def gains_for_model(model: RobotModel, params: Sequence[SmcParams], unc: Uncertainty, derive: bool,
+                    margin_rad_s: PerJoint, period_s: float, velocity_limits: Sequence[float],
+                    samples: Sequence[Sequence[float]], terms: Optional[NominalTerms] = None,
+                    effort_limits: Optional[Sequence[float]] = None,
+                    keep: Sequence[Tuple[int, str]] = (), check: str = "refuse") -> Tuple[List[SmcParams], List[GainCheck]]:
+    """What the controller node and the offline runs do at start-up, in one place.
+
+    With ``derive``, each joint's ``psi_max``, ``gamma_min``, ``gamma_max`` come from
+    :func:`derive_channel_bounds` (except the ``(joint index, field)`` pairs in ``keep``, which
+    the user set); then :func:`check_gains` runs unless ``check == "off"``.
+
+    Raises:
+        ValueError: ``check == "refuse"`` and a joint's check is an error (the messages, joined).
+    """
+    smc = list(params)
+    if derive:
+        bounds = derive_channel_bounds(model, unc, velocity_limits, samples, base=smc, terms=terms)
+        kept = set(keep)
+        for j, b in enumerate(bounds):
+            changes = {k: getattr(b, k) for k in ("psi_max", "gamma_min", "gamma_max") if (j, k) not in kept}
+            smc[j] = dataclasses.replace(smc[j], **changes)
+    if check not in ("refuse", "warn", "off"):
+        raise ValueError(f"check must be refuse, warn or off, got {check!r}")
+    checks = [] if check == "off" else check_gains(model, smc, margin_rad_s, period_s, velocity_limits, samples,
+                                                    effort_limits=effort_limits, terms=terms)
+    errors = [c.message for c in checks if c.level == "error"]
+    if errors and check == "refuse":
+        raise ValueError("robustness check (robustness_check: refuse): " + " | ".join(errors))
+    return smc, checks
