@@ -45,19 +45,22 @@ def parse_bounds(data: Sequence[float], n_joints: int) -> Optional[BoundSet]:
         raise ValueError(
             f"bound message has {n} values; expected 0, {n_joints}, {2 * n_joints} or {4 * n_joints}"
         )
-    values = [float(v) for v in data]
-    for i, v in enumerate(values):
-        if not math.isfinite(v):
-            raise ValueError(f"bound message value {i} is not finite ({v})")
+    values = list(map(float, data))
+    if not math.isfinite(sum(values)):  # one test on the fast path; find the culprit only if needed
+        for i, v in enumerate(values):
+            if not math.isfinite(v):
+                raise ValueError(f"bound message value {i} is not finite ({v})")
+        raise ValueError("bound message values are too large (their sum overflows)")
     if n == n_joints:
         upper = values
         lower = list(values)
     else:
         upper = values[:n_joints]
         lower = values[n_joints:2 * n_joints]
-    for i, v in enumerate(upper + lower):
-        if v <= 0.0:
-            raise ValueError(f"bound magnitude {i} must be > 0 rad/s, got {v}")
+    if min(upper) <= 0.0 or min(lower) <= 0.0:
+        for i, v in enumerate(upper + lower):
+            if v <= 0.0:
+                raise ValueError(f"bound magnitude {i} must be > 0 rad/s, got {v}")
     if n == 4 * n_joints:
         return upper, lower, values[2 * n_joints:3 * n_joints], values[3 * n_joints:]
     return upper, lower, None, None

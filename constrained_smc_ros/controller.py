@@ -14,7 +14,7 @@ import math
 from typing import List, Optional, Sequence, Tuple
 
 from .models import RobotModel
-from .smc import LawOutput, SmcParams, control_law_detail
+from .smc import LawOutput, SmcParams, law_step
 from .waypoints import PAPER_MARGIN_RAD_S
 
 
@@ -95,10 +95,15 @@ class ConstrainedController:
         self.saturation_count = 0
         self.clamp_count = 0
         self.peak_torque = [0.0] * n  # max |tau_j| commanded so far, N m (before saturation)
-        self.last: List[LawOutput] = [LawOutput(0.0, 0, 0.0, 0.0, 0.0)] * n
+        self._last: List[tuple] = [(0.0, 0, 0.0, 0.0, 0.0)] * n
         self.last_eta: List[float] = [0.0] * (2 * n)  # eta upper, eta lower per joint
         self._nu = [0.0] * n
         self._joints = range(n)
+
+    @property
+    def last(self) -> List[LawOutput]:
+        """Algorithm 1's output of the last step per joint (input, mode, sliding variables)."""
+        return [LawOutput(*r) for r in self._last]
 
     def set_params(self, params: "SmcParams | Sequence[SmcParams]") -> None:
         """Swap gains and boundary layers (and the eta floor ``1.02 eta_min``); they take effect
@@ -130,8 +135,8 @@ class ConstrainedController:
         ``upper_dot``/``lower_dot`` their time derivatives (rad/s^2).
         """
         margin, floor, params = self.margin, self.eta_floor, self.params
-        last, eta, nu = self.last, self.last_eta, self._nu
-        law = control_law_detail
+        last, eta, nu = self._last, self.last_eta, self._nu
+        law = law_step
         clamped = False
         for j in self._joints:
             # eq. (66), manifold_offset() written out (the hot loop): eta = l - margin above the floor

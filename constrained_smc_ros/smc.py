@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple, Optional
+from typing import NamedTuple, Optional, Tuple
 
 #: Active law: tracking (eq. 32), upper constraint c1 (eq. 33, s = +1), lower constraint c2 (s = -1).
 MODE_TRACKING = 0
@@ -144,7 +144,7 @@ class LawOutput(NamedTuple):
     sigma_c2: float
 
 
-def control_law_detail(
+def law_step(
     y: float,
     y_dot: float,
     w: float,
@@ -153,8 +153,9 @@ def control_law_detail(
     eta_upper_dot: float,
     eta_lower_dot: float,
     params: SmcParams,
-) -> LawOutput:
-    """Algorithm 1 for one channel, returning the input, the active mode and the sliding variables.
+) -> Tuple[float, int, float, float, float]:
+    """Algorithm 1 for one channel: ``(u, mode, sigma_r, sigma_c1, sigma_c2)`` as a plain tuple (the
+    controller's hot loop; :func:`control_law_detail` gives the same as a :class:`LawOutput`).
 
     Args:
         y: control variable ``y_r`` (rad).
@@ -193,7 +194,7 @@ def control_law_detail(
         eta_dot = eta_lower_dot
         mode = MODE_C2
     else:
-        return LawOutput(u_sr, MODE_TRACKING, sigma_r, sigma_c1, sigma_c2)
+        return u_sr, MODE_TRACKING, sigma_r, sigma_c1, sigma_c2
 
     sat_c = sigma_c / (sigma_c + params.eps_c)  # sigma_c > 0, so |sigma_c| = sigma_c
     # eq. (36), typo (c) resolved: u_s,r in place of u_r.
@@ -206,7 +207,31 @@ def control_law_detail(
     # eq. (34), typo (b) resolved: minus sign and Gamma_M in the q < 0 branch.
     k_s = p_s - q_s * abs(eta_dot) / gamma_q
     u = u_sr - s * k_s * sat_c  # eq. (33)
-    return LawOutput(u, mode, sigma_r, sigma_c1, sigma_c2)
+    return u, mode, sigma_r, sigma_c1, sigma_c2
+
+
+def control_law_detail(
+    y: float,
+    y_dot: float,
+    w: float,
+    eta_upper: float,
+    eta_lower: float,
+    eta_upper_dot: float,
+    eta_lower_dot: float,
+    params: SmcParams,
+) -> LawOutput:
+    """Algorithm 1 for one channel, returning the input, the active mode and the sliding variables.
+
+    Args:
+        y: control variable ``y_r`` (rad).
+        y_dot: its derivative, the constrained variable (rad/s).
+        w: constant set-point (rad).
+        eta_upper: ``eta_c1 > 0``, manifold below the upper bound ``l_c1`` (rad/s).
+        eta_lower: ``eta_c2 > 0``, magnitude of the manifold above the lower bound ``-l_c2`` (rad/s).
+        eta_upper_dot, eta_lower_dot: their time derivatives (rad/s^2).
+        params: the validated parameters.
+    """
+    return LawOutput(*law_step(y, y_dot, w, eta_upper, eta_lower, eta_upper_dot, eta_lower_dot, params))
 
 
 def control_law(
@@ -220,4 +245,4 @@ def control_law(
     params: SmcParams,
 ) -> float:
     """Algorithm 1 for one channel: the input ``u`` (see :func:`control_law_detail`)."""
-    return control_law_detail(y, y_dot, w, eta_upper, eta_lower, eta_upper_dot, eta_lower_dot, params)[0]
+    return law_step(y, y_dot, w, eta_upper, eta_lower, eta_upper_dot, eta_lower_dot, params)[0]
