@@ -22,6 +22,11 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- arms from their URDF (model: urdf, mujoco_sim, offline_arm); the two-link paper scenario needs none -->
+  <exec_depend>pinocchio</exec_depend>
+  <exec_depend>python3-mujoco-pip</exec_depend>
+  <exec_depend>example-robot-data</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

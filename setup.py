@@ -13,7 +13,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.urdf")),
         ("share/" + package_name + "/launch", glob("launch/*.sh")),
     ],
     install_requires=["setuptools", "numpy", "matplotlib", "rosbags", "PyYAML"],
@@ -32,6 +32,7 @@ setup(
             "recorder_node = constrained_smc_ros.recorder_node:main",
             "plot_run = constrained_smc_ros.plot_run:main",
             "offline_scenario = sim_node.offline:main",
+            "offline_arm = sim_node.offline_arm:main",
         ],
     },
 )
