@@ -113,7 +113,8 @@ def read_json(path: str) -> Optional[Dict[str, Any]]:
 def run_helpers(specs: Sequence[Tuple[str, List[str]]], nodes: Sequence[Tuple[str, str, List[str]]],
                 timeout_s: float, services: Sequence[Tuple[str, List[str]]] = ()
                 ) -> Tuple[Dict[str, Optional[Dict[str, Any]]], Dict[str, str], float]:
-    """Start ROS node modules ``nodes`` (name, module, ros args), node_timing.py ``services`` (name,
+    """Start ROS node modules ``nodes`` (name, module, ros args[, params file: default the paper's
+    config/two_link.yaml, None for none]), node_timing.py ``services`` (name,
     argv; they run until stopped) and node_timing.py helpers ``specs`` (name, argv; ``{pid:NAME}``
     in argv is replaced by that process's pid) in one fresh domain; wait for the helpers, stop
     everything (SIGINT, newest first); return each helper's and service's JSON (a service writes
@@ -131,8 +132,9 @@ def run_helpers(specs: Sequence[Tuple[str, List[str]]], nodes: Sequence[Tuple[st
     outputs: Dict[str, str] = {}
     service_out: Dict[str, str] = {}
     try:
-        for name, module, ros_args in nodes:
-            procs[name] = ru.NodeProcess.module(name, module, env, Path(log_dir), ros_args)
+        for name, module, ros_args, *params_file in nodes:  # a 4th item: the params file (None: none)
+            kw = {"params_file": params_file[0]} if params_file else {}
+            procs[name] = ru.NodeProcess.module(name, module, env, Path(log_dir), ros_args, **kw)
         def start(name: str, argv: List[str]) -> Tuple[Any, str]:
             argv = [str(procs[a[5:-1]].proc.pid) if a.startswith("{pid:") else a for a in argv]
             out = os.path.join(log_dir, name + ".json")

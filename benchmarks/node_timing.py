@@ -137,7 +137,7 @@ def run_controller(args: argparse.Namespace) -> Dict[str, Any]:
         def on_publish(self, msg) -> None:
             self.n_pub += 1
             self._pub_pending = time.time_ns()
-            self._tau_pending = (msg.data[0], msg.data[1])
+            self._tau_pending = tuple(msg.data)
 
         def _on_state(self, msg) -> None:
             stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
@@ -166,7 +166,7 @@ def run_controller(args: argparse.Namespace) -> Dict[str, Any]:
                 self.pub_wall.append(self._pub_pending)
                 self.pub_tau.append(self._tau_pending if self._pub_pending >= 0 else None)
 
-    rclpy.init(args=["--ros-args"] + (["--params-file", args.params_file] if args.params_file else [])
+    rclpy.init(args=["--ros-args"] + [a for f in args.params_file for a in ("--params-file", f)]
                # the node's own trigger is forced to 'timer': the state-triggered variant is made
                # here (timer cancelled, the same _tick run from the joint_states callback)
                + ["-p", f"executor:={args.executor}", "-p", "trigger:=timer", "--disable-external-lib-logs"],
@@ -259,7 +259,7 @@ def run_sim(args: argparse.Namespace) -> Dict[str, Any]:
             super().__init__()
             self._pub = LoggedPublisher(self._pub)
 
-    ros_args = ["--ros-args"] + (["--params-file", args.params_file] if args.params_file else []) + \
+    ros_args = ["--ros-args"] + [a for f in args.params_file for a in ("--params-file", f)] + \
         ["-p", f"executor:={args.executor}", "--disable-external-lib-logs"]
     code = run_node(LoggedSim, ["node_timing_sim"] + ros_args)
     out: Dict[str, Any] = {"executor": args.executor, "exit_code": code,
@@ -369,7 +369,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     ap.add_argument("--wait-timeout", type=float, default=30.0)
     ap.add_argument("--period", type=float, default=1e-3, help="probe: joint_states period (s)")
     ap.add_argument("--peer-pids", type=int, nargs="*", default=[])
-    ap.add_argument("--params-file", default=None)
+    ap.add_argument("--params-file", action="append", default=[], help="ROS parameter file (repeatable)")
     ap.add_argument("--ready-file", default=None)
     ap.add_argument("--wait-subscribers", nargs="*", default=[], metavar="TOPIC=N",
                     help="controller: also wait until TOPIC has >= N subscriptions")

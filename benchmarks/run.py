@@ -8,7 +8,7 @@ runs the sections in order; each section is a module ``benchmarks/section_*.py``
 
 0. ``host_floor`` (``section_host_floor``): the timing floor of a plain 1 ms sleep loop on this host.
 1. ``control_law`` (``section_control_law``): cost of Algorithm 1 (``control_law``) and of the
-   two-joint controller step.
+   controller step, two-link and 7-joint (Panda, RNEA).
 2. ``offline`` (``section_offline``): wall time and real-time factor of the 1 kHz / 0.1 ms offline
    scenario.
 5. ``time_to_finish`` (``section_time_to_finish``): time to reach C against ``T_min`` of the funnel
@@ -17,6 +17,8 @@ runs the sections in order; each section is a module ``benchmarks/section_*.py``
    ros2_control-style limiter, and this controller, on the same plant, scenario and payload.
 7. ``robustness`` (``section_robustness``): payload x friction grid, with the true uncertainty
    against the assumed one.
+8. ``arm`` (``section_arm``): the presets offline (real-time factor) and the controller node's
+   1 kHz loop on the 7 Panda joints against ``mujoco_sim``.
 
 3. ``node_loop`` (``section_node_loop``): the controller node's 1 kHz loop (achieved rate, periods,
    missed periods, CPU of the controller and of the whole sim + manager + controller system),
@@ -53,6 +55,7 @@ from typing import Any, Callable, Dict, List, Optional, Tuple, Union
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from benchmarks import (  # noqa: E402
+    section_arm,
     section_baselines,
     section_control_law,
     section_host_floor,
@@ -78,6 +81,7 @@ SECTIONS: List[Tuple[Union[int, str], Callable[[RunOptions], Section]]] = [
         section_time_to_finish,
         section_baselines,
         section_robustness,
+        section_arm,
     )
 ]
 
