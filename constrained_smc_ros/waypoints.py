@@ -232,9 +232,14 @@ class _FunnelSequencer:
         """Funnel bounds (eq. 61, rad/s) toward the active goal and their time derivatives
         (rad/s^2), per joint.  ``a_c``, ``b_c`` override the sequencer's funnel."""
         a = self.funnel_a if a_c is None else a_c
-        target = self.target.q
-        rates = [funnel_bound_rate(target[j], q[j], q_dot[j], a) for j in range(len(target))]
-        return self.bounds(q, a_c, b_c), rates
+        b = self.funnel_b if b_c is None else b_c
+        bounds: List[float] = []
+        rates: List[float] = []
+        for w, x, v in zip(self.target.q, q, q_dot):  # funnel_bound(), funnel_bound_rate() written out
+            e = w - x
+            bounds.append((a * e * e + b) * DEG)  # eq. (61)
+            rates.append(-2.0 * a * e * v * DEG)  # its derivative along the motion
+        return bounds, rates
 
     def distance_text(self, d: float) -> str:
         """``d`` (in :attr:`distance_unit`) for a log line."""

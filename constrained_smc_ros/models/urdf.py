@@ -139,6 +139,7 @@ class UrdfModel(RobotModel):
         self._comp_friction = self.friction if self.compensate_friction else (0.0,) * self.nv
         self._has_friction = any(self._comp_damping) or any(self._comp_friction)
         self._comp = tuple(zip(self._comp_damping, self._comp_friction))
+        self._coulomb = any(self._comp_friction)
         # The controlled joints are the reduced model's only joints; their order there is the
         # URDF tree's.  The simple, fast case (revolute/prismatic, same order) copies vectors.
         self._identity = (model.nq == model.nv == self.nv and self._iq == tuple(range(self.nv)))
@@ -199,16 +200,16 @@ class UrdfModel(RobotModel):
             qp = self._load_q(q)
             tau = self._to_joint_order(pin.rnea(self.model, self.data, qp, self._load_v(self._v, qd),
                                                 self._load_v(self._a, nu)))
+        if self._frame is not None:  # the announced payload: -J^T F
+            jac = pin.computeFrameJacobian(self.model, self.data, qp, self._frame, pin.LOCAL_WORLD_ALIGNED)
+            load = self._to_joint_order(self._force @ jac[:3])
+            tau = [t - x for t, x in zip(tau, load)]
         if self._has_friction:
             eps = self.friction_eps
-            for k, (d, f) in enumerate(self._comp):
-                v = qd[k]
-                tau[k] += d * v + f * v / (abs(v) + eps)
-        if self._frame is not None:
-            jt = pin.computeFrameJacobian(self.model, self.data, qp, self._frame, pin.LOCAL_WORLD_ALIGNED)
-            load = self._to_joint_order(jt[:3].T @ self._force)
-            for k in range(self.nv):
-                tau[k] -= load[k]
+            if self._coulomb:
+                tau = [t + d * v + f * v / (abs(v) + eps) for t, v, (d, f) in zip(tau, qd, self._comp)]
+            else:  # viscous only (the Panda's URDF)
+                tau = [t + d * v for t, v, (d, _) in zip(tau, qd, self._comp)]
         return tau
 
     def gravity(self, q: Sequence[float]) -> List[float]:
