@@ -183,6 +183,33 @@ def loop_figures(r: Dict[str, Any]) -> Dict[str, Any]:
             "ticks_publishing": sum(1 for t in r["pub_wall_ns"] if t >= 0)}
 
 
+def controlled_loop_row(row: Dict[str, Any], r: Optional[Dict[str, Any]], outs: Dict[str, str]) -> Dict[str, Any]:
+    """Fill ``row`` from a ``node_timing.py controller`` result ``r`` that ran with
+    ``--peer-pids {pid:sim} {pid:manager}``: loop figures, raw periods (``_periods_ns``), CPU of
+    the controller, simulator, manager and their sum (% of one core), the waypoints reached;
+    ``error`` if the helper wrote no result."""
+    if not r or "tick_pc_ns" not in r:
+        row["error"] = (r or {}).get("error", "controller helper wrote no result") + ": " + \
+            outs.get("controller", "")[-500:]
+        return row
+    row.update(loop_figures(r))
+    pc = r["tick_pc_ns"]
+    row["_periods_ns"] = [b - a for a, b in zip(pc, pc[1:])]
+    w = r["window_s"]
+    peers = list(r["peer_cpu_s"].values())
+    row["window_s"] = w
+    row["cpu_controller_pct"] = 100.0 * r["cpu_s"] / w
+    row["cpu_sim_pct"] = 100.0 * peers[0] / w if peers[0] is not None else None
+    row["cpu_manager_pct"] = 100.0 * peers[1] / w if peers[1] is not None else None
+    row["cpu_system_pct"] = sum(x for x in (row["cpu_controller_pct"], row["cpu_sim_pct"],
+                                            row["cpu_manager_pct"]) if x is not None)
+    row["reached"] = reached_waypoints(outs.get("manager", ""))
+    row["q_start"], row["q_end"] = r["q_start"], r["q_end"]
+    row["stale_at_end"] = r["stale"]
+    row["rejected"] = r.get("rejected")
+    return row
+
+
 def pooled_periods(runs: Sequence[Dict[str, Any]]) -> Dict[str, Any]:
     """Period statistics (ms), missed periods and their fraction over several runs taken together
     (each run's raw tick periods in ns under ``_periods_ns``)."""

@@ -19,8 +19,8 @@ import statistics
 import tempfile
 from typing import Any, Dict, List
 
-from benchmarks.common import (RunOptions, Section, fmt, load_avg, loop_cells, loop_figures, pooled_periods,
-                               reached_waypoints, run_helpers)
+from benchmarks.common import (RunOptions, Section, controlled_loop_row, fmt, load_avg, loop_cells, pooled_periods,
+                               run_helpers)
 
 NUMBER = 8
 KEY = "arm"
@@ -72,23 +72,7 @@ def _loop_run(robot: str, duration: float) -> Dict[str, Any]:
         res, outs, load = run_helpers(spec, nodes, duration + 90.0)
     finally:
         os.unlink(desc)
-    r = res.get("controller")
-    row: Dict[str, Any] = {"robot": robot, "load_avg_1min": load}
-    if not r or "tick_pc_ns" not in r:
-        row["error"] = (r or {}).get("error", "controller helper wrote no result") + ": " + \
-            outs.get("controller", "")[-500:]
-        return row
-    row.update(loop_figures(r))
-    pc = r["tick_pc_ns"]
-    row["_periods_ns"] = [b - a for a, b in zip(pc, pc[1:])]
-    w = r["window_s"]
-    peers = list(r["peer_cpu_s"].values())
-    row["cpu_controller_pct"] = 100.0 * r["cpu_s"] / w
-    row["cpu_sim_pct"] = 100.0 * peers[0] / w if peers[0] is not None else None
-    row["cpu_manager_pct"] = 100.0 * peers[1] / w if peers[1] is not None else None
-    row["reached"] = reached_waypoints(outs.get("manager", ""))
-    row["rejected"] = r.get("rejected")
-    return row
+    return controlled_loop_row({"robot": robot, "load_avg_1min": load}, res.get("controller"), outs)
 
 
 def run(opts: RunOptions) -> Section:

@@ -12,8 +12,8 @@ from __future__ import annotations
 import statistics
 from typing import Any, Dict
 
-from benchmarks.common import (MISSED_FACTOR, NOMINAL_PERIOD_MS, RunOptions, Section, fmt, load_rosutil,
-                               loop_cells, loop_figures, pooled_periods, reached_waypoints, run_helpers)
+from benchmarks.common import (MISSED_FACTOR, NOMINAL_PERIOD_MS, RunOptions, Section, controlled_loop_row, fmt,
+                               load_rosutil, loop_cells, pooled_periods, run_helpers)
 
 NUMBER = 3
 KEY = "node_loop"
@@ -30,27 +30,7 @@ def _one_loop_run(kind: str, duration: float, config: str) -> Dict[str, Any]:
                             "--warmup", "0.5", "--params-file", config,
                             "--peer-pids", "{pid:sim}", "{pid:manager}"])]
     res, outs, load = run_helpers(spec, nodes, duration + 60.0)
-    r = res.get("controller")
-    row: Dict[str, Any] = {"executor": kind, "load_avg_1min": load}
-    if not r or "tick_pc_ns" not in r:
-        row["error"] = (r or {}).get("error", "controller helper wrote no result") + ": " + \
-            outs.get("controller", "")[-500:]
-        return row
-    row.update(loop_figures(r))
-    pc = r["tick_pc_ns"]
-    row["_periods_ns"] = [b - a for a, b in zip(pc, pc[1:])]
-    w = r["window_s"]
-    peers = list(r["peer_cpu_s"].values())
-    row["window_s"] = w
-    row["cpu_controller_pct"] = 100.0 * r["cpu_s"] / w
-    row["cpu_sim_pct"] = 100.0 * peers[0] / w if peers[0] is not None else None
-    row["cpu_manager_pct"] = 100.0 * peers[1] / w if peers[1] is not None else None
-    row["cpu_system_pct"] = sum(x for x in (row["cpu_controller_pct"], row["cpu_sim_pct"],
-                                            row["cpu_manager_pct"]) if x is not None)
-    row["reached"] = reached_waypoints(outs.get("manager", ""))
-    row["q_start"], row["q_end"] = r["q_start"], r["q_end"]
-    row["stale_at_end"] = r["stale"]
-    return row
+    return controlled_loop_row({"executor": kind, "load_avg_1min": load}, res.get("controller"), outs)
 
 
 def run(opts: RunOptions) -> Section:
