@@ -12,6 +12,7 @@ its torque; the plant takes whole MuJoCo steps; ``|qdot_j|`` is monitored at eve
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -26,7 +27,7 @@ from constrained_smc_ros.params import SMC_DEFAULTS, smc_from_values
 from constrained_smc_ros.robots import PRESET_URDFS, preset_urdf
 from constrained_smc_ros.robustness import Uncertainty, gains_for_model, nominal_terms, sample_configurations
 from constrained_smc_ros.trace import Trace
-from constrained_smc_ros.waypoints import DEG, JointSpaceSequencer, JointSpaceTask, load_joint_waypoints
+from constrained_smc_ros.waypoints import DEG, GRAVITY_M_S2, JointSpaceSequencer, JointSpaceTask, load_joint_waypoints
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 CONTROLLER_NODE = "constrained_smc_controller"
@@ -65,6 +66,7 @@ class ArmScenario:
     sim: Dict[str, Any] = field(default_factory=dict)  # mujoco_sim parameters
     duration_s: float = 60.0
     record: bool = False
+    announce_payload: bool = True  # False: the plant carries the payload, the model is not told
 
 
 def _per_joint(name: str, value: Any, n: int) -> List[float]:
@@ -166,7 +168,8 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
         reached = seq.update(t, q)
         if reached is not None and payload is not None and reached == payload.at:
             plant.set_payload(payload.force_n)  # picked up at arrival, world frame
-            model.set_payload(payload.link, payload.force_n)  # the manager announces it
+            if sc.announce_payload:
+                model.set_payload(payload.link, payload.force_n)  # the manager announces it
             t_payload = t
         if seq.done:
             break
@@ -248,6 +251,12 @@ def scenario_from_args(args: argparse.Namespace) -> ArmScenario:
         waypoints = Path(args.waypoints)
         params = Path(args.params) if args.params else CONFIG / "arm_defaults.yaml"
     task = load_joint_waypoints(waypoints)
+    if args.payload_kg is not None:
+        if task.payload is None or not (math.isfinite(args.payload_kg) and args.payload_kg >= 0.0):
+            raise ValueError(f"--payload-kg needs a waypoint file with a payload and a mass >= 0 kg, got "
+                             f"{args.payload_kg!r} for {task.source}")
+        task = dataclasses.replace(task, payload=dataclasses.replace(
+            task.payload, force_n=(0.0, 0.0, -args.payload_kg * GRAVITY_M_S2), mass_kg=args.payload_kg))
     controller = ros_parameters(params, CONTROLLER_NODE) if params else {}
     sim = ros_parameters(params, SIM_NODE) if params else {}
     if args.mass_scale is not None:
@@ -259,7 +268,7 @@ def scenario_from_args(args: argparse.Namespace) -> ArmScenario:
     if args.rate_hz is not None:
         controller["rate_hz"] = args.rate_hz
     return ArmScenario(urdf=urdf, task=task, controller=controller, sim=sim, duration_s=args.duration_s,
-                       record=bool(args.plot))
+                       record=bool(args.plot), announce_payload=not args.unannounced_payload)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -276,6 +285,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--mass-scale", type=float, help="true plant: every link's mass and inertia times S")
     ap.add_argument("--joint-friction-nm", type=float, help="true plant: dry friction per joint (N m)")
     ap.add_argument("--joint-damping", type=float, help="true plant: viscous friction per joint (N m s/rad)")
+    ap.add_argument("--payload-kg", type=float, help="the waypoint file's payload mass instead (kg)")
+    ap.add_argument("--unannounced-payload", action="store_true", help="the plant carries the payload, the "
+                    "manager does not announce it to the model")
     ap.add_argument("--rate-hz", type=float, help="controller rate (Hz), default the file's (1000)")
     ap.add_argument("--duration-s", type=float, default=60.0, help="cap on simulated time (s)")
     ap.add_argument("--json", action="store_true", help="print the metrics as one JSON line (last line)")
