@@ -1,0 +1,168 @@
+# Shared by launch/paper_scenario.sh and launch/arm_scenario.sh (sourced, not run): the Python
+# with the package, the ROS environment and the run folder, starting and stopping the node
+# processes, the recorder's start gate, the wait for the manager, and the end of the summary.
+#
+# The sourcing script calls csmc_defaults first: share (the package folder), ns (namespace, "" or
+# /NAME), domain, rate, any_host (0/1), record (0/1), bag ("" = in the run folder), timeout_s,
+# which its options then change.  After parsing them it calls, in this order:
+#   csmc_python            -> py (and PYTHONPATH for a checkout)
+#   csmc_environment       -> ROS_DOMAIN_ID, discovery range, run_dir, ROS_LOG_DIR, summary
+#   (ros_args=(--ros-args --params-file FILE ...), the ctrl/sim arguments)
+#   csmc_processes         -> prio, csmc_start, csmc_stop_all, the INT/TERM trap, "run folder:" line
+#   csmc_start_recorder TOPICS   (if record=1; TOPICS the recorder's wait_for_topics)
+#   csmc_start NAME MODULE ARGS...  for each node
+#   csmc_recorder_gate     -> mgr_args (min_subscribers 2 when recording)
+#   csmc_start manager ...; csmc_wait_manager  -> reason, manager_rc (every node stopped)
+#   csmc_report FIGURE CODE ARGS...  prints the summary (CODE: Python run on the summary JSON,
+#                          its exit status 0 = completed) and exits with the scenario's status
+
+csmc_defaults() {  # the options both scripts share, before parsing
+  share="$(cd "$here/.." && pwd)"
+  ns=""
+  domain="${ROS_DOMAIN_ID:-0}"
+  rate=""
+  record=1
+  bag=""
+  any_host=0
+  timeout_s=120
+}
+
+csmc_python() {  # $CSMC_PYTHON, else the checkout's .venv (created on first use), else python3
+  if [ -n "${CSMC_PYTHON:-}" ]; then
+    py="$CSMC_PYTHON"
+  elif [ -f "$share/setup.py" ] && [ -d "$share/constrained_smc_ros" ]; then
+    "$share/tools/ensure_venv.sh" >&2 || { echo "error: could not create the Python environment" >&2; exit 2; }
+    py="$share/.venv/bin/python"
+    export PYTHONPATH="$share${PYTHONPATH:+:$PYTHONPATH}"
+  else
+    py="python3"
+  fi
+}
+
+csmc_environment() {
+  export ROS_DOMAIN_ID="$domain"
+  if [ "$any_host" = 0 ]; then
+    export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+  fi
+  unset ROS_LOCALHOST_ONLY
+  local stamp
+  stamp="$(date +%Y%m%d-%H%M%S)"
+  run_dir="${CSMC_RUN_DIR:-$PWD/runs/$stamp${ns//\//_}}"
+  mkdir -p "$run_dir"
+  export ROS_LOG_DIR="${ROS_LOG_DIR:-$run_dir/ros_logs}"
+  summary="$run_dir/summary.json"
+  rm -f "$summary"
+}
+
+csmc_processes() {
+  # CSMC_RT=1: real-time priority (SCHED_FIFO 10) for the nodes, as ros2_control's loops use on an
+  # RT kernel (needs root or CAP_SYS_NICE).  Off by default: on a machine without spare cores a
+  # FIFO node that falls behind its timer starves everything else.
+  prio=""
+  if [ "${CSMC_RT:-0}" = 1 ]; then
+    if command -v chrt >/dev/null && chrt -f 10 true 2>/dev/null; then prio="chrt -f 10"
+    else echo "warning: CSMC_RT=1 but real-time priority is not allowed here; normal scheduling" >&2; fi
+  fi
+  pids=()
+  names=()
+  interrupted=0
+  trap 'interrupted=1' INT TERM
+  echo "run folder: $run_dir (ROS_DOMAIN_ID=$ROS_DOMAIN_ID${ns:+, namespace $ns})"
+}
+
+csmc_start() {  # name module args...: the node's output goes to the run folder and, prefixed, here
+  local name="$1" module="$2"; shift 2
+  $prio "$py" -m "$module" "$@" > >(tee -a "$run_dir/$name.log" | sed -u "s/^/[$name] /") 2>&1 &
+  pids+=($!)
+  names+=("$name")
+}
+
+csmc_stop_all() {  # SIGINT to every node, SIGKILL to those still alive after 5 s
+  local p
+  for p in "${pids[@]}"; do kill -INT "$p" 2>/dev/null; done
+  local deadline=$((SECONDS + 5))
+  for p in "${pids[@]}"; do
+    while kill -0 "$p" 2>/dev/null && [ $SECONDS -lt $deadline ]; do sleep 0.05; done
+    kill -KILL "$p" 2>/dev/null
+  done
+  wait 2>/dev/null
+}
+
+csmc_start_recorder() {  # wait_for_topics: the recorder subscribes before anything moves
+  bag="${bag:-$run_dir/bag}"
+  if [ -e "$bag" ]; then echo "error: bag folder $bag exists already" >&2; exit 2; fi
+  csmc_start recorder constrained_smc_ros.recorder_node "${ros_args[@]}" -p "bag_path:=$bag" \
+    -p "wait_for_topics:=$1"
+  # the recorder subscribes before anything moves, so the bag holds the whole run
+  local recorder_pid="${pids[-1]}" ready_deadline=$((SECONDS + 30))
+  until grep -q "recording .* topics into" "$run_dir/recorder.log" 2>/dev/null; do
+    if ! kill -0 "$recorder_pid" 2>/dev/null || [ $SECONDS -ge $ready_deadline ] || [ "$interrupted" = 1 ]; then
+      echo "error: the recorder did not start (see $run_dir/recorder.log)" >&2
+      csmc_stop_all
+      exit 1
+    fi
+    sleep 0.05
+  done
+}
+
+csmc_recorder_gate() {
+  mgr_args=()
+  if [ "$record" = 1 ]; then
+    # the bag holds the run from its first sample: the recorder has matched the simulator's and
+    # the controller's publishers, and the manager starts the motion once the recorder and the
+    # controller both subscribe to its set-point and bounds
+    local match_deadline=$((SECONDS + 20))
+    until grep -q "publishers matched on" "$run_dir/recorder.log" 2>/dev/null; do
+      if [ $SECONDS -ge $match_deadline ] || [ "$interrupted" = 1 ]; then
+        echo "warning: the recorder has not seen every publisher yet; starting anyway" >&2
+        break
+      fi
+      sleep 0.05
+    done
+    mgr_args+=(-p "min_subscribers:=2")
+  fi
+}
+
+csmc_wait_manager() {  # the manager is the last process started
+  local manager_pid="${pids[-1]}" i
+  # Wait for the manager to finish, a node to die, Ctrl-C, or the timeout.
+  local deadline=$((SECONDS + timeout_s))
+  reason=""
+  while [ -z "$reason" ]; do
+    if [ "$interrupted" = 1 ]; then reason="interrupted"; break; fi
+    if ! kill -0 "$manager_pid" 2>/dev/null; then reason="manager finished"; break; fi
+    for i in "${!pids[@]}"; do
+      if ! kill -0 "${pids[$i]}" 2>/dev/null; then reason="${names[$i]} died"; break; fi
+    done
+    [ -n "$reason" ] && break
+    if [ $SECONDS -ge $deadline ]; then reason="timeout after ${timeout_s} s"; break; fi
+    sleep 0.1
+  done
+  manager_rc=0
+  if [ "$reason" = "manager finished" ]; then
+    wait "$manager_pid"; manager_rc=$?
+  fi
+  csmc_stop_all
+  trap - INT TERM
+}
+
+csmc_report() {  # figure code args...
+  local figure="$1" code="$2" ok
+  shift 2
+  echo "---------------------------------------------------------------------------"
+  echo "stopped: $reason"
+  [ "$record" = 1 ] && echo "bag: $bag  (open the .mcap in Foxglove or PlotJuggler; figure: $py -m constrained_smc_ros.plot_run $bag --out $figure)"
+  if [ -f "$summary" ]; then
+    "$py" -c "$code" "$summary" "$@"
+    ok=$?
+    if [ "$record" = 1 ] && [ "$(dirname "$bag")" != "$run_dir" ]; then
+      cp "$summary" "${bag%/}_summary.json" && summary="${bag%/}_summary.json"
+    fi
+    echo "summary: $summary"
+  else
+    echo "  no summary: the scenario did not finish"
+    ok=1
+  fi
+  if [ "$interrupted" = 1 ] || [ "$manager_rc" != 0 ]; then ok=1; fi
+  exit $ok
+}
