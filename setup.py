@@ -30,6 +30,7 @@ setup(
             "mujoco_sim = sim_node.mujoco_sim_node:main",
             "manager_node = constrained_smc_ros.manager_node:main",
             "recorder_node = constrained_smc_ros.recorder_node:main",
+            "description_publisher = constrained_smc_ros.description_publisher:main",
             "plot_run = constrained_smc_ros.plot_run:main",
             "offline_scenario = sim_node.offline:main",
         ],
