@@ -9,7 +9,7 @@ package_name = "constrained_smc_ros"
 setup(
     name=package_name,
     version="0.1.0",
-    packages=[package_name, "sim_node"],
+    packages=[package_name, package_name + ".models", "sim_node"],
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
