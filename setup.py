@@ -9,7 +9,7 @@ package_name = "constrained_smc_ros"
 setup(
     name=package_name,
     version="0.1.0",
-    packages=[package_name, "sim_node"],
+    packages=[package_name, package_name + ".models", "sim_node"],
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -30,6 +30,7 @@ setup(
             "mujoco_sim = sim_node.mujoco_sim_node:main",
             "manager_node = constrained_smc_ros.manager_node:main",
             "recorder_node = constrained_smc_ros.recorder_node:main",
+            "description_publisher = constrained_smc_ros.description_publisher:main",
             "plot_run = constrained_smc_ros.plot_run:main",
             "offline_scenario = sim_node.offline:main",
             "offline_arm = sim_node.offline_arm:main",
