@@ -147,6 +147,7 @@ class WaypointManager(Node):
         self.start_timeout = check_positive("start_timeout", declare(
             self, "start_timeout", 10.0, "start anyway after this long (s), with a warning", True))
         self._started = False
+        self._state_seen = False  # a valid joint state has arrived (part of the start gate)
         self._t_created = time.monotonic()
         self._start_timer = self.create_timer(0.02, self._try_start)
         self._publish_status("waiting")
@@ -213,13 +214,16 @@ class WaypointManager(Node):
         ready = (min(self._ref_pub.get_subscription_count(), subscriber_nodes(self, "joint_reference"))
                  >= self.min_subscribers
                  and min(self._bounds_pub.get_subscription_count(), subscriber_nodes(self, "velocity_bounds"))
-                 >= self.min_subscribers)
+                 >= self.min_subscribers
+                 # the robot's states reach this node: the motion's first state is monitored (and
+                 # starts the clock), not whichever state discovery lets through first
+                 and self._state_seen)
         late = time.monotonic() - self._t_created > self.start_timeout
         if not (ready or late):
             return
         if not ready:
-            self.get_logger().warn(f"fewer than {self.min_subscribers} subscribers after {self.start_timeout} s: "
-                                   "publishing the set-point anyway")
+            self.get_logger().warn(f"fewer than {self.min_subscribers} subscribers or no joint state after "
+                                   f"{self.start_timeout} s: publishing the set-point anyway")
         self.destroy_timer(self._start_timer)
         self._started = True
         self._publish_reference()
@@ -317,6 +321,7 @@ class WaypointManager(Node):
         if sel is None:
             return
         q, qd, eff = sel
+        self._state_seen = True
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         # the simulator reports effort 0 while braked: the first state with a torque is the start
         # (same stream, so no race with the separate brake topic)
