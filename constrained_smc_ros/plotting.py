@@ -383,10 +383,16 @@ def make_joints(trace: Trace, velocity_limits: VelocityLimits = None, title: Opt
                 label=r"$\pm\eta_j$ (manifold)" if first else None)
         ax.plot(t, -d[f"eta_lower{j}_rad_s"], "--", color="tab:orange", linewidth=1.0)
         limit = d.get(f"limit{j}_rad_s")
+        funnel_top = float(np.nanmax(np.concatenate([d[f"l_upper{j}_rad_s"], d[f"l_lower{j}_rad_s"],
+                                                     np.abs(d[f"q_dot{j}_rad_s"])])))
         if limit is not None:
             v = float(limit)
             ax.plot(span, [v, v], "--", color="k", linewidth=1.2, label="velocity limit (URDF)")
             ax.plot(span, [-v, -v], "--", color="k", linewidth=1.2)
+            if math.isfinite(funnel_top) and v > 2.5 * funnel_top > 0.0:  # far above: keep the funnel readable
+                ax.set_ylim(-1.3 * funnel_top, 1.3 * funnel_top)
+                ax.text(0.99, 0.97, f"URDF limit +-{v:g} rad/s (off scale)", transform=ax.transAxes,
+                        ha="right", va="top", fontsize="x-small")
         _mark_events(ax, trace, label=first)
         ax.set_ylabel(r"$\dot q$ (rad/s)")
         ax.set_title(f"{labels[j - 1]}: velocity")
