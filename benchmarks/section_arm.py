@@ -41,6 +41,14 @@ def _offline(robot: str, repeats: int) -> Dict[str, Any]:
             "saturation_steps": m["saturation_steps"]}
 
 
+def _paper_rtf() -> float:
+    """The two-link paper scenario's offline real-time factor, in the same run: the host's speed
+    now (this shared machine's speed varies by 2 to 3x from day to day)."""
+    from sim_node.offline import ScenarioConfig, run_scenario
+
+    return float(run_scenario(ScenarioConfig())[0]["real_time_factor"])
+
+
 def _description_file(robot: str) -> str:
     """A parameter file that gives the controller and mujoco_sim the preset's URDF."""
     import yaml
@@ -79,6 +87,7 @@ def run(opts: RunOptions) -> Section:
     """Section 8: offline real-time factor of the presets and the 7-joint ROS loop."""
     repeats = 1 if opts.quick else 3
     offline = [_offline(robot, repeats) for robot in ("panda", "ur5")]
+    paper_rtf = statistics.median(_paper_rtf() for _ in range(repeats))
     loops = [_loop_run("panda", 3.0 if opts.quick else 8.0) for _ in range(1 if opts.quick else 2)]
     good = [r for r in loops if "error" not in r]
     s = Section(NUMBER, KEY, TITLE)
@@ -87,7 +96,8 @@ def run(opts: RunOptions) -> Section:
            ("cpu_controller_pct", "cpu_sim_pct", "cpu_manager_pct")} if good else {}
     for r in loops:
         r.pop("_periods_ns", None)
-    s.data = {"offline": offline, "loop_runs": loops, "loop_pooled": pooled, "loop_cpu_pct": cpu,
+    s.data = {"offline": offline, "paper_offline_rtf": paper_rtf, "loop_runs": loops, "loop_pooled": pooled,
+              "loop_cpu_pct": cpu,
               "target_panda_rtf": 10.0,
               "panda_rtf_met": offline[0]["real_time_factor"] >= 10.0, "load_avg_1min": load_avg()}
     s.lines = [f"Offline (`python -m sim_node.offline_arm --robot R`, mismatch on): median of {repeats} run(s).",
@@ -98,7 +108,10 @@ def run(opts: RunOptions) -> Section:
     s.lines += [f"| {o['robot']} | {fmt(o['real_time_factor'])} | {fmt(o['wall_time_s'])} | "
                 f"{', '.join(f'{k} {v:.2f} s' for k, v in o['t_waypoints'].items())} | {o['max_velocity_ratio']:.3f} | "
                 f"{o['peak_over_limit']:.3f} | {o['saturation_steps']} |" for o in offline]
-    s.lines += ["", f"Target offline Panda >= 10x: **{'met' if s.data['panda_rtf_met'] else 'not met'}**.", ""]
+    s.lines += ["", f"Target offline Panda >= 10x: **{'met' if s.data['panda_rtf_met'] else 'not met'}**; in the "
+                f"same run the two-link paper scenario (section 2) runs at {paper_rtf:.1f}x, so the Panda "
+                f"costs {paper_rtf / offline[0]['real_time_factor']:.2f} times its wall time per simulated second.",
+                ""]
     if pooled is not None:
         s.lines += [f"The controller node on the 7 Panda joints (state-triggered, events executor) against "
                     f"`mujoco_sim` and the manager, {len(good)} run(s) pooled:",

@@ -109,5 +109,7 @@ def run(opts: RunOptions) -> Section:
     s.lines += ["", f"Target <= 5 us per `control_law` call: **{'met' if s.data['target_met'] else 'not met'}** "
                 f"(slowest mode {worst_law:.3f} us). The controller step is one law per joint plus computed "
                 f"torque (62). Target <= 20 us per 7-joint step: "
-                f"**{'met' if s.data['target_7_joint_met'] else 'not met'}** ({worst_7:.3f} us)."]
+                f"**{'met' if s.data['target_7_joint_met'] else 'not met'}** ({worst_7:.3f} us, "
+                f"{worst_7 / rows['controller step, both joints constrained']['median_us']:.2f} times the two-link "
+                "step of this run)."]
     return s
