@@ -19,6 +19,9 @@ runs the sections in order; each section is a module ``benchmarks/section_*.py``
    against the assumed one.
 8. ``arm`` (``section_arm``): the presets offline (real-time factor) and the controller node's
    1 kHz loop on the 7 Panda joints against ``mujoco_sim``.
+9. ``scenario_cpu`` (``section_scenario_cpu``): CPU of each node (controller, simulator, manager,
+   recorder) of ``launch/paper_scenario.sh`` during the motion, from ``/proc``, one robot and two
+   namespaced robots, with and without recording, and the simulated world's paused time (issue 12).
 
 3. ``node_loop`` (``section_node_loop``): the controller node's 1 kHz loop (achieved rate, periods,
    missed periods, CPU of the controller and of the whole sim + manager + controller system),
@@ -31,8 +34,9 @@ runs the sections in order; each section is a module ``benchmarks/section_*.py``
    decomposed into transport, wait for the controller's tick, compute; timer design vs a
    state-triggered variant.
 
-Sections 3, 3b and 4 start ROS processes (``benchmarks/node_timing.py`` helpers, the simulator and the
-manager) in their own ``ROS_DOMAIN_ID`` (``test/rosutil.DomainLease``); this process never imports
+Sections 3, 3b, 4 and 8 start ROS processes (``benchmarks/node_timing.py`` helpers, the simulator and the
+manager), section 9 the launch script ``launch/paper_scenario.sh``, each run in its own ``ROS_DOMAIN_ID``
+(``test/rosutil.DomainLease``); this process never imports
 rclpy, so the robustness grid's process pool forks a ROS-free process.  The sections, in order, are
 listed in :data:`SECTIONS`.
 
@@ -64,6 +68,7 @@ from benchmarks import (  # noqa: E402
     section_offline,
     section_recorder_impact,
     section_robustness,
+    section_scenario_cpu,
     section_time_to_finish,
 )
 from benchmarks.common import RunOptions, Section, check_finite, load_avg, render  # noqa: E402
@@ -82,6 +87,7 @@ SECTIONS: List[Tuple[Union[int, str], Callable[[RunOptions], Section]]] = [
         section_baselines,
         section_robustness,
         section_arm,
+        section_scenario_cpu,
     )
 ]
 
