@@ -64,8 +64,9 @@ from .node_common import (
     declare,
     run_node,
 )
-from .robustness import Uncertainty, gains_for_model, nominal_terms, sample_configurations
-from .params import MODEL_DEFAULTS, SMC_DEFAULTS, SMC_DESCRIPTIONS, model_from_values, smc_from_values
+from .params import (ARM_DEFAULTS, MODEL_DEFAULTS, SMC_DEFAULTS, SMC_DESCRIPTIONS, effort_saturation, model_from_values,
+                     smc_from_values, uncertainty_from_values, velocity_ceiling)
+from .robustness import gains_for_model, nominal_terms, sample_configurations
 from .smc import MODE_NAMES
 from .waypoints import PAPER_MARGIN_RAD_S
 
@@ -100,7 +101,6 @@ class ConstrainedSmcController(LifecycleNode):
         self._locks_pending = False  # lock the uncontrolled joints at their first measured positions
         self._pending_payload: Optional[Tuple[float, float, float]] = None  # a payload before the model
         self._terms = None  # (key, samples, NominalTerms) of the robustness check, cached
-        self._checks = []  # the last robustness check (GainCheck per joint)
         self.arbiter: Optional[BoundArbiter] = None
         self._active = False
         self._timer = None
@@ -147,38 +147,38 @@ class ConstrainedSmcController(LifecycleNode):
         d["robot_description"] = declare(self, "robot_description", "",
                                          "URDF string for model urdf; empty: the latched robot_description topic",
                                          True)
-        d["armature"] = declare(self, "armature", [0.0],
+        d["armature"] = declare(self, "armature", ARM_DEFAULTS["armature"],
                                 "model urdf: rotor inertia per joint, kg m^2 (one value or one per joint)", True)
         d["compensate_urdf_friction"] = declare(
-            self, "compensate_urdf_friction", True,
+            self, "compensate_urdf_friction", ARM_DEFAULTS["compensate_urdf_friction"],
             "model urdf: add the URDF's <dynamics damping friction> to the torque", True)
-        d["payload_link"] = declare(self, "payload_link", "",
+        d["payload_link"] = declare(self, "payload_link", ARM_DEFAULTS["payload_link"],
                                     "model urdf: a payload Wrench (world frame, N) on the payload topic acts at "
                                     "this link and is compensated; '' = none", True)
         d["uncertainty.derive"] = declare(
-            self, "uncertainty.derive", False,
+            self, "uncertainty.derive", ARM_DEFAULTS["uncertainty.derive"],
             "derive psi_max, gamma_min, gamma_max per joint from the uncertainty.* below and the model "
             "(docs/theory.md); a gains.<joint>.<name> override still wins", True)
-        d["uncertainty.mass_error"] = declare(self, "uncertainty.mass_error", 0.1,
+        d["uncertainty.mass_error"] = declare(self, "uncertainty.mass_error", ARM_DEFAULTS["uncertainty.mass_error"],
                                               "relative error of the links' masses and inertias, in [0, 1)", True)
         d["uncertainty.joint_friction_nm"] = declare(
-            self, "uncertainty.joint_friction_nm", [0.1], "Coulomb friction the model does not know (N m), "
+            self, "uncertainty.joint_friction_nm", ARM_DEFAULTS["uncertainty.joint_friction_nm"], "Coulomb friction the model does not know (N m), "
             "one value or one per joint", True)
         d["uncertainty.joint_damping_nm_s"] = declare(
-            self, "uncertainty.joint_damping_nm_s", [0.1], "viscous friction the model does not know "
+            self, "uncertainty.joint_damping_nm_s", ARM_DEFAULTS["uncertainty.joint_damping_nm_s"], "viscous friction the model does not know "
             "(N m s/rad), one value or one per joint", True)
-        d["uncertainty.payload_kg"] = declare(self, "uncertainty.payload_kg", 0.0,
+        d["uncertainty.payload_kg"] = declare(self, "uncertainty.payload_kg", ARM_DEFAULTS["uncertainty.payload_kg"],
                                               "a mass the tool may carry unannounced (kg)", True)
-        d["uncertainty.payload_link"] = declare(self, "uncertainty.payload_link", "",
+        d["uncertainty.payload_link"] = declare(self, "uncertainty.payload_link", ARM_DEFAULTS["uncertainty.payload_link"],
                                                 "where that mass hangs; '' = the tool end", True)
-        d["uncertainty.samples"] = declare(self, "uncertainty.samples", 256,
+        d["uncertainty.samples"] = declare(self, "uncertainty.samples", ARM_DEFAULTS["uncertainty.samples"],
                                            "configurations sampled inside the joint limits for the "
                                            "derivation and the start-up check", True)
         d["robustness_check"] = declare(
-            self, "robustness_check", "refuse",
+            self, "robustness_check", ARM_DEFAULTS["robustness_check"],
             "start-up check of k_r T against the margin and of the peak torque against the effort limits: "
             "refuse (an error stops the start), warn, or off", True)
-        d["rate_hz"] = declare(self, "rate_hz", 1000.0, "control rate (Hz), > 0", True)
+        d["rate_hz"] = declare(self, "rate_hz", ARM_DEFAULTS["rate_hz"], "control rate (Hz), > 0", True)
         d["executor"] = declare(self, "executor", "events", "events (EventsExecutor) or single", True)
         d["autostart"] = declare(self, "autostart", True, "configure and activate at start-up", True)
         d["trigger"] = declare(self, "trigger", "timer",
@@ -187,9 +187,9 @@ class ConstrainedSmcController(LifecycleNode):
                                "a lost state stream)", True)
         for name, default in SMC_DEFAULTS.items():
             d[name] = declare(self, name, default, SMC_DESCRIPTIONS[name])
-        d["bound_margin"] = declare(self, "bound_margin", PAPER_MARGIN_RAD_S,
+        d["bound_margin"] = declare(self, "bound_margin", ARM_DEFAULTS["bound_margin"],
                                     "l - eta of eq. (66) (rad/s), > 0")
-        d["max_velocity"] = declare(self, "max_velocity", [math.pi],
+        d["max_velocity"] = declare(self, "max_velocity", ARM_DEFAULTS["max_velocity"],
                                     "always-active velocity ceiling (rad/s): one value or one per joint; "
                                     "a URDF velocity limit below it wins")
         d["fallback_velocity_bound"] = declare(self, "fallback_velocity_bound", 0.2,
@@ -203,7 +203,7 @@ class ConstrainedSmcController(LifecycleNode):
         d["velocity_bounds_override_timeout"] = declare(self, "velocity_bounds_override_timeout", 0.0,
                                                         "timeout of velocity_bounds_override (s); 0 = holds", True)
         d["state_timeout"] = declare(self, "state_timeout", 0.05, "no valid joint state for this long (s) -> safe hold", True)
-        d["effort_limits"] = declare(self, "effort_limits", [0.0],
+        d["effort_limits"] = declare(self, "effort_limits", ARM_DEFAULTS["effort_limits"],
                                      "torque saturation (N m): one value or one per joint, 0 = none; "
                                      "or 'urdf' for the URDF's <limit effort>", True)
         d["state_publish_divider"] = declare(self, "state_publish_divider", 10,
@@ -290,18 +290,9 @@ class ConstrainedSmcController(LifecycleNode):
         if check not in ("refuse", "warn", "off"):
             raise ParameterError(f"parameter 'robustness_check' must be refuse, warn or off, got {check!r}")
         try:
-            unc = Uncertainty(
-                mass_error=float(v["uncertainty.mass_error"]),
-                joint_friction_nm=check_per_joint("uncertainty.joint_friction_nm", v["uncertainty.joint_friction_nm"],
-                                                  n, strict=False),
-                joint_damping_nm_s=check_per_joint("uncertainty.joint_damping_nm_s",
-                                                   v["uncertainty.joint_damping_nm_s"], n, strict=False),
-                payload_kg=float(v["uncertainty.payload_kg"]),
-                payload_link=str(v["uncertainty.payload_link"]) or None)
-        except (TypeError, ValueError) as exc:
-            if isinstance(exc, ParameterError):
-                raise
-            raise ParameterError(f"parameter 'uncertainty.{str(exc).split()[0]}': {exc}") from None
+            unc = uncertainty_from_values(v, n)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
         samples = int(v["uncertainty.samples"])
         if samples < 1:
             raise ParameterError(f"parameter 'uncertainty.samples' must be >= 1, got {samples}")
@@ -330,19 +321,12 @@ class ConstrainedSmcController(LifecycleNode):
         self._pending_params = cfg  # applied at the next control step
         return SetParametersResult(successful=True)
 
-    def _ceiling(self, cfg) -> Tuple[List[float], List[str]]:
-        """Per joint: min(max_velocity, the model's velocity limit) and which one it is."""
-        limits = self.model.velocity_limits if self.model is not None else (math.inf,) * len(cfg["maxv"])
-        ceiling = [min(a, b) for a, b in zip(cfg["maxv"], limits)]
-        names = ["urdf_limit" if b < a else "max_velocity" for a, b in zip(cfg["maxv"], limits)]
-        return ceiling, names
-
     def _apply_runtime(self, cfg) -> None:
         if self.ctrl is not None:
             self.ctrl.set_params(cfg["smc"])
             self.ctrl.set_margin(cfg["margin"])
         a = self.arbiter
-        ceiling, names = self._ceiling(cfg)
+        ceiling, names = velocity_ceiling(cfg["maxv"], self.model)
         a.ceiling = ceiling + list(ceiling)
         a.ceiling_names = names + list(names)
         a.fallback = cfg["fallback"]
@@ -368,8 +352,7 @@ class ConstrainedSmcController(LifecycleNode):
     def _robust_params(self, cfg, model: RobotModel):
         """Per-joint gains (derived from ``uncertainty.*`` if asked) and the start-up check of
         :mod:`constrained_smc_ros.robustness`; ``ValueError`` if the check refuses them."""
-        limits = model.velocity_limits
-        ceiling = tuple(min(a, b) for a, b in zip(cfg["maxv"], limits))
+        ceiling = tuple(velocity_ceiling(cfg["maxv"], model)[0])
         key = (ceiling, cfg["samples"], cfg["unc"].payload_link)
         if self._terms is None or self._terms[0] != key:
             include = [self._q] if self._q is not None else []
@@ -379,14 +362,7 @@ class ConstrainedSmcController(LifecycleNode):
         keep = [(j, k) for j, joint in enumerate(cfg["joints"]) for k in ("psi_max", "gamma_min", "gamma_max")
                 if (joint, k) in cfg["overridden"]]
         return gains_for_model(model, cfg["smc"], cfg["unc"], cfg["derive"], cfg["margin"], 1.0 / cfg["rate"],
-                               ceiling, samples, terms, self._effort_limits(cfg, model), keep, cfg["check"])
-
-    @staticmethod
-    def _effort_limits(cfg, model: RobotModel) -> Optional[List[float]]:
-        limits = cfg["limits"]
-        if limits == "urdf":
-            return list(model.effort_limits)
-        return list(limits) if all(x > 0.0 for x in limits) else None
+                               ceiling, samples, terms, effort_saturation(cfg["limits"], model), keep, cfg["check"])
 
     def _install_model(self, model: RobotModel) -> None:
         """Build the controller on ``model``; set ceilings and effort limits from it.
@@ -403,9 +379,8 @@ class ConstrainedSmcController(LifecycleNode):
             log.info("gains from the stated uncertainty: " + ", ".join(
                 f"{j} psi_max {p.psi_max:.3g}, gamma [{p.gamma_min:.3g}, {p.gamma_max:.3g}]"
                 for j, p in zip(cfg["joints"], smc)))
-        self._checks = checks
         self.model = model
-        effort = self._effort_limits(cfg, model)
+        effort = effort_saturation(cfg["limits"], model)
         if cfg["limits"] == "urdf" and not all(math.isfinite(x) for x in effort):
             missing = [j for j, x in zip(cfg["joints"], effort) if not math.isfinite(x)]
             log.warn(f"effort_limits urdf: no <limit effort> for {missing}: not saturated")
@@ -419,7 +394,7 @@ class ConstrainedSmcController(LifecycleNode):
         self._locks_pending = bool(getattr(model, "locked_joint_names", ()))
         if self._pending_payload is not None and cfg["payload_link"]:
             model.set_payload(cfg["payload_link"], self._pending_payload)
-        ceiling, names = self._ceiling(cfg)
+        ceiling, names = velocity_ceiling(cfg["maxv"], model)
         self.get_logger().info(
             f"model {cfg['kind']}: joints {cfg['joints']}, velocity ceiling "
             f"{[round(c, 4) for c in ceiling]} rad/s ({', '.join(sorted(set(names)))}), effort limits "
@@ -833,10 +808,8 @@ class ConstrainedSmcController(LifecycleNode):
         ]
         if ctrl is not None:
             over = []
-            for j, joint in enumerate(self.joints):
-                limit = self.model.effort_limits[j]
-                peak = ctrl.peak_torque[j]
-                values += [KeyValue(key=f"mode.{joint}", value=MODE_NAMES[ctrl.last[j].mode]),
+            for joint, law, peak, limit in zip(self.joints, ctrl.last, ctrl.peak_torque, self.model.effort_limits):
+                values += [KeyValue(key=f"mode.{joint}", value=MODE_NAMES[law.mode]),
                            KeyValue(key=f"peak_torque.{joint}", value=f"{peak:.6g}"),
                            KeyValue(key=f"effort_limit.{joint}", value=f"{limit:.6g}")]
                 if peak > limit:

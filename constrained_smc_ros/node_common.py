@@ -33,6 +33,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 
+from .params import per_joint_values
+
 #: joint_states, velocity_bounds, controller_state: reliable, keep last 10
 QOS_STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 #: commands: reliable, keep last 1 (only the newest torque matters)
@@ -253,20 +255,11 @@ def check_array(name: str, value: Sequence[float], length: int, positive: bool =
 
 
 def check_per_joint(name: str, value: Any, n: int, minimum: float = 0.0, strict: bool = True) -> List[float]:
-    """One number for every joint, or ``n`` numbers (one per joint), each finite and ``> minimum``
-    (``>= minimum`` unless ``strict``); else :class:`ParameterError`."""
+    """:func:`~constrained_smc_ros.params.per_joint_values` with :class:`ParameterError`."""
     try:
-        values = [float(v) for v in (value if isinstance(value, (list, tuple)) else [value])]
-    except (TypeError, ValueError):
-        raise ParameterError(f"parameter '{name}' must be numbers, got {value!r}") from None
-    if len(values) == 1:
-        values = values * n
-    ok = all(math.isfinite(v) and (v > minimum if strict else v >= minimum) for v in values)
-    if len(values) != n or not ok:
-        rule = (">" if strict else ">=") + f" {minimum:g}"
-        raise ParameterError(f"parameter '{name}' must be one value or {n} (one per joint), each {rule}, "
-                             f"got {value!r}")
-    return values
+        return per_joint_values(name, value, n, minimum, strict)
+    except ValueError as exc:
+        raise ParameterError(str(exc)) from None
 
 
 def make_executor(kind: str):

@@ -7,10 +7,13 @@ defaults and hand the values back here for checking.
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, Mapping
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
+from .models import RobotModel
+from .robustness import Uncertainty
 from .smc import DEFAULT_EPS, SmcParams
 from .two_link import TwoLinkParams
+from .waypoints import PAPER_MARGIN_RAD_S
 
 #: Algorithm 1 parameters (Section IV values) and the boundary layers of docs/eps_sweep.md.
 SMC_DEFAULTS: Dict[str, float] = {
@@ -64,3 +67,75 @@ def smc_from_values(values: Mapping[str, Any]) -> SmcParams:
 def model_from_values(values: Mapping[str, Any]) -> TwoLinkParams:
     """Build :class:`TwoLinkParams` from ``model.*`` parameter values."""
     return TwoLinkParams(**{name: float(values[name]) for name in MODEL_DEFAULTS})
+
+
+#: Defaults of the controller's arm parameters (the node declares these; the offline arm run starts
+#: from them): rad/s, kg m^2, Hz, N m, N m s/rad, kg.
+ARM_DEFAULTS: Dict[str, Any] = {
+    "bound_margin": PAPER_MARGIN_RAD_S,
+    "max_velocity": [math.pi],
+    "armature": [0.0],
+    "compensate_urdf_friction": True,
+    "payload_link": "",
+    "rate_hz": 1000.0,
+    "effort_limits": [0.0],
+    "uncertainty.derive": False,
+    "uncertainty.mass_error": 0.1,
+    "uncertainty.joint_friction_nm": [0.1],
+    "uncertainty.joint_damping_nm_s": [0.1],
+    "uncertainty.payload_kg": 0.0,
+    "uncertainty.payload_link": "",
+    "uncertainty.samples": 256,
+    "robustness_check": "refuse",
+}
+
+
+def per_joint_values(name: str, value: Any, n: int, minimum: float = 0.0, strict: bool = True) -> List[float]:
+    """One number for every joint, or ``n`` numbers (one per joint), each finite and ``> minimum``
+    (``>= minimum`` unless ``strict``); ``ValueError`` naming the parameter otherwise."""
+    try:
+        values = [float(v) for v in (value if isinstance(value, (list, tuple)) else [value])]
+    except (TypeError, ValueError):
+        raise ValueError(f"parameter '{name}' must be numbers, got {value!r}") from None
+    if len(values) == 1:
+        values = values * n
+    ok = all(math.isfinite(v) and (v > minimum if strict else v >= minimum) for v in values)
+    if len(values) != n or not ok:
+        rule = (">" if strict else ">=") + f" {minimum:g}"
+        raise ValueError(f"parameter '{name}' must be one value or {n} (one per joint), each {rule}, "
+                         f"got {value!r}")
+    return values
+
+
+def uncertainty_from_values(values: Mapping[str, Any], n: int) -> Uncertainty:
+    """The ``uncertainty.*`` parameters as an :class:`~constrained_smc_ros.robustness.Uncertainty`."""
+    try:
+        return Uncertainty(
+            mass_error=float(values["uncertainty.mass_error"]),
+            joint_friction_nm=per_joint_values("uncertainty.joint_friction_nm",
+                                               values["uncertainty.joint_friction_nm"], n, strict=False),
+            joint_damping_nm_s=per_joint_values("uncertainty.joint_damping_nm_s",
+                                                values["uncertainty.joint_damping_nm_s"], n, strict=False),
+            payload_kg=float(values["uncertainty.payload_kg"]),
+            payload_link=str(values["uncertainty.payload_link"]) or None)
+    except ValueError as exc:
+        if str(exc).startswith("parameter '"):
+            raise
+        raise ValueError(f"parameter 'uncertainty.{str(exc).split()[0]}': {exc}") from None
+
+
+def velocity_ceiling(max_velocity: Sequence[float], model: Optional[RobotModel]) -> Tuple[List[float], List[str]]:
+    """Per joint: ``min(max_velocity_j, the model's velocity limit_j)`` (rad/s) and which one it is
+    (``max_velocity`` or ``urdf_limit``)."""
+    limits = model.velocity_limits if model is not None else (math.inf,) * len(max_velocity)
+    return ([min(a, b) for a, b in zip(max_velocity, limits)],
+            ["urdf_limit" if b < a else "max_velocity" for a, b in zip(max_velocity, limits)])
+
+
+def effort_saturation(effort_limits: Any, model: RobotModel) -> Optional[List[float]]:
+    """The torque saturation (N m per joint) of the ``effort_limits`` parameter: ``"urdf"`` gives the
+    model's limits, numbers all > 0 give themselves, all 0 gives ``None`` (none)."""
+    if effort_limits == "urdf":
+        return list(model.effort_limits)
+    values = list(effort_limits)
+    return values if all(x > 0.0 for x in values) else None

@@ -220,17 +220,8 @@ def control_law_detail(
     eta_lower_dot: float,
     params: SmcParams,
 ) -> LawOutput:
-    """Algorithm 1 for one channel, returning the input, the active mode and the sliding variables.
-
-    Args:
-        y: control variable ``y_r`` (rad).
-        y_dot: its derivative, the constrained variable (rad/s).
-        w: constant set-point (rad).
-        eta_upper: ``eta_c1 > 0``, manifold below the upper bound ``l_c1`` (rad/s).
-        eta_lower: ``eta_c2 > 0``, magnitude of the manifold above the lower bound ``-l_c2`` (rad/s).
-        eta_upper_dot, eta_lower_dot: their time derivatives (rad/s^2).
-        params: the validated parameters.
-    """
+    """Algorithm 1 for one channel, returning the input, the active mode and the sliding variables
+    as a :class:`LawOutput` (arguments and units as in :func:`law_step`)."""
     return LawOutput(*law_step(y, y_dot, w, eta_upper, eta_lower, eta_upper_dot, eta_lower_dot, params))
 
 

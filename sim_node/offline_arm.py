@@ -23,9 +23,10 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence
 
 from constrained_smc_ros.bounds import BoundArbiter
 from constrained_smc_ros.controller import ConstrainedController
-from constrained_smc_ros.params import SMC_DEFAULTS, smc_from_values
+from constrained_smc_ros.params import (ARM_DEFAULTS, SMC_DEFAULTS, effort_saturation, per_joint_values,
+                                        smc_from_values, uncertainty_from_values, velocity_ceiling)
 from constrained_smc_ros.robots import PRESET_URDFS, preset_urdf
-from constrained_smc_ros.robustness import Uncertainty, gains_for_model, nominal_terms, sample_configurations
+from constrained_smc_ros.robustness import gains_for_model, nominal_terms, sample_configurations
 from constrained_smc_ros.trace import Trace
 from constrained_smc_ros.waypoints import DEG, GRAVITY_M_S2, JointSpaceSequencer, JointSpaceTask, load_joint_waypoints
 
@@ -69,46 +70,25 @@ class ArmScenario:
     announce_payload: bool = True  # False: the plant carries the payload, the model is not told
 
 
-def _per_joint(name: str, value: Any, n: int) -> List[float]:
-    values = [float(v) for v in (value if isinstance(value, (list, tuple)) else [value])]
-    if len(values) == 1:
-        values *= n
-    if len(values) != n or not all(math.isfinite(v) for v in values):
-        raise ValueError(f"{name} must be one value or {n}, got {value!r}")
-    return values
-
-
 def build_controller(sc: ArmScenario, locked: Mapping[str, float]):
     """The controller side exactly as the node builds it: model, gains (derived and checked),
     ceilings, effort limits.  Returns ``(model, ctrl, ceiling, checks)``."""
     from constrained_smc_ros.models.urdf import UrdfModel
 
-    p = dict(SMC_DEFAULTS)
-    p.update({"bound_margin": math.radians(4.0), "max_velocity": [math.pi], "armature": [0.0],
-              "rate_hz": 1000.0, "effort_limits": [0.0], "compensate_urdf_friction": True,
-              "uncertainty.derive": False, "uncertainty.mass_error": 0.1, "uncertainty.joint_friction_nm": [0.1],
-              "uncertainty.joint_damping_nm_s": [0.1], "uncertainty.payload_kg": 0.0,
-              "uncertainty.payload_link": "", "uncertainty.samples": 256, "robustness_check": "refuse"})
-    p.update(sc.controller)
+    p = {**SMC_DEFAULTS, **ARM_DEFAULTS, **sc.controller}  # the node's defaults, then the file's values
     joints = list(sc.task.joints)
     n = len(joints)
     if "joints" in sc.controller and list(sc.controller["joints"]) != joints:
         raise ValueError(f"the parameter file's joints {sc.controller['joints']} differ from the waypoint "
                          f"file's {joints}")
-    model = UrdfModel(sc.urdf, joints, armature=_per_joint("armature", p["armature"], n),
+    model = UrdfModel(sc.urdf, joints, armature=per_joint_values("armature", p["armature"], n, strict=False),
                       locked_positions=locked, compensate_friction=bool(p["compensate_urdf_friction"]))
-    ceiling = [min(a, b) for a, b in zip(_per_joint("max_velocity", p["max_velocity"], n), model.velocity_limits)]
-    if p["effort_limits"] == "urdf":
-        effort: Optional[List[float]] = list(model.effort_limits)
-    else:
-        lim = _per_joint("effort_limits", p["effort_limits"], n)
-        effort = lim if all(x > 0.0 for x in lim) else None
+    ceiling, _ = velocity_ceiling(per_joint_values("max_velocity", p["max_velocity"], n), model)
+    limits = p["effort_limits"]
+    effort = effort_saturation(limits if limits == "urdf" else
+                               per_joint_values("effort_limits", limits, n, strict=False), model)
     smc = [smc_from_values(p)] * n
-    unc = Uncertainty(mass_error=float(p["uncertainty.mass_error"]),
-                      joint_friction_nm=_per_joint("joint_friction_nm", p["uncertainty.joint_friction_nm"], n),
-                      joint_damping_nm_s=_per_joint("joint_damping_nm_s", p["uncertainty.joint_damping_nm_s"], n),
-                      payload_kg=float(p["uncertainty.payload_kg"]),
-                      payload_link=str(p["uncertainty.payload_link"]) or None)
+    unc = uncertainty_from_values(p, n)
     samples = sample_configurations(model, int(p["uncertainty.samples"]), include=[list(sc.task.start)])
     terms = nominal_terms(model, ceiling, samples, unc.payload_link)
     margin = float(p["bound_margin"])

@@ -128,3 +128,14 @@ def test_controller_validation(kwargs: dict, match: str) -> None:
 def test_custom_floor() -> None:
     ctrl = TwoLinkConstrainedController(P, eta_floor_rad_s=0.2)
     assert ctrl.eta_floor == (0.2, 0.2)
+
+
+def test_the_step_places_each_manifold_as_manifold_offset_does() -> None:
+    """step() writes eq. (66) out for speed: it must give manifold_offset's eta in every branch
+    (above the floor, clamped to the floor, below the floor)."""
+    ctrl = TwoLinkConstrainedController(P)
+    floor = 1.02 * P.eta_min
+    for lu, ll in ((1.0, 0.5), (floor + 0.01, 0.3), (0.5 * floor, 2.0), (floor, floor)):
+        ctrl.step((0.2, -0.6), (0.0, 0.0), (0.5, -0.9), (lu, ll), (ll, lu), (0.0, 0.0), (0.0, 0.0))
+        expected = [manifold_offset(b, PAPER_MARGIN_RAD_S, floor)[0] for b in (lu, ll, ll, lu)]
+        assert ctrl.last_eta == expected

@@ -135,11 +135,10 @@ class UrdfModel(RobotModel):
         self.position_lower, self.position_upper = tuple(lower), tuple(upper)
         self.damping = tuple(float(model.damping[iv]) for iv in self._iv)
         self.friction = tuple(float(model.friction[iv]) for iv in self._iv)
-        self._comp_damping = self.damping if self.compensate_friction else (0.0,) * self.nv
-        self._comp_friction = self.friction if self.compensate_friction else (0.0,) * self.nv
-        self._has_friction = any(self._comp_damping) or any(self._comp_friction)
-        self._comp = tuple(zip(self._comp_damping, self._comp_friction))
-        self._coulomb = any(self._comp_friction)
+        # (damping, Coulomb friction) per joint that computed_torque adds; () when none is
+        compensated = self.compensate_friction and (any(self.damping) or any(self.friction))
+        self._comp = tuple(zip(self.damping, self.friction)) if compensated else ()
+        self._coulomb = compensated and any(self.friction)
         # The controlled joints are the reduced model's only joints; their order there is the
         # URDF tree's.  The simple, fast case (revolute/prismatic, same order) copies vectors.
         self._identity = (model.nq == model.nv == self.nv and self._iq == tuple(range(self.nv)))
@@ -204,7 +203,7 @@ class UrdfModel(RobotModel):
             jac = pin.computeFrameJacobian(self.model, self.data, qp, self._frame, pin.LOCAL_WORLD_ALIGNED)
             load = self._to_joint_order(self._force @ jac[:3])
             tau = [t - x for t, x in zip(tau, load)]
-        if self._has_friction:
+        if self._comp:
             eps = self.friction_eps
             if self._coulomb:
                 tau = [t + d * v + f * v / (abs(v) + eps) for t, v, (d, f) in zip(tau, qd, self._comp)]
