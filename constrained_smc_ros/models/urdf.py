@@ -142,9 +142,15 @@ class UrdfModel(RobotModel):
         # The controlled joints are the reduced model's only joints; their order there is the
         # URDF tree's.  The simple, fast case (revolute/prismatic, same order) copies vectors.
         self._identity = (model.nq == model.nv == self.nv and self._iq == tuple(range(self.nv)))
-        self._q = pin.neutral(model)
-        self._v = np.zeros(model.nv)
-        self._a = np.zeros(model.nv)
+        if self._identity:  # q, qdot, nu as views of one buffer: one copy per computed torque
+            nv = self.nv
+            self._qva = np.zeros(3 * nv)
+            self._q, self._v, self._a = self._qva[:nv], self._qva[nv:2 * nv], self._qva[2 * nv:]
+            self._q[:] = pin.neutral(model)
+        else:
+            self._q = pin.neutral(model)
+            self._v = np.zeros(model.nv)
+            self._a = np.zeros(model.nv)
         if self.payload_link is not None:
             self.set_payload(self.payload_link, self._payload_force)
 
@@ -190,11 +196,9 @@ class UrdfModel(RobotModel):
     def computed_torque(self, q: Sequence[float], qd: Sequence[float], nu: Sequence[float]) -> List[float]:
         """Eq. (62), general form: ``rnea(q, qdot, nu)`` (with armature) + known friction - ``J^T F``, N m."""
         if self._identity:  # revolute/prismatic joints in tree order: plain copies (the hot path)
-            qp, v, a = self._q, self._v, self._a
-            qp[:] = q
-            v[:] = qd
-            a[:] = nu
-            tau = pin.rnea(self.model, self.data, qp, v, a).tolist()
+            qp = self._q
+            self._qva[:] = [*q, *qd, *nu]
+            tau = pin.rnea(self.model, self.data, qp, self._v, self._a).tolist()
         else:
             qp = self._load_q(q)
             tau = self._to_joint_order(pin.rnea(self.model, self.data, qp, self._load_v(self._v, qd),
@@ -208,7 +212,7 @@ class UrdfModel(RobotModel):
             if self._coulomb:
                 tau = [t + d * v + f * v / (abs(v) + eps) for t, v, (d, f) in zip(tau, qd, self._comp)]
             else:  # viscous only (the Panda's URDF)
-                tau = [t + d * v for t, v, (d, _) in zip(tau, qd, self._comp)]
+                tau = [t + d * v for t, d, v in zip(tau, self.damping, qd)]
         return tau
 
     def gravity(self, q: Sequence[float]) -> List[float]:
