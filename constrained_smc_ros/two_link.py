@@ -116,3 +116,24 @@ def computed_torque(
     tau1 = b11 * nu1 + b12 * nu2 + h * qd1 * qd1 + h * (qd1 + qd2) * qd2 + p.g1 * math.cos(q1) + g2
     tau2 = b12 * nu1 + p.b5 * nu2 - h * qd1 * qd1 + g2
     return tau1, tau2
+
+
+def forward_dynamics(
+    q1: float, q2: float, qd1: float, qd2: float, tau1: float, tau2: float, p: TwoLinkParams
+) -> Tuple[float, float]:
+    """Nominal joint accelerations (rad/s^2) under ``tau`` (N m): :func:`computed_torque` solved for
+    ``nu``, ``B(q) q_ddot = tau - C(q, qdot) qdot - g(q)`` with eqs. (68)-(70) (no friction, no payload).
+
+    ``B`` is 2 x 2 and symmetric, so the solve is Cramer's rule on ``det B = B11 B22 - B12^2 > 0``.
+    """
+    c2 = math.cos(q2)
+    b11 = p.b1 + p.b2 * c2
+    b12 = p.b3 + p.b4 * c2
+    b22 = p.b5
+    h = -p.c1 * math.sin(q2)
+    g2 = p.g2 * math.cos(q1 + q2)
+    hv = h * qd1 * qd1
+    r1 = tau1 - hv - h * (qd1 + qd2) * qd2 - p.g1 * math.cos(q1) - g2  # eq. (69) as printed, (70)
+    r2 = tau2 + hv - g2
+    det = b11 * b22 - b12 * b12
+    return (b22 * r1 - b12 * r2) / det, (b11 * r2 - b12 * r1) / det

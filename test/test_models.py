@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from constrained_smc_ros.controller import ConstrainedController
+from constrained_smc_ros.models import RobotModel
 from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.models.urdf import UrdfModel
 from constrained_smc_ros.robots import PRESET_JOINTS, preset_urdf
@@ -162,3 +163,56 @@ def test_controller_on_seven_joints_saturates_at_effort_limits() -> None:
     tau = ctrl.step(PANDA_Q, [0.0] * 7, far, big, big, [0.0] * 7, [0.0] * 7)
     assert len(tau) == 7 and all(abs(t) <= lim for t, lim in zip(tau, limits))
     assert ctrl.saturation_count == 1 and max(ctrl.peak_torque) > 5.0
+
+
+def _round_trip_error(model, samples: int = 40, seed: int = 3) -> float:
+    """Largest ``|forward_dynamics(q, qd, computed_torque(q, qd, nu)) - nu|`` over random states (rad/s^2)."""
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    for _ in range(samples):
+        q = list(rng.uniform(-2.5, 2.5, model.nv))
+        qd = list(rng.uniform(-2.0, 2.0, model.nv))
+        nu = list(rng.uniform(-30.0, 30.0, model.nv))
+        qdd = model.forward_dynamics(q, qd, model.computed_torque(q, qd, nu))
+        assert isinstance(qdd, list) and len(qdd) == model.nv
+        worst = max(worst, float(np.max(np.abs(np.subtract(qdd, nu)))))
+    return worst
+
+
+def test_two_link_forward_dynamics_inverts_computed_torque() -> None:
+    """Closed form of eq. (62) solved for qddot with eqs. (68)-(70), against the generic Cholesky solve."""
+    m = TwoLinkModel()
+    assert _round_trip_error(m) < 1e-9
+    q, qd, tau = [0.4, -1.2], [0.7, -0.3], [250.0, -40.0]
+    generic = RobotModel.forward_dynamics(m, q, qd, tau)
+    assert m.forward_dynamics(q, qd, tau) == pytest.approx(generic, abs=1e-12)
+    b = m.mass_matrix(q)
+    assert np.allclose(np.array(b) @ m.forward_dynamics(q, qd, tau), np.subtract(tau, m.bias(q, qd)), atol=1e-9)
+
+
+@pytest.mark.parametrize("which", ["panda", "panda_payload", "panda_reordered", "table2", "continuous", "ur5"])
+def test_urdf_forward_dynamics_inverts_computed_torque(which: str) -> None:
+    """aba with the armature, the friction compensation and the announced payload, as computed_torque has them."""
+    if which.startswith("panda"):
+        joints = list(PRESET_JOINTS["panda"])
+        m = UrdfModel(preset_urdf("panda"), joints[::-1] if which == "panda_reordered" else joints, armature=0.1)
+        assert m.damping == (0.003,) * 7  # the URDF's viscous friction is compensated (and taken off again)
+        if which == "panda_payload":
+            m.set_payload("panda_link8", (0.0, 0.0, -2.0 * 9.81))
+    elif which == "table2":
+        m = table2_model()
+    elif which == "continuous":  # nq = 2 in Pinocchio, Coulomb friction compensated
+        m = UrdfModel(_one_joint("continuous", '<dynamics damping="0.5" friction="0.2"/>'), ["j"], armature=0.3)
+        assert m.friction == (0.2,)
+    else:
+        m = UrdfModel(preset_urdf("ur5"), PRESET_JOINTS["ur5"], armature=[0.1, 0.2, 0.3, 0.4, 0.5, 0.6])
+    assert _round_trip_error(m) < 1e-9
+
+
+def test_urdf_forward_dynamics_matches_the_table2_model() -> None:
+    """The Table II URDF with armature (0, 99) accelerates as eq. (68) says, up to the Coriolis form."""
+    urdf, paper = table2_model(), TwoLinkModel()
+    for q in GRID[::11]:
+        tau = [300.0, -120.0]
+        assert urdf.forward_dynamics(q, [0.0, 0.0], tau) == pytest.approx(
+            paper.forward_dynamics(q, [0.0, 0.0], tau), abs=1e-9)

@@ -33,6 +33,35 @@ def check_vector(name: str, values: Sequence[float], n: int, positive: bool = Fa
     return out
 
 
+def solve_spd(m: Sequence[Sequence[float]], b: Sequence[float]) -> List[float]:
+    """``x`` with ``m x = b`` for a symmetric positive definite ``m`` (Cholesky, plain floats).
+
+    Raises:
+        ValueError: ``m`` is not positive definite.
+    """
+    n = len(b)
+    low = [[0.0] * n for _ in range(n)]
+    for i in range(n):
+        row = m[i]
+        li = low[i]
+        for j in range(i + 1):
+            lj = low[j]
+            s = row[j] - sum(li[k] * lj[k] for k in range(j))
+            if i == j:
+                if not s > 0.0:
+                    raise ValueError("the mass matrix is not positive definite")
+                li[i] = math.sqrt(s)
+            else:
+                li[j] = s / lj[j]
+    y = [0.0] * n
+    for i in range(n):
+        y[i] = (b[i] - sum(low[i][k] * y[k] for k in range(i))) / low[i][i]
+    x = [0.0] * n
+    for i in range(n - 1, -1, -1):
+        x[i] = (y[i] - sum(low[k][i] * x[k] for k in range(i + 1, n))) / low[i][i]
+    return x
+
+
 class RobotModel(ABC):
     """A nominal model of ``nv`` controlled joints.
 
@@ -65,6 +94,18 @@ class RobotModel(ABC):
     @abstractmethod
     def mass_matrix(self, q: Sequence[float]) -> List[List[float]]:
         """``M(q)``, symmetric positive definite, kg m^2 (rows in joint order)."""
+
+    def forward_dynamics(self, q: Sequence[float], qd: Sequence[float], tau: Sequence[float]) -> List[float]:
+        """Joint accelerations ``qddot`` (rad/s^2) of the nominal model under the torques ``tau`` (N m).
+
+        The inverse of :meth:`computed_torque`: ``forward_dynamics(q, qd, computed_torque(q, qd, nu))
+        == nu``, i.e. ``M(q) qddot = tau - C(q, qdot) qdot - g(q) - known friction`` (eq. 62 solved
+        for the acceleration).  This default solves ``M(q) qddot = tau - bias(q, qdot)`` by Cholesky
+        (plain Python, any ``nv``); the models override it with something faster.
+        """
+        m = self.mass_matrix(q)
+        rhs = [t - b for t, b in zip(tau, self.bias(q, qd))]
+        return solve_spd(m, rhs)
 
     def bias(self, q: Sequence[float], qd: Sequence[float]) -> List[float]:
         """``C(q, qdot) qdot + g(q)`` plus the known friction, N m (computed torque with ``nu = 0``)."""

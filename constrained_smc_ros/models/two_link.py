@@ -42,6 +42,11 @@ class TwoLinkModel(RobotModel):
         t1, t2 = tl.computed_torque(q[0], q[1], qd[0], qd[1], nu[0], nu[1], self.params)
         return [t1, t2]
 
+    def forward_dynamics(self, q: Sequence[float], qd: Sequence[float], tau: Sequence[float]) -> List[float]:
+        """Eq. (62) solved for the acceleration with eqs. (68)-(70), closed form (rad/s^2)."""
+        a1, a2 = tl.forward_dynamics(q[0], q[1], qd[0], qd[1], tau[0], tau[1], self.params)
+        return [a1, a2]
+
     def gravity(self, q: Sequence[float]) -> List[float]:
         """Eq. (70), N m."""
         return list(tl.gravity(q[0], q[1], self.params))

@@ -151,6 +151,7 @@ class UrdfModel(RobotModel):
             self._q = pin.neutral(model)
             self._v = np.zeros(model.nv)
             self._a = np.zeros(model.nv)
+        self._t = np.zeros(model.nv)
         if self.payload_link is not None:
             self.set_payload(self.payload_link, self._payload_force)
 
@@ -214,6 +215,25 @@ class UrdfModel(RobotModel):
             else:  # viscous only (the Panda's URDF)
                 tau = [t + d * v for t, d, v in zip(tau, self.damping, qd)]
         return tau
+
+    def forward_dynamics(self, q: Sequence[float], qd: Sequence[float], tau: Sequence[float]) -> List[float]:
+        """:meth:`computed_torque` solved for the acceleration (rad/s^2): Pinocchio's ``aba`` (which
+        has the armature, as ``rnea`` does) on ``tau`` minus the known friction plus the announced
+        payload's ``J^T F``, so that ``forward_dynamics(q, qd, computed_torque(q, qd, nu)) == nu``."""
+        if self._comp:  # the friction computed_torque adds, taken off again (joint order)
+            eps = self.friction_eps
+            if self._coulomb:
+                tau = [t - d * v - f * v / (abs(v) + eps) for t, v, (d, f) in zip(tau, qd, self._comp)]
+            else:
+                tau = [t - d * v for t, v, (d, _) in zip(tau, qd, self._comp)]
+        model, data = self.model, self.data
+        qp = self._load_q(q)
+        v = self._load_v(self._v, qd)
+        t = self._load_v(self._t, tau)
+        if self._frame is not None:  # the announced payload acts on the model: + J^T F
+            jac = pin.computeFrameJacobian(model, data, qp, self._frame, pin.LOCAL_WORLD_ALIGNED)
+            t += self._force @ jac[:3]
+        return self._to_joint_order(pin.aba(model, data, qp, v, t))
 
     def gravity(self, q: Sequence[float]) -> List[float]:
         """``g(q)`` minus the announced payload's ``J^T F``, N m."""
