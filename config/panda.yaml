@@ -39,6 +39,10 @@
     effort_limits: urdf         # saturate at the URDF's <limit effort> (87 / 12 N m)
     required_bound_sources: [velocity_bounds]
     state_timeout: 0.05
+    # The simulator here runs in lock-step (sync: lockstep): its world waits for each command, so
+    # there is no delay to compensate, and its stamps are simulated time.  A real robot, or
+    # `--sync realtime` in the launch scripts: true (the node's default), with actuation_delay.
+    delay_compensation: false
 
 /**/mujoco_sim:
   ros__parameters:

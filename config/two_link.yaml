@@ -36,6 +36,10 @@
     velocity_bounds_timeout: 0.1
     velocity_bounds_override_timeout: 0.0
     state_timeout: 0.05
+    # The simulator here runs in lock-step (sync: lockstep): its world waits for each command, so
+    # there is no delay to compensate, and its stamps are simulated time.  A real robot, or
+    # `--sync realtime` in the launch scripts: true (the node's default), with actuation_delay.
+    delay_compensation: false
     effort_limits: [0.0, 0.0]   # 0 = no saturation
     state_publish_divider: 10
     model:                      # nominal model, Table II

@@ -49,6 +49,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from .bounds import BoundArbiter
 from .controller import ConstrainedController
+from .delay_compensation import DEFAULT_MAX_HORIZON_S, StatePredictor
 from .models import RobotModel
 from .models.two_link import TwoLinkModel
 from .node_common import (
@@ -128,6 +129,8 @@ class ConstrainedSmcController(LifecycleNode):
         self._ticks = array("d", [0.0] * 4096)
         self._pending_params = None
         self._eff = None  # newest effective (upper, lower, upper_dot, lower_dot), for diagnostics
+        self._predictor: Optional[StatePredictor] = None  # delay compensation (configure builds it)
+        self._stale_ages_logged = 0
         self._diag_prev = (0, 0, 0)  # (tick, saturation, clamp) counts at the previous report
         self._io = []  # publishers and subscriptions made by configure, destroyed by cleanup
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -203,6 +206,18 @@ class ConstrainedSmcController(LifecycleNode):
         d["velocity_bounds_override_timeout"] = declare(self, "velocity_bounds_override_timeout", 0.0,
                                                         "timeout of velocity_bounds_override (s); 0 = holds", True)
         d["state_timeout"] = declare(self, "state_timeout", 0.05, "no valid joint state for this long (s) -> safe hold", True)
+        d["delay_compensation"] = declare(
+            self, "delay_compensation", True,
+            "predict the state to the instant the torque acts (age of the joint state by its stamp + "
+            "actuation_delay) with the nominal model, and run the law on it; false with a lock-step "
+            "simulator (its world waits; its stamps are simulated time)", True)
+        d["actuation_delay"] = declare(self, "actuation_delay", 0.0,
+                                       "from sending a command to its effect on the robot (s), an upper "
+                                       "estimate (fieldbus, drive); with delay_compensation", True)
+        d["max_prediction_horizon"] = declare(
+            self, "max_prediction_horizon", DEFAULT_MAX_HORIZON_S,
+            "bound on the prediction horizon (s); a joint state older than this predicts over "
+            "actuation_delay only (its stamp is not on this clock)", True)
         d["effort_limits"] = declare(self, "effort_limits", ARM_DEFAULTS["effort_limits"],
                                      "torque saturation (N m): one value or one per joint, 0 = none; "
                                      "or 'urdf' for the URDF's <limit effort>", True)
@@ -298,12 +313,19 @@ class ConstrainedSmcController(LifecycleNode):
             raise ParameterError(f"parameter 'uncertainty.samples' must be >= 1, got {samples}")
         overridden = {(j, name) for j in joints for name in PER_JOINT if f"gains.{j}.{name}" in v}
         stale_steps = max(1, int(math.ceil(state_timeout * rate)))
+        actuation_delay = check_non_negative("actuation_delay", v["actuation_delay"])
+        horizon = check_positive("max_prediction_horizon", v["max_prediction_horizon"])
+        if actuation_delay > horizon:
+            raise ParameterError(f"parameter 'actuation_delay' ({actuation_delay} s) must not exceed "
+                                 f"'max_prediction_horizon' ({horizon} s)")
         return dict(kind=kind, check=check, unc=unc, derive=bool(v["uncertainty.derive"]), samples=samples,
                     overridden=overridden, joints=joints, rate=rate, stale_steps=stale_steps, smc=smc, margin=margin,
                     maxv=maxv, fallback=fallback, t_funnel=t_funnel, t_override=t_override,
                     state_timeout=state_timeout, limits=limits, divider=divider, two_link=two_link,
                     armature=armature, payload_link=payload_link, description=str(v["robot_description"]),
-                    compensate=bool(v["compensate_urdf_friction"]), required=tuple(required))
+                    compensate=bool(v["compensate_urdf_friction"]), required=tuple(required),
+                    delay_compensation=bool(v["delay_compensation"]), actuation_delay=actuation_delay,
+                    max_horizon=horizon)
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         changes = {p.name: p.value for p in params}
@@ -390,6 +412,10 @@ class ConstrainedSmcController(LifecycleNode):
         else:
             effort = None
         self.ctrl = ConstrainedController(cfg["smc"], model, cfg["margin"], effort_limits_nm=effort)
+        # issue 11: the state predicted to the instant the torque acts (docs/timing.md)
+        self._predictor = (StatePredictor(model, cfg["actuation_delay"], cfg["max_horizon"], step_s=1.0 / cfg["rate"])
+                           if cfg["delay_compensation"] else None)
+        self._stale_ages_logged = 0
         self._apply_runtime(cfg)
         self._locks_pending = bool(getattr(model, "locked_joint_names", ()))
         if self._pending_payload is not None and cfg["payload_link"]:
@@ -489,7 +515,7 @@ class ConstrainedSmcController(LifecycleNode):
                 self.destroy_subscription(entity)
         self._io = []
         self._inputs = {}
-        self.ctrl = self.arbiter = self.model = self.cfg = None
+        self.ctrl = self.arbiter = self.model = self.cfg = self._predictor = None
         self._q, self._w, self._eff = None, None, None
         self._t_state = self._stamp_state = self._stamp_ref = -math.inf
         self._stale = False
@@ -517,9 +543,12 @@ class ConstrainedSmcController(LifecycleNode):
         """Gravity compensation at the last valid pose (nothing if no state was ever received)."""
         if self._q is None or self.ctrl is None:
             return
-        self._cmd.data = self.model.gravity(self._q)
+        tau = self.model.gravity(self._q)
+        self._cmd.data = tau
         self._cmd.layout.data_offset = 0  # not built from a state
         self._cmd_pub.publish(self._cmd)
+        if self._predictor is not None:  # it acts like any other command
+            self._predictor.record(time.time(), tau)
 
     # -- inputs -------------------------------------------------------------------------------
     def _index(self, names) -> Optional[Tuple[int, ...]]:
@@ -697,7 +726,13 @@ class ConstrainedSmcController(LifecycleNode):
             self.get_logger().info(
                 f"first command: bounds upper {[round(v, 4) for v in up]}, lower {[round(v, 4) for v in lo]} "
                 f"rad/s, set by {self.arbiter.limiting}")
-        tau = ctrl.step(self._q, self._qd, self._w, up, lo, upd, lod)
+        pred = self._predictor
+        if pred is None:
+            q, qd = self._q, self._qd
+        else:  # ROS time of the stamps: the system clock (synchronised across hosts)
+            t_wall = time.time()
+            q, qd = pred.predict(self._q, self._qd, self._stamp_state, t_wall)
+        tau = ctrl.step(q, qd, self._w, up, lo, upd, lod)
         if not math.isfinite(math.fsum(tau)):  # cannot happen with finite inputs
             self.get_logger().error("non-finite torque computed: safe command instead",
                                     throttle_duration_sec=1.0)
@@ -706,6 +741,8 @@ class ConstrainedSmcController(LifecycleNode):
         self._cmd.data = tau
         self._cmd.layout.data_offset = self._state_tag
         self._cmd_pub.publish(self._cmd)
+        if pred is not None:
+            pred.record(t_wall, tau)
         if self._tick_count % self.cfg["divider"] == 0:
             buf = self._state_buf
             e = ctrl.last_eta
@@ -797,6 +834,17 @@ class ConstrainedSmcController(LifecycleNode):
                 f"eta clamped in {clamp - c0} steps: l - bound_margin <= eta_min; the manifold is held "
                 "above eta_min (eq. 10)")
         median, worst, n = self._loop_stats()
+        pred = self._predictor
+        if pred is not None and pred.stale_age_count > self._stale_ages_logged:
+            level = max(level, DiagnosticStatus.WARN)
+            messages.append(f"{pred.stale_age_count - self._stale_ages_logged} joint states older than "
+                            f"max_prediction_horizon: predicted over actuation_delay only")
+            self.get_logger().warn(
+                f"{pred.stale_age_count - self._stale_ages_logged} joint states were older than "
+                f"max_prediction_horizon {pred.max_horizon_s} s by their stamps (last {pred.last_age_s * 1e3:.1f} "
+                "ms): their age is not used. A lock-step simulator stamps simulated time (run the controller "
+                "with delay_compensation false); across hosts, synchronise the clocks (chrony, PTP)")
+            self._stale_ages_logged = pred.stale_age_count
         values = [
             KeyValue(key="state_age_s", value=f"{now - self._t_state:.4f}"),
             KeyValue(key="loop_period_median_ms", value=f"{median * 1e3:.4f}"),
@@ -805,7 +853,15 @@ class ConstrainedSmcController(LifecycleNode):
             KeyValue(key="saturation_count", value=str(sat)),
             KeyValue(key="saturation_steps_last_period", value=str(sat - s0)),
             KeyValue(key="eta_clamp_count", value=str(clamp)),
+            KeyValue(key="delay_compensation", value=str(pred is not None).lower()),
         ]
+        if pred is not None:
+            ages = pred.age_stats()
+            values += [KeyValue(key="state_stamp_age_median_ms", value=f"{ages[0] * 1e3:.4f}" if ages else "nan"),
+                       KeyValue(key="state_stamp_age_max_ms", value=f"{ages[1] * 1e3:.4f}" if ages else "nan"),
+                       KeyValue(key="prediction_horizon_ms", value=f"{pred.last_horizon_s * 1e3:.4f}"),
+                       KeyValue(key="actuation_delay_ms", value=f"{pred.actuation_delay_s * 1e3:.4f}"),
+                       KeyValue(key="stale_stamp_count", value=str(pred.stale_age_count))]
         if ctrl is not None:
             over = []
             for joint, law, peak, limit in zip(self.joints, ctrl.last, ctrl.peak_torque, self.model.effort_limits):

@@ -80,9 +80,11 @@ class NodeProcess:
 
     @classmethod
     def module(cls, name: str, module: str, env: Dict[str, str], log_dir: Path,
-               ros_args: Sequence[str] = (), params_file: Optional[Path] = CONFIG) -> "NodeProcess":
-        """Start ``python -m module --ros-args [--params-file F] ros_args``."""
-        argv = [PYTHON, "-m", module, "--ros-args"]
+               ros_args: Sequence[str] = (), params_file: Optional[Path] = CONFIG,
+               prefix: Sequence[str] = ()) -> "NodeProcess":
+        """Start ``[prefix] python -m module --ros-args [--params-file F] ros_args`` (``prefix``:
+        e.g. ``ip netns exec NS``)."""
+        argv = [*prefix, PYTHON, "-m", module, "--ros-args"]
         if params_file is not None:
             argv += ["--params-file", str(params_file)]
         argv += list(ros_args)

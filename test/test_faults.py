@@ -94,6 +94,7 @@ class Robot:
         self.probe = Probe(domain_id)
         node = self.probe.node
         self.q, self.qd, self.feeding, self.names = q, qd, feed, tuple(names)
+        self.offset_s = 0.0  # stamp of each state: now + offset_s (s)
         self.state_pub = node.create_publisher(JointState, "joint_states", 10)
         self.bad_state_pub = node.create_publisher(JointState, "joint_states", 10)
         self.ref_pub = node.create_publisher(JointState, "joint_reference", QOS_LATCHED_10)
@@ -116,7 +117,7 @@ class Robot:
 
     def _feed(self) -> None:
         if self.feeding:
-            self.state_pub.publish(joint_state(self.q, self.qd, self.names))
+            self.state_pub.publish(joint_state(self.q, self.qd, self.names, self.offset_s))
 
     def publish_reference(self, w, names=("joint1", "joint2"), offset_s: float = 0.0) -> None:
         msg = JointState()

@@ -1,0 +1,85 @@
+"""Issue 11 item 2 through ROS: the controller node's delay compensation, its state age by stamp,
+its bounded horizon and its diagnostics.  The probe plays the robot (test_faults.Robot): joint
+states of a constant state whose stamps the test sets."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from test_faults import WARN, Robot, assert_close, close_all, expected_tau, running, start_controller, wait_diag
+
+pytestmark = pytest.mark.ros
+
+
+def _compensating(node_env, tmp_path, *params: str, name: str = "controller"):
+    return start_controller(node_env, tmp_path, "delay_compensation:=true", "trigger:=state", *params, name=name)
+
+
+def test_stamp_age_and_horizon_are_measured_and_the_law_runs_on_the_predicted_state(node_env, domain_id, tmp_path):
+    robot = ctrl = None
+    try:
+        robot = Robot(domain_id)
+        robot.offset_s = -0.004  # every state was sampled 4 ms before it is published
+        ctrl = _compensating(node_env, tmp_path, "actuation_delay:=0.002")
+        running(robot, ctrl)
+        t0 = time.monotonic()
+        _, _, v = wait_diag(robot, lambda lv, m, v: v.get("delay_compensation") == "true"
+                            and float(v.get("state_stamp_age_median_ms", "nan")) > 0, 10, "age in diagnostics",
+                            procs=[ctrl], since=t0)
+        age = float(v["state_stamp_age_median_ms"])
+        horizon = float(v["prediction_horizon_ms"])
+        assert 4.0 <= age < 20.0, v
+        assert horizon == pytest.approx(age + 2.0, abs=3.0) and horizon >= 6.0, v
+        assert v["actuation_delay_ms"] == "2.0000" and v["stale_stamp_count"] == "0"
+        # the law ran on a predicted state, not on the sampled one: the sampled state's torque
+        # (what the controller commands without compensation, to the last bit) is not commanded
+        raw = expected_tau()
+        cmds = robot.cmds(since=t0)
+        assert cmds and all(max(abs(a - b) for a, b in zip(c, raw)) > 1e-9 for c in cmds[-20:])
+    finally:
+        close_all(robot, ctrl)
+
+
+@pytest.mark.parametrize("offset_s", [-1.0, 1.0], ids=["stamps 1 s old", "stamps 1 s ahead"])
+def test_an_unusable_stamp_age_predicts_over_the_actuation_delay_only(node_env, domain_id, tmp_path, offset_s):
+    """A stamp 1 s old (a lock-step simulator's simulated time, unsynchronised clocks) is beyond
+    max_prediction_horizon: counted, warned about, and with actuation_delay 0 nothing is
+    predicted, so the command is the sampled state's own, to the last bit.  A stamp ahead of
+    the clock counts as age 0, the same here."""
+    robot = ctrl = None
+    try:
+        robot = Robot(domain_id)
+        robot.offset_s = offset_s
+        ctrl = _compensating(node_env, tmp_path, "actuation_delay:=0.0")
+        running(robot, ctrl)
+        raw = expected_tau()
+        t0 = time.monotonic()
+        _, msg, v = wait_diag(robot, lambda lv, m, v: v.get("delay_compensation") == "true"
+                              and v.get("prediction_horizon_ms") is not None, 10, "compensation diagnostics",
+                              procs=[ctrl], since=t0)
+        assert float(v["prediction_horizon_ms"]) == 0.0, v
+        for c in robot.cmds(since=t0)[-20:]:
+            assert_close(c, raw, tol=0.0)
+        if offset_s < 0:
+            _, msg, v = wait_diag(robot, lambda lv, m, v: lv == WARN and "older than max_prediction_horizon" in m,
+                                  10, "a WARN about old stamps", procs=[ctrl])
+            assert int(v["stale_stamp_count"]) > 0
+            assert "delay_compensation false" in ctrl.output()
+        else:
+            assert int(v["stale_stamp_count"]) == 0
+    finally:
+        close_all(robot, ctrl)
+
+
+def test_bad_delay_parameters_are_refused_by_name(node_env, tmp_path):
+    for params, name in ((("actuation_delay:=-0.001",), "actuation_delay"),
+                         (("max_prediction_horizon:=0.0",), "max_prediction_horizon"),
+                         (("actuation_delay:=0.05", "max_prediction_horizon:=0.02"), "actuation_delay")):
+        proc = _compensating(node_env, tmp_path, *params, name=f"bad_{name}")
+        try:
+            assert proc.wait(timeout=30) != 0
+            assert f"'{name}'" in proc.output(), proc.output()[-2000:]
+        finally:
+            proc.close()
