@@ -2,6 +2,9 @@
 
 Run ``python -m sim_node.offline --help``.  The controller is sampled at ``--rate-hz`` with a
 zero-order hold of its torque; the plant (58) is integrated with RK4 at ``--plant-step-s``.
+``--delay-ms``/``--jitter-ms`` delay every torque as a drive's fieldbus does, and the controller
+compensates it by prediction unless ``--no-delay-compensation`` (:mod:`sim_node.offline_delay`,
+``docs/timing.md``).
 The same core classes run inside the ROS nodes: ``WaypointSequencer`` (manager),
 ``BoundArbiter`` and ``ConstrainedController`` (controller), ``TwoLinkPlant`` (simulator).
 """
@@ -18,6 +21,7 @@ from typing import Callable, Dict, List, Optional, Protocol, Sequence, Tuple
 
 from constrained_smc_ros.bounds import BoundArbiter
 from constrained_smc_ros.controller import ConstrainedController
+from constrained_smc_ros.models import RobotModel
 from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.smc import DEFAULT_EPS, SmcParams
 from constrained_smc_ros.trace import Trace
@@ -32,6 +36,7 @@ from constrained_smc_ros.waypoints import (
     WaypointSequencer,
     make_waypoints,
 )
+from sim_node.offline_delay import DelayedActuation, DelaySettings, add_delay_arguments, delay_from_args, delay_metrics
 from sim_node.plant import FrictionParams, TwoLinkPlant, computed_torque_uncertainty
 
 GRAVITY_M_S2 = 9.81
@@ -58,6 +63,8 @@ class ScenarioConfig:
     #: ``nominal_armature`` per joint (kg m^2), e.g. ``config/two_link_table2.urdf`` with (0, 99)
     nominal_urdf: Optional[str] = None
     nominal_armature: Tuple[float, float] = (0.0, 0.0)
+    #: the drive's actuation delay and its compensation (default none: the paper's lock-step loop)
+    delay: DelaySettings = field(default_factory=DelaySettings)
 
     def validate(self) -> int:
         """Check the values; return the number of plant steps per controller period."""
@@ -71,6 +78,7 @@ class ScenarioConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name} must be >= 0, got {v!r}")
+        self.delay.validate()
         ratio = 1.0 / (self.rate_hz * self.plant_step_s)
         n_sub = int(round(ratio))
         if n_sub < 1 or abs(ratio - n_sub) > 1e-6 * ratio:
@@ -129,6 +137,12 @@ def run_scenario(
     else:
         ctrl = controller_factory(cfg, model)
     arbiter = BoundArbiter(2, [100.0, 100.0], cfg.smc.eta_dot_max, {"velocity_bounds": 0.0}, fallback=1.0)
+    # the drive's delay (None: none, the undelayed loop) and the controller's prediction over it
+    actuation = DelayedActuation(cfg.delay, cfg.plant_step_s) if cfg.delay.active else None
+    known = getattr(ctrl, "model", None)  # the controller's nominal model (a baseline's may have none)
+    predictor = cfg.delay.predictor(known if isinstance(known, RobotModel) else TwoLinkModel(model), 1.0 / cfg.rate_hz)
+    if actuation is not None:
+        plant.brake_engaged = True  # until the first command takes effect
     trace = Trace.empty([w.name for w in waypoints], [(w.x, w.y) for w in waypoints]) if cfg.record else None
 
     h = cfg.plant_step_s
@@ -173,7 +187,12 @@ def run_scenario(
         bounds, rates = seq_funnel((q1, q2), (v1, v2), a_c, b_c)  # eq. (61)
         arb_update("velocity_bounds", t, bounds + bounds + rates + rates)
         up, lo, upd, lod = arb_effective(t)
-        tau1, tau2 = ctrl_step((q1, q2), (v1, v2), (w1, w2), up, lo, upd, lod)
+        if predictor is None:
+            tau1, tau2 = ctrl_step((q1, q2), (v1, v2), (w1, w2), up, lo, upd, lod)
+        else:  # Algorithm 1 on the state predicted to the instant this torque takes effect
+            pq, pv = predictor.predict((q1, q2), (v1, v2), t, t)  # age 0: sampled now
+            tau1, tau2 = ctrl_step(pq, pv, (w1, w2), up, lo, upd, lod)
+            predictor.record(t, (tau1, tau2))
         if not (isfinite(tau1) and isfinite(tau2)):
             raise FloatingPointError(f"non-finite torque at t={t:.4f} s: ({tau1}, {tau2})")
         if n_steps:
@@ -195,7 +214,16 @@ def run_scenario(
                          (r1.mode, r2.mode), (r1.sigma_r, r2.sigma_r), (r1.sigma_c1, r2.sigma_c1),
                          (r1.sigma_c2, r2.sigma_c2), (x, y))
         clear()
-        advance(tau1, tau2, h, n_sub, states)
+        if actuation is None:
+            advance(tau1, tau2, h, n_sub, states)
+        else:  # the command takes effect when due; the plant holds the previous one until then
+            actuation.send(t, (tau1, tau2))
+            for tau, n in actuation.chunks(k * n_sub, n_sub):
+                plant.brake_engaged = tau is None
+                if tau is None:
+                    advance(0.0, 0.0, h, n, states)
+                else:
+                    advance(tau[0], tau[1], h, n, states)
         # monitor |qdot_j| / l_j at every plant step with the active waypoint's bound (eq. 61)
         for s1, s2, s3, s4 in states:
             e1 = w1 - s1
@@ -245,6 +273,7 @@ def run_scenario(
         "eps": {n: getattr(cfg.smc, n) for n in ("eps_r", "eps_b", "eps_c", "eps_q")},
         "payload_kg": cfg.payload_kg,
         "friction_scale": cfg.friction_scale,
+        "delay": delay_metrics(cfg.delay, actuation, predictor),
     }
     if measure_psi:
         metrics["max_abs_psi"] = [round(psi1, 6), round(psi2, 6)]
@@ -278,6 +307,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="controller's model from this URDF (Pinocchio), e.g. config/two_link_table2.urdf")
     ap.add_argument("--armature", default="0,0", help="with --nominal-urdf: armature per joint, kg m^2 "
                     "(config/two_link_table2.urdf needs 0,99)")
+    add_delay_arguments(ap)
     ap.add_argument("--json", action="store_true", help="print the metrics as one JSON line (last line)")
     ap.add_argument("--plot", metavar="FILE", help="write the Fig. 2 figure (PNG, SVG or PDF by extension)")
     ap.add_argument("--plot-modes", metavar="FILE", help="write the sliding-variable / mode figure")
@@ -295,6 +325,7 @@ def config_from_args(args: argparse.Namespace) -> ScenarioConfig:
         rate_hz=args.rate_hz, plant_step_s=args.plant_step_s, smc=smc, payload_kg=args.payload_kg,
         friction_scale=args.friction_scale, duration_s=args.duration_s,
         margin_rad_s=args.margin_deg_s * DEG, record=bool(args.plot or args.plot_modes),
+        delay=delay_from_args(args),
     )
     if args.nominal_urdf:
         armature = [float(v) for v in str(args.armature).split(",")]

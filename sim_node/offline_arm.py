@@ -7,6 +7,9 @@ from the preset's (or ``--params``) ROS parameter file, so an offline run and a 
 preset use the same values.  The controller is sampled at ``rate_hz`` with a zero-order hold of
 its torque; the plant takes whole MuJoCo steps; ``|qdot_j|`` is monitored at every step against
 ``min(l_j, URDF limit_j)``, with ``l_j`` the funnel of eq. (61) of the active waypoint.
+``--delay-ms``/``--jitter-ms`` delay every torque as the two-link offline run does, on the grid of
+the MuJoCo timestep (``--timestep-s``), compensated by prediction unless
+``--no-delay-compensation`` (:mod:`sim_node.offline_delay`, ``docs/timing.md``).
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from constrained_smc_ros.robots import PRESET_URDFS, preset_urdf
 from constrained_smc_ros.robustness import gains_for_model, nominal_terms, sample_configurations
 from constrained_smc_ros.trace import Trace
 from constrained_smc_ros.waypoints import DEG, GRAVITY_M_S2, JointSpaceSequencer, JointSpaceTask, load_joint_waypoints
+from sim_node.offline_delay import DelayedActuation, DelaySettings, add_delay_arguments, delay_from_args, delay_metrics
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 CONTROLLER_NODE = "constrained_smc_controller"
@@ -68,6 +72,7 @@ class ArmScenario:
     duration_s: float = 60.0
     record: bool = False
     announce_payload: bool = True  # False: the plant carries the payload, the model is not told
+    delay: DelaySettings = field(default_factory=DelaySettings)  # the drive's delay, its compensation
 
 
 def build_controller(sc: ArmScenario, locked: Mapping[str, float]):
@@ -132,6 +137,11 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
     payload = sc.task.payload
     a_c, b_c = sc.task.funnel_a, sc.task.funnel_b
     limits = model.velocity_limits
+    sc.delay.validate()
+    actuation = DelayedActuation(sc.delay, h) if sc.delay.active else None
+    predictor = sc.delay.predictor(model, period)
+    if actuation is not None:
+        plant.brake_engaged = True  # until the first command takes effect
     trace = Trace.empty([w.name for w in seq.waypoints], joint_names=sc.task.joints,
                         waypoint_q=[w.q for w in seq.waypoints]) if sc.record else None
     ratio = [0.0] * n
@@ -140,6 +150,7 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
     k = 0
     q = plant.q.tolist()
     qd = plant.qd.tolist()
+    zeros = [0.0] * n
     wall0 = time.perf_counter()
     while True:
         t = k * period
@@ -157,7 +168,12 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
         bounds, rates = seq.funnel(q, qd)  # eq. (61) per joint
         arbiter.update("velocity_bounds", t, bounds + bounds + rates + rates)
         up, lo, upd, lod = arbiter.effective(t)
-        tau = ctrl.step(q, qd, w, up, lo, upd, lod)
+        if predictor is None:
+            tau = ctrl.step(q, qd, w, up, lo, upd, lod)
+        else:  # Algorithm 1 on the state predicted to the instant this torque takes effect
+            pq, pv = predictor.predict(q, qd, t, t)  # age 0: sampled now
+            tau = ctrl.step(pq, pv, w, up, lo, upd, lod)
+            predictor.record(t, tau)
         if not math.isfinite(math.fsum(tau)):
             raise FloatingPointError(f"non-finite torque at t={t:.4f} s: {tau}")
         if trace is not None:
@@ -165,24 +181,32 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
             r = ctrl.last
             trace.append(t, q, qd, w, up, lo, e[0::2], e[1::2], tau, [x.mode for x in r], [x.sigma_r for x in r],
                          [x.sigma_c1 for x in r], [x.sigma_c2 for x in r])
-        for _ in range(n_sub):
-            plant.advance(tau, h)
-            # monitor every step: |qdot_j| < min(l_j, URDF limit_j), l_j of the active waypoint (eq. 61)
-            bad = False
-            q = plant.q.tolist()  # the state of the next control step too
-            qd = plant.qd.tolist()
-            for j, (x, v) in enumerate(zip(q, qd)):
-                e = w[j] - x
-                lim = (a_c * e * e + b_c) * DEG
-                if lim > limits[j]:
-                    lim = limits[j]
-                if v < 0.0:
-                    v = -v
-                if v > ratio[j] * lim:
-                    ratio[j] = v / lim
-                if v >= lim:
-                    bad = True
-            violations += bad
+        if actuation is None:
+            runs: Sequence = ((tau, n_sub),)
+        else:  # the command takes effect when due; the plant holds the previous one until then
+            actuation.send(t, tau)
+            runs = actuation.chunks(k * n_sub, n_sub)
+        for applied, n_steps in runs:
+            if actuation is not None:
+                plant.brake_engaged = applied is None
+            for _ in range(n_steps):
+                plant.advance(applied if applied is not None else zeros, h)
+                # monitor every step: |qdot_j| < min(l_j, URDF limit_j), l_j of the active waypoint (eq. 61)
+                bad = False
+                q = plant.q.tolist()  # the state of the next control step too
+                qd = plant.qd.tolist()
+                for j, (x, v) in enumerate(zip(q, qd)):
+                    e = w[j] - x
+                    lim = (a_c * e * e + b_c) * DEG
+                    if lim > limits[j]:
+                        lim = limits[j]
+                    if v < 0.0:
+                        v = -v
+                    if v > ratio[j] * lim:
+                        ratio[j] = v / lim
+                    if v >= lim:
+                        bad = True
+                violations += bad
         k += 1
     wall = time.perf_counter() - wall0
     t_end = k * period
@@ -207,6 +231,7 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
         "real_time_factor": round(t_end / wall, 3) if wall > 0 else None,
         "rate_hz": rate,
         "timestep_s": h,
+        "delay": delay_metrics(sc.delay, actuation, predictor),
     }
     if trace is not None:
         trace.t_waypoints = dict(seq.reached)
@@ -247,8 +272,11 @@ def scenario_from_args(args: argparse.Namespace) -> ArmScenario:
         sim["mismatch.damping"] = [args.joint_damping]
     if args.rate_hz is not None:
         controller["rate_hz"] = args.rate_hz
+    if args.timestep_s is not None:
+        sim["timestep"] = args.timestep_s
     return ArmScenario(urdf=urdf, task=task, controller=controller, sim=sim, duration_s=args.duration_s,
-                       record=bool(args.plot), announce_payload=not args.unannounced_payload)
+                       record=bool(args.plot), announce_payload=not args.unannounced_payload,
+                       delay=delay_from_args(args))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -269,7 +297,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--unannounced-payload", action="store_true", help="the plant carries the payload, the "
                     "manager does not announce it to the model")
     ap.add_argument("--rate-hz", type=float, help="controller rate (Hz), default the file's (1000)")
+    ap.add_argument("--timestep-s", type=float, help="the MuJoCo step instead of the file's (s, dividing the "
+                    "control period; the grid a delayed command takes effect on)")
     ap.add_argument("--duration-s", type=float, default=60.0, help="cap on simulated time (s)")
+    add_delay_arguments(ap)
     ap.add_argument("--json", action="store_true", help="print the metrics as one JSON line (last line)")
     ap.add_argument("--plot", metavar="FILE", help="write the joint velocities and their funnels (PNG, SVG, PDF)")
     return ap

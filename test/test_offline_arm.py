@@ -54,3 +54,15 @@ def test_command_line_json_and_errors(tmp_path) -> None:
                         "No such file")):
         bad = subprocess.run(cmd + args, cwd=REPO, capture_output=True, text=True, timeout=60)
         assert bad.returncode == 2 and text in bad.stderr, (args, bad.stderr)
+
+
+def test_a_3_ms_actuation_delay_on_the_panda_breaks_the_bound_and_the_prediction_keeps_it() -> None:
+    """Issue 11 on 7 joints (Pinocchio's forward dynamics in the predictor, MuJoCo's plant): the first
+    1.5 s toward B hold the worst of it (joint 3 at 1.2 of its bound uncompensated)."""
+    ratios = {}
+    for flag in ("--no-delay-compensation", ""):
+        args = ["--robot", "panda", "--duration-s", "1.5", "--delay-ms", "3"] + ([flag] if flag else [])
+        metrics, _ = run_arm(scenario_from_args(build_parser().parse_args(args)))
+        assert metrics["delay"]["applied_delay_ms"]["max"] == 3.0
+        ratios[bool(flag)] = max(metrics["max_velocity_ratio"])
+    assert ratios[True] > 1.1 and ratios[False] < 0.9
