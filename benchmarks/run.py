@@ -22,6 +22,9 @@ runs the sections in order; each section is a module ``benchmarks/section_*.py``
 9. ``scenario_cpu`` (``section_scenario_cpu``): CPU of each node (controller, simulator, manager,
    recorder) of ``launch/paper_scenario.sh`` during the motion, from ``/proc``, one robot and two
    namespaced robots, with and without recording, and the simulated world's paused time (issue 12).
+10. ``delay`` (``section_delay``): the paper's scenario offline with an actuation delay and jitter,
+   with and without the controller's prediction over it (max ratio, T / T_min), and the
+   predictor's cost (issue 11).
 
 3. ``node_loop`` (``section_node_loop``): the controller node's 1 kHz loop (achieved rate, periods,
    missed periods, CPU of the controller and of the whole sim + manager + controller system),
@@ -62,6 +65,7 @@ from benchmarks import (  # noqa: E402
     section_arm,
     section_baselines,
     section_control_law,
+    section_delay,
     section_host_floor,
     section_latency,
     section_node_loop,
@@ -88,6 +92,7 @@ SECTIONS: List[Tuple[Union[int, str], Callable[[RunOptions], Section]]] = [
         section_robustness,
         section_arm,
         section_scenario_cpu,
+        section_delay,
     )
 ]
 
