@@ -224,8 +224,8 @@ class UrdfModel(RobotModel):
             eps = self.friction_eps
             if self._coulomb:
                 tau = [t - d * v - f * v / (abs(v) + eps) for t, v, (d, f) in zip(tau, qd, self._comp)]
-            else:
-                tau = [t - d * v for t, v, (d, _) in zip(tau, qd, self._comp)]
+            else:  # viscous only (the Panda's URDF)
+                tau = [t - d * v for t, d, v in zip(tau, self.damping, qd)]
         model, data = self.model, self.data
         qp = self._load_q(q)
         v = self._load_v(self._v, qd)
