@@ -22,7 +22,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from constrained_smc_ros.bounds import BoundArbiter
 from constrained_smc_ros.controller import ConstrainedController
@@ -182,7 +182,7 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
             trace.append(t, q, qd, w, up, lo, e[0::2], e[1::2], tau, [x.mode for x in r], [x.sigma_r for x in r],
                          [x.sigma_c1 for x in r], [x.sigma_c2 for x in r])
         if actuation is None:
-            runs: Sequence = ((tau, n_sub),)
+            runs: Sequence[Tuple[Optional[Sequence[float]], int]] = ((tau, n_sub),)
         else:  # the command takes effect when due; the plant holds the previous one until then
             actuation.send(t, tau)
             runs = actuation.chunks(k * n_sub, n_sub)
