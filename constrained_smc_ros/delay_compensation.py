@@ -44,7 +44,7 @@ No ROS and no I/O in this module.  Units: rad (m), rad/s, rad/s^2, N m (N), s.
 from __future__ import annotations
 
 import math
-from typing import List, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 from .models import RobotModel
 
@@ -297,3 +297,13 @@ class StatePredictor:
         m = len(ages)
         median = ages[m // 2] if m % 2 else 0.5 * (ages[m // 2 - 1] + ages[m // 2])
         return median, ages[-1]
+
+    def diagnostics(self) -> Dict[str, float]:
+        """The counters, the last horizon and age, and the recent ages' median and max (s), for a
+        node's ``/diagnostics`` (ages are ``nan`` before the first :meth:`predict`)."""
+        stats = self.age_stats()
+        median, worst = stats if stats is not None else (math.nan, math.nan)
+        return {"predict_count": self.predict_count, "negative_age_count": self.negative_age_count,
+                "stale_age_count": self.stale_age_count, "clipped_horizon_count": self.clipped_horizon_count,
+                "commands_in_flight": self.commands_in_flight, "last_horizon_s": self.last_horizon_s,
+                "last_age_s": self.last_age_s, "age_median_s": median, "age_max_s": worst}

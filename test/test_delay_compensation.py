@@ -195,6 +195,9 @@ def test_recent_ages_give_the_median_and_the_maximum() -> None:
     median, worst = p.age_stats()
     assert median == pytest.approx(2e-3) and worst == pytest.approx(4e-3)
     assert p.predict_count == 4 and p.last_age_s == pytest.approx(4e-3)
+    d = p.diagnostics()
+    assert (d["predict_count"], d["age_median_s"], d["age_max_s"]) == (4, median, worst)
+    assert math.isnan(StatePredictor(TwoLinkModel(), 0.0).diagnostics()["age_max_s"])
 
 
 @pytest.mark.parametrize("kwargs, name", [
