@@ -31,7 +31,7 @@ TITLE = "Actuation delay and its compensation by prediction"
 DELAYS_MS = (0.0, 1.0, 2.0, 3.0, 5.0)
 JITTERS_MS = (0.0, 2.0)
 SEEDS = (0, 1, 2)
-QUICK_CELLS = ((0.0, 0.0), (3.0, 0.0), (1.0, 2.0))
+QUICK_CELLS = ((3.0, 0.0),)  # the smoke test checks structure; test_offline checks behaviour
 HORIZONS_MS = (1.0, 3.0, 5.0)
 TARGET_D_PLUS_J_MS = 4.0
 

@@ -103,6 +103,18 @@ def _read(reader: Reader, topic: Optional[str]) -> List[Tuple[int, object]]:
     return [(t, ts.deserialize_cdr(raw, c.msgtype)) for c, t, raw in reader.messages(connections=conns)]
 
 
+def diagnostic_values(bag_path: PathLike, status_name: str = "constrained SMC",
+                      namespace: Optional[str] = None) -> List[Tuple[int, Dict[str, str]]]:
+    """``(receive time ns, {key: value})`` of every ``/diagnostics`` status whose name contains
+    ``status_name`` (default: the controller's), in time order; ``namespace`` selects the statuses
+    whose ``hardware_id`` is that namespace (the controller puts its namespace there)."""
+    with Reader(os.fspath(bag_path)) as reader:
+        diags = _read(reader, "/diagnostics" if "/diagnostics" in reader.topics else None)
+    want = None if namespace is None else "/" + namespace.strip("/")
+    return [(t, {kv.key: kv.value for kv in st.values}) for t, msg in diags for st in msg.status
+            if status_name in st.name and (want is None or st.hardware_id == want)]
+
+
 class _Clock:
     """Maps recorder receive times (ns) onto the ``joint_states`` stamp clock (s)."""
 
