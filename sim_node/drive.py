@@ -5,28 +5,62 @@ states and receives torque commands:
 
 * **Holding brake and watchdog.**  The brake is engaged until the first command and after
   ``command_timeout_s`` of wall clock without one; the plant brakes its joints (each velocity
-  to zero at the brake's deceleration, then locked).  The next accepted command releases it.
-* **Zero-order hold.**  The newest accepted command is applied until the next one.
-* **Soft lock-step.**  One command is never held longer than ``max_command_hold_s`` of
-  simulated time past the state it was built from: a late controller pauses the simulated world
-  (like a fieldbus that expects a command every cycle).  A scheduling stall of this process
-  integrates at most ``max_catch_up_s``.  Both pauses are counted in :attr:`Drive.dropped_time`.
+  to zero at the brake's deceleration, then locked: braking never increases ``|qdot|``).  The
+  next command that takes effect releases it.
+* **Zero-order hold.**  The newest command that took effect is applied until the next one.
 * **Command/state pairing.**  A joint state is tagged with the low 32 bits of its stamp in
   microseconds (never 0); a controller writes the tag of the state it used into the command
-  (``layout.data_offset``), and the drive counts the hold from that state's simulated time.  An
+  (``layout.data_offset``), and the drive counts from that state's simulated time.  An
   untagged command (tag 0, or a tag no longer known) counts from its arrival.
 * **Stamps and publish schedule.**  One joint state per publish period of simulated time,
-  stamped ``stamp0_ns + simulated time``; a world paused for 5 ticks republishes its state so
-  that a controller that is behind can answer the current one.
+  stamped ``stamp0_ns + simulated time`` (of the sample); a world paused for 5 ticks
+  republishes its last state so that a controller that is behind can answer the current one.
+
+Two ways to run the world (``sync``):
+
+* ``lockstep`` (the default).  One command is never held longer than ``max_command_hold_s`` of
+  simulated time past the state it was built from (counted from the state's publication, i.e.
+  its sample time plus ``sensor_delay_s``; from the arrival for an untagged command): a late
+  controller pauses the simulated world (like a fieldbus that expects a command every cycle).
+  A scheduling stall of this process integrates at most ``max_catch_up_s``.  The world never
+  applies a stale torque, but it runs slower than the wall clock whenever it waits.
+* ``realtime``.  The world runs on the wall clock and never waits: every tick integrates the
+  whole wall-clock gap since the last one (a real robot's time does not stop), up to
+  ``realtime_max_catch_up_s`` (1 s; anything beyond is dropped and counted, a sanity cap for a
+  suspended process).  A late command is simply late.  Fail-safe: a command is valid until
+  ``command_validity_s`` past the time it would take effect had the controller answered at
+  once, i.e. until ``t_state + sensor_delay_s + actuation_delay_s + actuation_jitter_s +
+  command_validity_s`` (``t_state``: the sample time of the state it was built from; for an
+  untagged command its arrival time replaces ``t_state + sensor_delay_s``).  When the applied
+  command expires the holding brake engages (each velocity to zero at the brake's
+  deceleration) until a command that is still valid takes effect; a command already expired
+  when it becomes due is discarded (counted).  The expiry splits the integration, also inside
+  a long catch-up after this process itself was not scheduled: the stale torque is applied up
+  to its expiry, never beyond.  In lockstep the lock-step itself bounds a command's age, and
+  ``command_validity_s`` is not used.
+
+The emulated fieldbus (both modes; :class:`sim_node.fieldbus.DelayLine`, in order, seed 0):
+
+* ``actuation_delay_s`` + uniform ``0..actuation_jitter_s``: a command enters the line at its
+  arrival (simulated time; in realtime simulated time is the wall clock) and takes effect when
+  due.  Each tick splits its integration at every due time, so a command acts exactly its
+  delay after its arrival, to one plant step (the step at or after its due time).  In
+  lockstep the world waits for a command's *arrival* as above; the delay then runs in
+  simulated time.  The watchdog's brake clears the line (anything in flight is older than
+  ``command_timeout_s``); the expiry brake does not: each command in flight is judged by its
+  own validity when it becomes due, so a valid one releases the brake as soon as it acts.
+* ``sensor_delay_s``: a joint state is sampled on the publish schedule and returned by
+  :meth:`Drive.tick` that delay later (to one tick), stamped with its sample time.
+
+With no delay, lockstep runs exactly as before these modes existed, on the same (cheapest) code
+path.  Counters (:meth:`Drive.stats`): the real-time factor (simulated / wall time) and the
+time paused (lock-step waits for a command, and gaps beyond the catch-up limit), since the
+first command took effect; command expiries, the simulated time braked by them, and the
+commands discarded as expired.
 
 The plant is anything with the members of :class:`DrivePlant`; the drive calls
-``advance_steps`` once per tick with the whole number of steps that tick integrates.
-
-Seams for later work (not implemented): a command takes effect only through
-:meth:`Drive._apply` (an actuation delay or jitter line queues there), the lock-step limit is
-:meth:`Drive._steps_allowed` (a ``sync: realtime`` mode returns the catch-up limit), and every
-joint state leaves through the :class:`JointSample` that :meth:`Drive.tick` returns (a sensor
-delay line holds samples back).  Units: s, rad, rad/s, N m.
+``advance_steps`` with the whole number of steps to integrate (several times per tick when
+a command or an expiry falls inside it).  Units: s, rad, rad/s, N m.
 """
 
 from __future__ import annotations
@@ -35,6 +69,11 @@ import math
 import time
 from dataclasses import dataclass
 from typing import Callable, Dict, Optional, Protocol, Sequence, Tuple
+
+from sim_node.fieldbus import DelayLine, check_delay
+
+#: the values of ``sync``
+SYNC_MODES = ("lockstep", "realtime")
 
 
 class DrivePlant(Protocol):
@@ -47,7 +86,7 @@ class DrivePlant(Protocol):
 
     def advance_steps(self, tau: Sequence[float], h: float, n: int) -> None:
         """``n`` steps of ``h`` seconds with the torques ``tau`` (N m, command order) held; while
-        the brake is engaged, ``n`` brake steps instead (torques ignored)."""
+        the brake is engaged, ``n`` brake steps instead (torques ignored; no ``|qdot|`` grows)."""
 
     def positions(self) -> Sequence[float]:
         """Positions of every published joint (rad or m)."""
@@ -62,26 +101,45 @@ class DrivePlant(Protocol):
 
 @dataclass(frozen=True)
 class DriveParams:
-    """Timing of a drive (s).  ``max_command_hold_s`` 0 means one publish period."""
+    """Timing of a drive (s).  ``max_command_hold_s`` 0 means one publish period.
+
+    ``max_command_hold_s`` and ``max_catch_up_s`` are lockstep's; ``command_validity_s`` (more
+    than one publish period) and ``realtime_max_catch_up_s`` realtime's; the delays are both's.
+    """
 
     step_s: float
     publish_period_s: float
     command_timeout_s: float = 0.5
     max_command_hold_s: float = 0.0
     max_catch_up_s: float = 0.003
+    sync: str = "lockstep"
+    actuation_delay_s: float = 0.0
+    actuation_jitter_s: float = 0.0
+    sensor_delay_s: float = 0.0
+    command_validity_s: float = 0.02
+    realtime_max_catch_up_s: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("step_s", "publish_period_s", "command_timeout_s", "max_catch_up_s"):
+        for name in ("step_s", "publish_period_s", "command_timeout_s", "max_catch_up_s",
+                     "command_validity_s", "realtime_max_catch_up_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name} must be > 0, got {v!r}")
         if not (math.isfinite(self.max_command_hold_s) and self.max_command_hold_s >= 0.0):
             raise ValueError(f"max_command_hold_s must be >= 0, got {self.max_command_hold_s!r}")
+        for name in ("actuation_delay_s", "actuation_jitter_s", "sensor_delay_s"):
+            check_delay(name, getattr(self, name))
+        if self.sync not in SYNC_MODES:
+            raise ValueError(f"sync must be one of {', '.join(SYNC_MODES)}, got {self.sync!r}")
+        if self.sync == "realtime" and self.command_validity_s <= self.publish_period_s:
+            raise ValueError(f"command_validity_s must exceed one publish period ({self.publish_period_s:g} s; "
+                             f"else every command expires before the next one), got {self.command_validity_s!r}")
 
 
 @dataclass(slots=True)
 class JointSample:
-    """One joint state to publish: simulated time (s), stamp (ns), tag, and the plant's values."""
+    """One joint state to publish: simulated time of the sample (s), stamp (ns), tag, and the
+    plant's values."""
 
     t: float
     stamp_ns: int
@@ -89,6 +147,36 @@ class JointSample:
     position: Sequence[float]
     velocity: Sequence[float]
     effort: Sequence[float]
+
+
+@dataclass(slots=True)
+class DriveCounts:
+    """What a drive counts since it started (s of simulated time, and numbers)."""
+
+    #: simulated time not integrated: lock-step waits plus gaps beyond the catch-up limit
+    dropped_s: float = 0.0
+    #: lockstep: the world waited for a late command
+    paused_for_commands_s: float = 0.0
+    #: this process was not scheduled for longer than the catch-up limit
+    paused_in_gaps_s: float = 0.0
+    #: realtime: applied commands that expired (the brake engaged)
+    expiries: int = 0
+    #: realtime: simulated time braked because of an expiry
+    braked_on_expiry_s: float = 0.0
+    #: realtime: commands already expired when they became due (discarded)
+    stale_commands: int = 0
+
+
+@dataclass(slots=True)
+class _Bus:
+    """The fieldbus of a drive off the lockstep fast path (simulated times, s)."""
+
+    act: Optional[DelayLine]  # the actuation line; None: commands act on arrival
+    sens: Optional[DelayLine]  # the sensor line; None: joint states leave when sampled
+    validity_s: float  # a command expires this long after its reference time (inf: never)
+    eps: float  # "at or after its due time", against the rounding of plant.t
+    t_expire: float = math.inf  # when the applied command expires
+    last_sample: Optional[JointSample] = None  # the newest joint state returned (republished)
 
 
 def state_tag(stamp_ns: int) -> int:
@@ -105,13 +193,17 @@ class Drive:
 
     ``plant``: a :class:`DrivePlant`; ``n_commands``: the length of a command; ``stamp0_ns``:
     the stamp of simulated time 0 (the ROS clock at start-up); ``clock``: wall clock in s
-    (monotonic).  ``on_brake(engaged)`` is called when the watchdog engages the brake and when
-    a command releases it; ``on_pause(paused_s, total_s)`` when one tick paused the world by
-    more than ``max_catch_up_s``.
+    (monotonic).  ``on_brake(engaged)`` is called when the brake engages (watchdog, or an
+    expired command in realtime: :attr:`brake_cause` says which) and when a command releases
+    it; ``on_pause(paused_s, total_s)`` when one tick paused the world by more than the
+    catch-up limit (``max_catch_up_s``; realtime: ``realtime_max_catch_up_s``).
     """
 
     #: joint states whose tags are remembered (the oldest half is forgotten beyond that)
     TAGS_KEPT = 256
+    # At most 30 instance attributes: beyond that CPython (3.11) stops sharing the instances'
+    # keys and every attribute access of the 1 kHz tick gets slower (measured: +4 %).  State of
+    # the general path goes into _Bus, counters into DriveCounts.
 
     def __init__(self, plant: DrivePlant, n_commands: int, params: DriveParams, stamp0_ns: int = 0,
                  clock: Callable[[], float] = time.monotonic,
@@ -132,9 +224,11 @@ class Drive:
         self._on_brake = on_brake
         self._on_pause = on_pause
         self.tau: Tuple[float, ...] = (0.0,) * self.n_commands
-        self.dropped_time = 0.0
+        self.counts = DriveCounts()
+        #: why the brake is engaged: "start", "watchdog" or "expired"
+        self.brake_cause = "start"
         self._t_cmd_wall = -math.inf
-        self._t_cmd_plant = -math.inf
+        self._t_cmd_plant = -math.inf  # lockstep: the hold counts from here (simulated time)
         self._t_wall = clock()
         self._rest = 0.0
         self._tag_time: Dict[int, float] = {}  # tag of each recent joint state -> its simulated time
@@ -142,6 +236,29 @@ class Drive:
         self._pub_period = params.publish_period_s
         self._next_pub = 0.0
         self._stamp0_ns = int(stamp0_ns)
+        # the statistics' window: since when, and the wall clock, simulated time and pauses then
+        self._window: Tuple[str, float, float, float, float] = ("start", self._t_wall, 0.0, 0.0, 0.0)
+        # -- the modes and the fieldbus -----------------------------------------------------------
+        self.realtime = params.sync == "realtime"
+        # a command acting at once may be applied on arrival (lockstep without actuation delay);
+        # otherwise it goes through the actuation line and each tick splits at its due time
+        act = DelayLine(params.actuation_delay_s, params.actuation_jitter_s, seed=0)
+        sens = DelayLine(params.sensor_delay_s)
+        self._bus: Optional[_Bus] = None  # lockstep without delays: the fast path, as before the modes
+        if self.realtime or act.active or sens.active:
+            # realtime validity, counted from the state's publication (or arrival): module docstring
+            validity = (params.actuation_delay_s + params.actuation_jitter_s + params.command_validity_s
+                        if self.realtime else math.inf)
+            self._bus = _Bus(act if (self.realtime or act.active) else None, sens if sens.active else None,
+                             validity, 1e-6 * self.h)
+            # the general path (instance attributes shadow the lockstep fast path)
+            self.tick = self._tick_general  # type: ignore[method-assign]
+            self.command = self._command_general  # type: ignore[method-assign]
+
+    @property
+    def dropped_time(self) -> float:
+        """Simulated time not integrated (s): lock-step waits plus gaps beyond the catch-up limit."""
+        return self.counts.dropped_s
 
     # -- commands ------------------------------------------------------------------------------
     def command(self, tau: Sequence[float], tag: int = 0) -> bool:
@@ -158,13 +275,68 @@ class Drive:
         return True
 
     def _apply(self, tau: Tuple[float, ...], t_state: float) -> None:
-        """The command takes effect: held from now on, counted from simulated time ``t_state``
-        by the lock-step; the brake is released.  (The one place a delay line would wrap.)"""
+        """Lockstep without actuation delay: the command takes effect at once, held from now on,
+        counted from simulated time ``t_state`` by the lock-step; the brake is released."""
         self.tau = tau
         self._t_cmd_plant = t_state
         if self.plant.brake_engaged:
-            self.plant.brake_engaged = False
-            self._on_brake(False)
+            self._release()
+
+    def _command_general(self, tau: Sequence[float], tag: int = 0) -> bool:
+        """:meth:`command` through the actuation line (realtime, or an actuation delay)."""
+        if len(tau) != self.n_commands or not all(map(math.isfinite, tau)):
+            return False
+        now = self._clock()
+        self._t_cmd_wall = now
+        plant = self.plant
+        t_arrival = plant.t
+        if self.realtime:  # simulated time runs with the wall clock since the last tick
+            t_arrival += self._rest + min(max(now - self._t_wall, 0.0), self.params.realtime_max_catch_up_s)
+        t_pub = self._tag_time.get(tag) if tag else None  # when that state was published
+        t_ref = t_arrival if t_pub is None else t_pub
+        bus = self._bus
+        if bus.act is None:  # lockstep with a sensor delay only: at once
+            self._apply(tuple(tau), t_ref)
+            return True
+        self._t_cmd_plant = t_ref  # lockstep: the newest command received, not the one applied
+        bus.act.push(t_arrival, (tuple(tau), t_ref + bus.validity_s))
+        return True
+
+    def _release(self) -> None:
+        self.plant.brake_engaged = False
+        if self._window[0] == "start":  # the first command took effect: the statistics start here
+            if self._bus is None:
+                self._open_window(self._clock())
+            else:  # inside a tick's integration: at its end, when simulated time matches the clock
+                self._window = ("pending",) + self._window[1:]
+        self._on_brake(False)
+
+    def _open_window(self, now: float) -> None:
+        c = self.counts
+        self._window = ("first command", now, self.plant.t, c.paused_for_commands_s, c.paused_in_gaps_s)
+
+    def _engage(self, cause: str) -> None:
+        self.plant.brake_engaged = True
+        self.brake_cause = cause
+        bus = self._bus
+        if bus is not None:
+            bus.t_expire = math.inf
+            if cause == "watchdog" and bus.act is not None:
+                bus.act.clear()
+        self._on_brake(True)
+
+    def _take_due(self, t: float) -> None:
+        """Every command of the actuation line due at ``t`` takes effect, oldest first; one
+        already expired is discarded."""
+        bus = self._bus
+        for _due, (tau, t_expire) in bus.act.pop_due(t + bus.eps):
+            if t_expire <= t + bus.eps:
+                self.counts.stale_commands += 1
+                continue
+            self.tau = tau
+            bus.t_expire = t_expire
+            if self.plant.brake_engaged:
+                self._release()
 
     # -- time ----------------------------------------------------------------------------------
     def _steps_allowed(self, limit: int) -> int:
@@ -175,6 +347,20 @@ class Drive:
             return allowed if allowed > 0 else 0
         return limit
 
+    def _drop(self, n: int, limit: int) -> int:
+        """Lockstep: ``n`` steps are due but only ``limit`` allowed; count the rest and return
+        ``limit``.  ``limit`` below the catch-up limit: the world waits for a command."""
+        h = self.h
+        c = self.counts
+        gap = n - self._max_steps
+        if gap > 0:
+            c.paused_in_gaps_s += gap * h
+        c.paused_for_commands_s += (min(n, self._max_steps) - limit) * h
+        c.dropped_s += (n - limit) * h
+        if n - limit > self._max_steps:
+            self._on_pause((n - limit) * h, c.dropped_s)
+        return limit
+
     def tick(self) -> Optional[JointSample]:
         """Integrate the wall-clock time since the last tick (within the limits above) and
         return the joint state to publish now, if any."""
@@ -182,8 +368,7 @@ class Drive:
         plant = self.plant
         h = self.h
         if not plant.brake_engaged and now - self._t_cmd_wall > self.command_timeout:
-            plant.brake_engaged = True
-            self._on_brake(True)
+            self._engage("watchdog")
         self._rest += now - self._t_wall
         self._t_wall = now
         n = int(self._rest / h)
@@ -192,10 +377,7 @@ class Drive:
         if not plant.brake_engaged:
             limit = self._steps_allowed(limit)
         if n > limit:
-            self.dropped_time += (n - limit) * h
-            if n - limit > self._max_steps:
-                self._on_pause((n - limit) * h, self.dropped_time)
-            n = limit
+            n = self._drop(n, limit)
         tau = self.tau
         if n > 0:
             plant.advance_steps(tau, h, n)
@@ -216,11 +398,141 @@ class Drive:
             self._next_pub += self._pub_period
             if self._next_pub <= t:
                 self._next_pub = t + self._pub_period
+        # _sample(t, tau), inlined: a call costs 3 % of this tick, the 1 kHz hot path
         stamp_ns = self._stamp0_ns + int(t * 1e9)
-        tag = ((stamp_ns // 1000) & 0xFFFFFFFF) or 1  # state_tag(), inlined: this is the hot path
-        tag_time = self._tag_time
-        tag_time[tag] = t
-        if len(tag_time) > self.TAGS_KEPT:
-            for old_tag in list(tag_time)[:self.TAGS_KEPT // 2]:
-                del tag_time[old_tag]
+        tag = ((stamp_ns // 1000) & 0xFFFFFFFF) or 1  # state_tag(), inlined
+        self._tag_time[tag] = t
+        if len(self._tag_time) > self.TAGS_KEPT:
+            self._forget_tags()
         return JointSample(t, stamp_ns, tag, plant.positions(), plant.velocities(), plant.efforts(tau))
+
+    def _sample(self, t: float, tau: Sequence[float]) -> JointSample:
+        """The plant's joint state now (simulated time ``t``), its tag remembered."""
+        plant = self.plant
+        stamp_ns = self._stamp0_ns + int(t * 1e9)
+        tag = state_tag(stamp_ns)
+        self._tag_time[tag] = t
+        if len(self._tag_time) > self.TAGS_KEPT:
+            self._forget_tags()
+        return JointSample(t, stamp_ns, tag, plant.positions(), plant.velocities(), plant.efforts(tau))
+
+    def _forget_tags(self) -> None:
+        tag_time = self._tag_time
+        for old_tag in list(tag_time)[:self.TAGS_KEPT // 2]:
+            del tag_time[old_tag]
+
+    def _tick_general(self) -> Optional[JointSample]:
+        """:meth:`tick` with a delay line or in realtime: the integration is split at every
+        event, and joint states are sampled exactly on the publish grid of simulated time."""
+        now = self._clock()
+        plant = self.plant
+        h = self.h
+        if not plant.brake_engaged and now - self._t_cmd_wall > self.command_timeout:
+            self._engage("watchdog")
+        gap = now - self._t_wall
+        self._t_wall = now
+        cap = self.params.realtime_max_catch_up_s
+        if self.realtime and gap > cap:  # a suspended process: integrate the cap only
+            c = self.counts
+            c.paused_in_gaps_s += gap - cap
+            c.dropped_s += gap - cap
+            self._on_pause(gap - cap, c.dropped_s)
+            gap = cap
+        self._rest += gap
+        n = int(self._rest / h)
+        self._rest -= n * h
+        if not self.realtime:
+            limit = self._max_steps
+            if not plant.brake_engaged:
+                limit = self._steps_allowed(limit)
+            if n > limit:
+                n = self._drop(n, limit)
+        sample = self._integrate(n)
+        if self._window[0] == "pending":
+            self._open_window(now)
+        bus = self._bus
+        if bus.sens is not None:
+            due = bus.sens.pop_due(plant.t + bus.eps)
+            sample = due[-1][1] if due else None
+            if sample is not None:  # commands count from the state's publication
+                self._tag_time[sample.tag] = plant.t
+        if sample is not None:  # after a gap several may be due: the newest is published
+            self._waiting_ticks = 0
+            bus.last_sample = sample
+            return sample
+        # a world paused for 5 ticks republishes its last state (see tick)
+        if n > 0 or plant.brake_engaged or bus.last_sample is None:
+            self._waiting_ticks = 0
+            return None
+        self._waiting_ticks += 1
+        return None if self._waiting_ticks % 5 else bus.last_sample
+
+    def _integrate(self, n: int) -> Optional[JointSample]:
+        """``n`` plant steps, split at every due command, at the applied command's expiry and at
+        every publish time (where a joint state is sampled, into the sensor line if there is
+        one); returns the newest sample not sent into the sensor line."""
+        plant = self.plant
+        h = self.h
+        bus = self._bus
+        eps = bus.eps
+        act = bus.act
+        sens = bus.sens
+        newest = None
+        while True:
+            t = plant.t
+            if act is not None and act.next_due() <= t + eps:
+                self._take_due(t)
+            if bus.t_expire <= t + eps:
+                self.counts.expiries += 1
+                self._engage("expired")
+            if self._next_pub <= t + eps:
+                self._next_pub += self._pub_period
+                if self._next_pub <= t + eps:  # behind the grid (cannot happen while integrating)
+                    self._next_pub = t + self._pub_period
+                sample = self._sample(t, self.tau)
+                if sens is not None:
+                    sens.push(t, sample)
+                else:
+                    newest = sample
+            if n <= 0:
+                return newest
+            event = min(act.next_due() if act is not None else math.inf, bus.t_expire, self._next_pub)
+            k = min(n, math.ceil((event - eps - t) / h))
+            plant.advance_steps(self.tau, h, k)
+            if plant.brake_engaged and self.brake_cause == "expired":
+                self.counts.braked_on_expiry_s += k * h
+            n -= k
+
+    # -- statistics ----------------------------------------------------------------------------
+    def stats(self) -> Dict[str, object]:
+        """The drive's counters: ``sync``, the delays (s), ``since`` (``first command``, or
+        ``start`` before one took effect), ``wall_s`` and ``sim_s`` elapsed, ``real_time_factor``
+        (sim_s / wall_s), ``paused_s`` = ``paused_for_commands_s`` (lockstep waits) +
+        ``paused_in_gaps_s`` (beyond the catch-up limit), ``command_expiries``,
+        ``braked_on_expiry_s``, ``stale_commands``, ``brake_engaged`` and ``brake_cause``."""
+        p = self.params
+        c = self.counts
+        since, wall0, sim0, cmd0, gaps0 = self._window
+        wall = self._clock() - wall0
+        sim = self.plant.t - sim0
+        paused_cmd = c.paused_for_commands_s - cmd0
+        paused_gaps = c.paused_in_gaps_s - gaps0
+        return {
+            "sync": p.sync,
+            "actuation_delay_s": p.actuation_delay_s,
+            "actuation_jitter_s": p.actuation_jitter_s,
+            "sensor_delay_s": p.sensor_delay_s,
+            "command_validity_s": p.command_validity_s if self.realtime else None,
+            "since": since,
+            "wall_s": round(wall, 6),
+            "sim_s": round(sim, 6),
+            "real_time_factor": round(sim / wall, 4) if wall > 0.0 else None,
+            "paused_s": round(paused_cmd + paused_gaps, 6),
+            "paused_for_commands_s": round(paused_cmd, 6),
+            "paused_in_gaps_s": round(paused_gaps, 6),
+            "command_expiries": c.expiries,
+            "braked_on_expiry_s": round(c.braked_on_expiry_s, 6),
+            "stale_commands": c.stale_commands,
+            "brake_engaged": bool(self.plant.brake_engaged),
+            "brake_cause": self.brake_cause if self.plant.brake_engaged else None,
+        }

@@ -221,3 +221,244 @@ def test_two_link_plant_through_the_drive_is_the_plant_itself():
         ref.advance(tau[0], tau[1], H, 10)
         assert s is not None and s.position == ref.positions() and s.velocity == ref.velocities()
         assert s.effort == list(tau)
+
+
+# -- sync modes and the emulated fieldbus (issue 11) ------------------------------------------------
+
+def segments(plant: FakePlant) -> List[Tuple[float, Tuple[float, ...], int, bool]]:
+    """The plant's integration as (start time s, torques, steps, braked), one row per call."""
+    out, t = [], 0.0
+    for tau, h, n, braked in plant.calls:
+        out.append((t, tau, n, braked))
+        t += n * h
+    return out
+
+
+def acting_from(plant: FakePlant, tau: Sequence[float]) -> float:
+    """The simulated time from which the plant was first integrated with ``tau`` (released)."""
+    return next(t for t, c, n, braked in segments(plant) if c == tuple(tau) and not braked and n > 0)
+
+
+def test_lockstep_without_delays_keeps_the_fast_path():
+    drive, *_ = make()
+    assert drive._bus is None and drive.tick.__func__ is Drive.tick and drive.command.__func__ is Drive.command
+    assert drive.stats()["sync"] == "lockstep" and drive.stats()["command_validity_s"] is None
+
+
+def test_realtime_never_waits_for_a_late_controller():
+    drive, plant, clock, events = make(sync="realtime")
+    s0 = run(drive, clock, 1)[0]
+    drive.command([1.0, 1.0, 1.0], s0.tag)
+    run(drive, clock, 10)  # no further command: lockstep would pause after one period
+    assert plant.t == pytest.approx(s0.t + 10 * PERIOD) and drive.dropped_time == 0.0
+    # the wall-clock gap of a stalled process is integrated in full, up to the 1 s cap
+    t = plant.t
+    drive.command([1.0, 1.0, 1.0])
+    clock.t += 0.050
+    drive.tick()
+    assert plant.t == pytest.approx(t + 0.050, abs=1.01 * H)
+    t = plant.t
+    clock.t += 2.5
+    drive.tick()
+    assert plant.t == pytest.approx(t + 1.0, abs=1.01 * H)
+    assert drive.counts.paused_in_gaps_s == pytest.approx(1.5) and events[-1] == ("pause", 1.5, 1.5)
+    st = drive.stats()
+    assert st["paused_s"] == pytest.approx(1.5) and st["paused_for_commands_s"] == 0.0
+
+
+def test_realtime_a_command_acts_exactly_its_delay_after_arrival():
+    d = 0.00234
+    drive, plant, clock, events = make(sync="realtime", actuation_delay_s=d)
+    run(drive, clock, 3, answer=True, tau=(1.0, 1.0, 1.0))
+    clock.t += 0.00037  # the command arrives between two ticks
+    t_arrival = plant.t + 0.00037
+    assert drive.command([7.0, 7.0, 7.0])
+    clock.t += PERIOD - 0.00037
+    run(drive, clock, 5)
+    # it acts from the plant step at or after its due time, not from a tick
+    assert acting_from(plant, (7.0, 7.0, 7.0)) == pytest.approx(math.ceil((t_arrival + d) / H - 1e-6) * H, abs=1e-9)
+    assert 0.0 <= acting_from(plant, (7.0, 7.0, 7.0)) - (t_arrival + d) < H
+
+
+def test_zero_delay_realtime_command_acts_from_its_arrival_not_from_the_last_tick():
+    drive, plant, clock, events = make(sync="realtime")
+    run(drive, clock, 3, answer=True, tau=(1.0, 1.0, 1.0))
+    t_tick = plant.t
+    clock.t += 0.0006
+    drive.command([5.0, 5.0, 5.0])
+    clock.t += 0.0004
+    drive.tick()
+    assert acting_from(plant, (5.0, 5.0, 5.0)) == pytest.approx(t_tick + 0.0006, abs=1e-9)
+
+
+def test_lockstep_with_an_actuation_delay_acts_later_in_simulated_time_and_still_waits():
+    d = 0.003
+    drive, plant, clock, events = make(actuation_delay_s=d)
+    samples = run(drive, clock, 20, answer=True, tau=(1.0, 1.0, 1.0))
+    assert len(samples) == 20 and drive.dropped_time == pytest.approx(0.0, abs=1e-12)
+    t = plant.t
+    drive.command([4.0, 4.0, 4.0], samples[-1].tag)
+    # no further command: the world waits one period past that state, the command still in
+    # flight (a pipeline: each command is held for its one period, never longer)
+    again = run(drive, clock, 10)
+    assert plant.t == pytest.approx(samples[-1].t + PERIOD, abs=1e-9) and plant.calls[-1][0] == (1.0, 1.0, 1.0)
+    assert drive.stats()["paused_for_commands_s"] > 0.0
+    assert again and again[-1].t == pytest.approx(plant.t)  # the paused world republishes its state
+    # the controller answers again: the world runs on, and the command acts d after its arrival
+    run(drive, clock, 5, answer=True, tau=(2.0, 2.0, 2.0))
+    assert acting_from(plant, (4.0, 4.0, 4.0)) == pytest.approx(t + d, abs=1e-9)
+
+
+def test_jitter_keeps_each_delay_in_range_and_the_order():
+    d, j = 0.001, 0.002
+    drive, plant, clock, events = make(sync="realtime", actuation_delay_s=d, actuation_jitter_s=j,
+                                       command_validity_s=1.0)
+    arrivals = []
+    for k in range(200):
+        clock.t += PERIOD
+        drive.tick()
+        arrivals.append(plant.t + drive._rest)
+        drive.command([float(k + 1)] * 3)
+    run(drive, clock, 10)
+    acted = {}
+    for t, tau, n, braked in segments(plant):
+        if not braked and n > 0:
+            acted.setdefault(tau[0], t)
+    delays = [acted[k + 1.0] - arrivals[k] for k in range(200) if k + 1.0 in acted]
+    # in order: a jittered command never overtakes, so some are superseded while in flight
+    assert len(delays) > 100 and list(acted) == sorted(acted)
+    assert all(d - 1e-9 <= x < d + j + PERIOD + H for x in delays)
+    assert min(delays) < d + 0.2 * j and max(delays) > d + 0.8 * j
+
+
+@pytest.mark.parametrize("sync", ["lockstep", "realtime"])
+def test_sensor_delay_holds_a_sample_back_and_stamps_it_with_its_sample_time(sync):
+    ds = 0.0025
+    drive, plant, clock, events = make(sync=sync, sensor_delay_s=ds)
+    published = []
+    for _ in range(60):
+        clock.t += PERIOD
+        s = drive.tick()
+        if s is not None:
+            published.append((plant.t, s))
+            drive.command([1.0, 1.0, 1.0], s.tag)
+    assert len(published) > 40
+    for t_out, s in published:
+        assert ds - 1e-9 <= t_out - s.t < ds + PERIOD + H  # held back d, to one tick
+        assert s.stamp_ns == STAMP0 + int(s.t * 1e9) and s.tag == state_tag(s.stamp_ns)
+        assert s.position == [s.t] * 3  # the values of the sample time, not of the publication
+    # the sample grid is regular
+    ts = [s.t for _, s in published]
+    assert all(b - a == pytest.approx(PERIOD, abs=1e-9) for a, b in zip(ts, ts[1:]))
+    if sync == "lockstep":  # the world waits for the answer to a state only after its publication
+        assert drive.dropped_time == pytest.approx(0.0, abs=1e-12)
+
+
+def test_realtime_an_expired_command_brakes_until_a_valid_one_acts():
+    validity = 0.02
+    drive, plant, clock, events = make(sync="realtime", command_validity_s=validity)
+    samples = run(drive, clock, 5, answer=True)
+    last = samples[-1]
+    # the controller stalls for 50 ms: its last command expires 20 ms past its state
+    run(drive, clock, 50)
+    segs = segments(plant)
+    released_until = max(t + n * H for t, tau, n, braked in segs if not braked)
+    assert released_until == pytest.approx(last.t + validity, abs=H + 1e-9)
+    assert plant.brake_engaged and drive.brake_cause == "expired" and drive.counts.expiries == 1
+    assert ("brake", True) in events
+    assert drive.counts.braked_on_expiry_s == pytest.approx(plant.t - (last.t + validity), abs=H + 1e-9)
+    # a command built from a state older than its validity is discarded when due: still braked
+    drive.command([1.0, 1.0, 1.0], last.tag)
+    run(drive, clock, 1)
+    assert plant.brake_engaged and drive.counts.stale_commands == 1
+    # a command answering a current state releases the brake
+    current = run(drive, clock, 1)[0]
+    drive.command([3.0, 3.0, 3.0], current.tag)
+    run(drive, clock, 1)
+    assert not plant.brake_engaged and events[-1] == ("brake", False)
+    st = drive.stats()
+    assert st["command_expiries"] == 1 and st["stale_commands"] == 1 and st["command_validity_s"] == validity
+
+
+def test_realtime_validity_counts_the_emulated_bus_delays_as_planned():
+    # a controller that answers at once is never expired by the delays the bus adds on purpose
+    drive, plant, clock, events = make(sync="realtime", actuation_delay_s=0.008, actuation_jitter_s=0.004,
+                                       sensor_delay_s=0.006, command_validity_s=0.003)
+    run(drive, clock, 300, answer=True)
+    assert drive.counts.expiries == 0 and drive.counts.stale_commands == 0 and not plant.brake_engaged
+
+
+def test_realtime_expiry_splits_the_catch_up_of_a_stalled_simulator():
+    validity = 0.02
+    drive, plant, clock, events = make(sync="realtime", command_validity_s=validity)
+    last = run(drive, clock, 5, answer=True)[-1]
+    n_calls = len(plant.calls)
+    clock.t += 0.080  # this process was not scheduled for 80 ms
+    drive.tick()
+    catch_up = segments(plant)[n_calls:]
+    released = [(t, n) for t, tau, n, braked in catch_up if not braked]
+    braked = [(t, n) for t, tau, n, braked in catch_up if braked]
+    # the stale torque up to its expiry only, then the brake for the rest of the 80 ms
+    assert released and braked and released[-1][0] + released[-1][1] * H == pytest.approx(last.t + validity, abs=H)
+    assert braked[0][0] == pytest.approx(last.t + validity, abs=H) and min(t for t, _ in braked) > max(
+        t for t, _ in released)
+    assert plant.t == pytest.approx(last.t + 0.080, abs=1.01 * H)
+    assert drive.counts.expiries == 1 and drive.dropped_time == 0.0
+
+
+def test_the_expiry_brake_never_increases_a_velocity():
+    plant = TwoLinkPlant((0.46, -0.9))
+    clock = Clock()
+    drive = Drive(plant, 2, DriveParams(H, PERIOD, sync="realtime"), STAMP0, clock)
+    s = drive.tick()
+    for _ in range(300):  # accelerate hard both ways
+        drive.command((2000.0, -900.0), s.tag if s else 0)
+        clock.t += PERIOD
+        s = drive.tick() or s
+    assert abs(plant.qd1) > 1.0 and abs(plant.qd2) > 1.0 and not plant.brake_engaged
+    while not plant.brake_engaged:  # no command any more: valid for 20 ms, then expired
+        clock.t += PERIOD
+        drive.tick()
+    speeds = [(abs(plant.qd1), abs(plant.qd2))]
+    for _ in range(100):
+        clock.t += PERIOD
+        drive.tick()
+        speeds.append((abs(plant.qd1), abs(plant.qd2)))
+    assert drive.counts.expiries == 1 and plant.brake_engaged and speeds[-1] < speeds[0]
+    assert all(b[0] <= a[0] and b[1] <= a[1] for a, b in zip(speeds, speeds[1:]))
+    # the brake's own law, from any velocity
+    for v in (-3.0, -1e-4, 0.0, 2e-4, 2.5):
+        p = TwoLinkPlant((0.1, 0.2))
+        p.qd1 = p.qd2 = v
+        p.advance(1e4, -1e4, H, 1)
+        assert abs(p.qd1) <= abs(v) and abs(p.qd2) <= abs(v)
+
+
+def test_stats_report_the_real_time_factor_and_the_time_paused():
+    drive, plant, clock, events = make()
+    assert drive.stats()["since"] == "start"
+    s = run(drive, clock, 5)[-1]
+    drive.command([1.0, 1.0, 1.0], s.tag)
+    run(drive, clock, 100, answer=True)
+    run(drive, clock, 100)  # a controller that stopped: the lockstep world waits
+    st = drive.stats()
+    assert st["since"] == "first command" and st["wall_s"] == pytest.approx(0.2)
+    assert st["paused_for_commands_s"] == pytest.approx(0.099, abs=2 * H)
+    assert st["real_time_factor"] == pytest.approx(st["sim_s"] / st["wall_s"], abs=1e-3) and st["real_time_factor"] < 0.6
+    rt, plant, clock, _ = make(sync="realtime", command_validity_s=0.5)
+    run(rt, clock, 1, answer=True)
+    run(rt, clock, 200)
+    st = rt.stats()
+    assert st["real_time_factor"] == pytest.approx(1.0, abs=1e-3) and st["paused_s"] == 0.0
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"sync": "free"}, "sync"), ({"actuation_delay_s": -0.001}, "actuation_delay_s"),
+    ({"actuation_jitter_s": math.nan}, "actuation_jitter_s"), ({"sensor_delay_s": math.inf}, "sensor_delay_s"),
+    ({"command_validity_s": 0.0}, "command_validity_s"), ({"realtime_max_catch_up_s": -1.0}, "realtime_max_catch_up_s"),
+    ({"sync": "realtime", "command_validity_s": 0.001}, "command_validity_s"),
+])
+def test_bad_sync_and_fieldbus_params(kw, match):
+    with pytest.raises(ValueError, match=match):
+        DriveParams(H, PERIOD, **kw)
+    DriveParams(H, PERIOD, command_validity_s=0.001)  # not used in lockstep: no error
