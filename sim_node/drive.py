@@ -116,7 +116,7 @@ class DriveParams:
     actuation_delay_s: float = 0.0
     actuation_jitter_s: float = 0.0
     sensor_delay_s: float = 0.0
-    command_validity_s: float = 0.02
+    command_validity_s: float = 0.01
     realtime_max_catch_up_s: float = 1.0
 
     def __post_init__(self) -> None:
@@ -423,7 +423,7 @@ class Drive:
 
     def _tick_general(self) -> Optional[JointSample]:
         """:meth:`tick` with a delay line or in realtime: the integration is split at every
-        event, and joint states are sampled exactly on the publish grid of simulated time."""
+        due command and expiry; joint states are sampled at the tick's end, as in :meth:`tick`."""
         now = self._clock()
         plant = self.plant
         h = self.h
@@ -447,37 +447,53 @@ class Drive:
                 limit = self._steps_allowed(limit)
             if n > limit:
                 n = self._drop(n, limit)
-        sample = self._integrate(n)
+        self._integrate(n)
         if self._window[0] == "pending":
             self._open_window(now)
+        # the publish schedule of tick(), at the end of the tick (a state is sent when sampled)
+        t = plant.t
         bus = self._bus
+        out = None
+        if t >= self._next_pub - 0.5 * h:
+            nxt = self._next_pub + self._pub_period
+            self._next_pub = nxt if nxt > t else t + self._pub_period
+            out = self._sample(t, self.tau)
+            if bus.sens is not None:
+                bus.sens.push(t, out)
+                out = None
         if bus.sens is not None:
-            due = bus.sens.pop_due(plant.t + bus.eps)
-            sample = due[-1][1] if due else None
-            if sample is not None:  # commands count from the state's publication
-                self._tag_time[sample.tag] = plant.t
-        if sample is not None:  # after a gap several may be due: the newest is published
+            due = bus.sens.pop_due(t + bus.eps)
+            if due:  # after a gap several may be due: the newest is published
+                out = due[-1][1]
+                self._tag_time[out.tag] = t  # commands count from the state's publication
+        if out is None:
+            if n > 0 or plant.brake_engaged:
+                self._waiting_ticks = 0
+                return None
+            self._waiting_ticks += 1
+            if self._waiting_ticks % 5:
+                return None
+            # a world paused for 5 ticks republishes (see tick): the current state, or with a
+            # sensor delay the last one published, which then counts as published now
+            if bus.sens is None:
+                out = self._sample(t, self.tau)
+            elif bus.last_sample is not None:
+                out = bus.last_sample
+                self._tag_time[out.tag] = t
+            else:
+                return None
+        else:
             self._waiting_ticks = 0
-            bus.last_sample = sample
-            return sample
-        # a world paused for 5 ticks republishes its last state (see tick)
-        if n > 0 or plant.brake_engaged or bus.last_sample is None:
-            self._waiting_ticks = 0
-            return None
-        self._waiting_ticks += 1
-        return None if self._waiting_ticks % 5 else bus.last_sample
+        bus.last_sample = out
+        return out
 
-    def _integrate(self, n: int) -> Optional[JointSample]:
-        """``n`` plant steps, split at every due command, at the applied command's expiry and at
-        every publish time (where a joint state is sampled, into the sensor line if there is
-        one); returns the newest sample not sent into the sensor line."""
+    def _integrate(self, n: int) -> None:
+        """``n`` plant steps, split at every due command and at the applied command's expiry."""
         plant = self.plant
         h = self.h
         bus = self._bus
         eps = bus.eps
         act = bus.act
-        sens = bus.sens
-        newest = None
         while True:
             t = plant.t
             if act is not None and act.next_due() <= t + eps:
@@ -485,19 +501,10 @@ class Drive:
             if bus.t_expire <= t + eps:
                 self.counts.expiries += 1
                 self._engage("expired")
-            if self._next_pub <= t + eps:
-                self._next_pub += self._pub_period
-                if self._next_pub <= t + eps:  # behind the grid (cannot happen while integrating)
-                    self._next_pub = t + self._pub_period
-                sample = self._sample(t, self.tau)
-                if sens is not None:
-                    sens.push(t, sample)
-                else:
-                    newest = sample
             if n <= 0:
-                return newest
-            event = min(act.next_due() if act is not None else math.inf, bus.t_expire, self._next_pub)
-            k = min(n, math.ceil((event - eps - t) / h))
+                return
+            event = min(act.next_due() if act is not None else math.inf, bus.t_expire)
+            k = n if event == math.inf else min(n, math.ceil((event - eps - t) / h))
             plant.advance_steps(self.tau, h, k)
             if plant.brake_engaged and self.brake_cause == "expired":
                 self.counts.braked_on_expiry_s += k * h

@@ -462,3 +462,59 @@ def test_bad_sync_and_fieldbus_params(kw, match):
     with pytest.raises(ValueError, match=match):
         DriveParams(H, PERIOD, **kw)
     DriveParams(H, PERIOD, command_validity_s=0.001)  # not used in lockstep: no error
+
+
+def _paper_loop_with_a_stall(stall_from_s: float, stall_s: float, until_s: float, **params) -> Tuple[float, Drive]:
+    """The paper's closed loop (controller, funnel, payload at B) through a realtime drive on a
+    fake clock; the controller answers every state at once except during the stall, when it
+    sends nothing.  Returns max |qdot_j| / l_j over every plant step (eq. 61), and the drive."""
+    from constrained_smc_ros.bounds import BoundArbiter
+    from constrained_smc_ros.controller import ConstrainedController
+    from constrained_smc_ros.models.two_link import TwoLinkModel
+    from constrained_smc_ros.smc import DEFAULT_EPS, SmcParams
+    from constrained_smc_ros.two_link import TwoLinkParams
+    from constrained_smc_ros.waypoints import (DEG, PAPER_FUNNEL_A_C, PAPER_FUNNEL_B_C, PAPER_MARGIN_RAD_S,
+                                               PAPER_PAYLOAD_FORCE_N, PAPER_WAYPOINTS, WaypointSequencer,
+                                               make_waypoints)
+
+    model = TwoLinkParams()
+    waypoints = make_waypoints(PAPER_WAYPOINTS, model)
+    seq = WaypointSequencer(waypoints, model, 0.005, "B")
+    plant = TwoLinkPlant(waypoints[0].q, model)
+    steps: List[Tuple[float, float, float, float]] = []
+    plant.advance_steps = lambda tau, h, n: TwoLinkPlant.advance(plant, tau[0], tau[1], h, n, steps)
+    clock = Clock(0.0)
+    drive = Drive(plant, 2, DriveParams(H, PERIOD, sync="realtime", **params), 0, clock)
+    ctrl = ConstrainedController(SmcParams(**DEFAULT_EPS), TwoLinkModel(model), PAPER_MARGIN_RAD_S)
+    arbiter = BoundArbiter(2, [100.0, 100.0], 6.0, {"velocity_bounds": 0.0}, fallback=1.0)
+    worst = 0.0
+    while plant.t < until_s:
+        steps.clear()
+        clock.t += PERIOD
+        s = drive.tick()
+        w1, w2 = seq.target.q
+        for q1, q2, v1, v2 in steps:
+            worst = max(worst, abs(v1) / ((PAPER_FUNNEL_A_C * (w1 - q1) ** 2 + PAPER_FUNNEL_B_C) * DEG),
+                        abs(v2) / ((PAPER_FUNNEL_A_C * (w2 - q2) ** 2 + PAPER_FUNNEL_B_C) * DEG))
+        if s is None:
+            continue
+        q, qd = tuple(s.position), tuple(s.velocity)
+        if seq.update(s.t, q) == "B":
+            plant.payload_force_n = PAPER_PAYLOAD_FORCE_N
+        if stall_from_s <= s.t < stall_from_s + stall_s:
+            continue
+        bounds, rates = seq.funnel(q, qd, PAPER_FUNNEL_A_C, PAPER_FUNNEL_B_C)
+        arbiter.update("velocity_bounds", s.t, bounds + bounds + rates + rates)
+        drive.command(ctrl.step(q, qd, seq.target.q, *arbiter.effective(s.t)), s.tag)
+    return worst, drive
+
+
+def test_a_controller_stall_brakes_instead_of_violating_the_bound():
+    """Issue 11's stall acceptance: a 40 ms stall of the controller just after the payload
+    pick-up at B.  Held for the whole stall, the stale torque takes joint 1 26 % over its
+    bound; with the default validity (10 ms) the drive brakes and the bound holds."""
+    stale, drive = _paper_loop_with_a_stall(5.63, 0.040, 5.8, command_validity_s=10.0)
+    assert stale > 1.1 and drive.counts.expiries == 0
+    safe, drive = _paper_loop_with_a_stall(5.63, 0.040, 5.8)
+    assert safe < 0.97 and drive.counts.expiries == 1
+    assert drive.counts.braked_on_expiry_s == pytest.approx(0.030, abs=2 * PERIOD)
