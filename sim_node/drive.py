@@ -387,11 +387,7 @@ class Drive:
         # behind (e.g. it answered states of the braked world) can answer the current one
         t = plant.t
         if t < self._next_pub - 0.5 * h:
-            if n > 0 or plant.brake_engaged:
-                self._waiting_ticks = 0
-                return None
-            self._waiting_ticks += 1
-            if self._waiting_ticks % 5:
+            if not self._republish_now(n):
                 return None
         else:
             self._waiting_ticks = 0
@@ -405,6 +401,15 @@ class Drive:
         if len(self._tag_time) > self.TAGS_KEPT:
             self._forget_tags()
         return JointSample(t, stamp_ns, tag, plant.positions(), plant.velocities(), plant.efforts(tau))
+
+    def _republish_now(self, n: int) -> bool:
+        """No new joint state this tick, which integrated ``n`` steps: True on every 5th tick of
+        a paused (not braked) world."""
+        if n > 0 or self.plant.brake_engaged:
+            self._waiting_ticks = 0
+            return False
+        self._waiting_ticks += 1
+        return self._waiting_ticks % 5 == 0
 
     def _sample(self, t: float, tau: Sequence[float]) -> JointSample:
         """The plant's joint state now (simulated time ``t``), its tag remembered."""
@@ -467,11 +472,7 @@ class Drive:
                 out = due[-1][1]
                 self._tag_time[out.tag] = t  # commands count from the state's publication
         if out is None:
-            if n > 0 or plant.brake_engaged:
-                self._waiting_ticks = 0
-                return None
-            self._waiting_ticks += 1
-            if self._waiting_ticks % 5:
+            if not self._republish_now(n):
                 return None
             # a world paused for 5 ticks republishes (see tick): the current state, or with a
             # sensor delay the last one published, which then counts as published now
