@@ -31,7 +31,10 @@ Cartesian), ``max_velocity_ratio`` (per joint, max |qdot_j| / l_j, with l_j lowe
 ``peak_torque_nm`` (per joint, max |effort_j| of the joint states since the start; None before an
 effort is seen), ``t_s``, ``t0_stamp_s``, ``completed``, ``joints``, ``waypoint_space``
 (cartesian or joint), ``waypoints_file``, ``payload_at``, ``payload_link``,
-``velocity_limits_rad_s``, ``rejected_joint_states``.
+``velocity_limits_rad_s``, ``rejected_joint_states``, and ``simulator``: the newest
+``sim_status`` of the simulator (its sync mode, fieldbus delays, ``real_time_factor`` and
+``paused_s`` since its first command, command expiries: :meth:`sim_node.drive.Drive.stats`;
+published every 0.1 s, so at most that old; None without a simulator that publishes it).
 """
 
 from __future__ import annotations
@@ -128,6 +131,8 @@ class WaypointManager(Node):
         incidents = QosIncidents(self.get_logger())  # inputs take publishers of any usual QoS
         InputTopic(self, JointState, "joint_states", self._on_state, incidents=incidents)
         InputTopic(self, Bool, "brake", self._on_brake, latched=True, reliable=True, incidents=incidents)
+        InputTopic(self, String, "sim_status", self._on_sim_status, latched=True, reliable=True, incidents=incidents)
+        self._sim_status: Optional[Dict[str, object]] = None
         self._braked: Optional[bool] = None
         self._t0: Optional[float] = None
         self._t_now = 0.0
@@ -265,6 +270,7 @@ class WaypointManager(Node):
             "payload_at": None if payload is None else payload.at,
             "payload_link": None if payload is None else payload.link,
             "rejected_joint_states": self.rejected_states,
+            "simulator": self._sim_status,
         }
 
     def _publish_status(self, state: str) -> Dict[str, object]:
@@ -278,6 +284,16 @@ class WaypointManager(Node):
     # -- inputs -------------------------------------------------------------------------------
     def _on_brake(self, msg: Bool) -> None:
         self._braked = bool(msg.data)
+
+    def _on_sim_status(self, msg: String) -> None:
+        try:
+            doc = json.loads(msg.data)
+        except ValueError:
+            doc = None
+        if not isinstance(doc, dict):
+            self.get_logger().warn("ignored sim_status: not a JSON object", throttle_duration_sec=10.0)
+            return
+        self._sim_status = doc
 
     def _reject(self, why: str) -> None:
         """Count a rejected joint state; one WARN per second at most."""

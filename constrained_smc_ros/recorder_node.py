@@ -60,6 +60,8 @@ RECORDED_TOPICS: List[RecordedTopic] = [
     RecordedTopic("payload", "geometry_msgs/msg/Wrench", True, 1),
     RecordedTopic("brake", "std_msgs/msg/Bool", True, 1),
     RecordedTopic("manager_status", "std_msgs/msg/String", True, 1),
+    # the simulator's counters (real-time factor, time paused, expiries), 10 Hz
+    RecordedTopic("sim_status", "std_msgs/msg/String", True, 10),
     RecordedTopic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", False, 50),
     # the URDF (latched, as robot_state_publisher publishes it): plot_run draws its velocity limits
     RecordedTopic("robot_description", "std_msgs/msg/String", True, 1),

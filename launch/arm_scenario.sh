@@ -7,6 +7,7 @@
 #   OPTIONS: [--namespace NS] [--domain-id N] [--rate-hz HZ] [--params FILE]
 #            [--mass-scale S] [--joint-friction-nm F] [--joint-damping D]
 #            [--bag DIR | --no-bag] [--any-host] [--timeout S]
+#            [--sync lockstep|realtime] [--actuation-delay-ms MS] [--jitter-ms MS] [--sensor-delay-ms MS]
 #
 # --robot: config/ROBOT.yaml and config/ROBOT_waypoints.yaml, the URDF from example-robot-data.
 # --urdf/--waypoints: your arm; parameters config/arm_defaults.yaml unless --params (docs/your_robot.md).
@@ -16,12 +17,17 @@
 # parameter file's): --mass-scale S (links' mass and inertia x S), --joint-friction-nm F (dry
 # friction, N m), --joint-damping D (viscous, N m s/rad), on every commanded joint.
 # --rate-hz sets the controller rate and the simulator's joint-state rate (default 1000).
+# --sync and the emulated fieldbus as in launch/paper_scenario.sh: lockstep (default) pauses the
+# simulated world for a late controller, realtime never waits (a command 10 ms late brakes); a
+# command acts --actuation-delay-ms (+ 0..--jitter-ms) after it arrives, a joint state is
+# published --sensor-delay-ms after it is sampled; the controller's actuation_delay is the
+# actuation delay plus the jitter, its delay_compensation off in lockstep.
 # The URDF reaches the nodes on the latched robot_description topic (description_publisher, as
 # robot_state_publisher publishes it).  Discovery stays on localhost unless --any-host.  Waits for
 # the manager to finish, stops every node with SIGINT (also on Ctrl-C or when a node dies),
 # prints a summary and exits 0 only if every waypoint was reached with |qdot_j| < min(l_j,
-# limit_j) throughout; 2 on a bad argument.  Python: $CSMC_PYTHON, else the checkout's .venv,
-# else python3.
+# limit_j) throughout (the summary adds the simulator's real-time factor and time paused); 2 on a
+# bad argument.  Python: $CSMC_PYTHON, else the checkout's .venv, else python3.
 set -u -o pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -35,10 +41,11 @@ mass_scale=""
 friction=""
 damping=""
 
-usage() { sed -n '2,24p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,30p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 fail() { echo "error: $*" >&2; exit 2; }
 value() { [ -n "${2:-}" ] || fail "$1 needs a value (see --help)"; }
 while [ $# -gt 0 ]; do
+  csmc_bus_option "$@" && { shift 2; continue; }
   case "$1" in
     --robot) value "$@"; robot="$2"; shift 2 ;;
     --urdf) value "$@"; urdf="$2"; shift 2 ;;
@@ -80,6 +87,7 @@ fi
 [ -f "$config" ] || fail "parameter file $config not found"
 case "$domain" in ''|*[!0-9]*) fail "--domain-id must be a number 0..232, got '$domain'" ;; esac
 case "$timeout_s" in ''|*[!0-9]*) fail "--timeout must be whole seconds, got '$timeout_s'" ;; esac
+csmc_bus_args
 if [ -n "$ns" ]; then
   case "$ns" in /*) ;; *) ns="/$ns" ;; esac
 fi
@@ -176,6 +184,8 @@ if [ -n "$rate" ]; then  # controller rate and joint-state rate together
   ctrl_args+=(-p "rate_hz:=$rate")
   sim_args+=(-p "publish_rate_hz:=$rate")
 fi
+ctrl_args+=("${ctrl_bus_args[@]}")
+sim_args+=("${sim_bus_args[@]}")
 
 csmc_processes
 echo "$robot_line"

@@ -4,7 +4,11 @@
 #
 # The sourcing script calls csmc_defaults first: share (the package folder), ns (namespace, "" or
 # /NAME), domain, rate, any_host (0/1), record (0/1), bag ("" = in the run folder), timeout_s,
-# which its options then change.  After parsing them it calls, in this order:
+# sync (lockstep/realtime), act_ms, jitter_ms, sensor_ms (the emulated fieldbus, ms), which its
+# options then change (csmc_bus_option parses --sync, --actuation-delay-ms, --jitter-ms and
+# --sensor-delay-ms).  After parsing them it calls, in this order:
+#   csmc_bus_args          -> sim_bus_args, ctrl_bus_args (-p ... for the simulator and controller),
+#                             bus_line; exits 2 on a bad value
 #   csmc_python            -> py (and PYTHONPATH for a checkout)
 #   csmc_environment       -> ROS_DOMAIN_ID, discovery range, run_dir, ROS_LOG_DIR, summary
 #   (ros_args=(--ros-args --params-file FILE ...), the ctrl/sim arguments)
@@ -25,6 +29,50 @@ csmc_defaults() {  # the options both scripts share, before parsing
   bag=""
   any_host=0
   timeout_s=120
+  sync=lockstep
+  act_ms=0
+  jitter_ms=0
+  sensor_ms=0
+}
+
+csmc_bus_option() {  # option value: --sync, --actuation-delay-ms, --jitter-ms, --sensor-delay-ms
+  case "$1" in      # (returns 1 if $1 is none of them)
+    --sync) sync="${2:-}" ;;
+    --actuation-delay-ms) act_ms="${2:-}" ;;
+    --jitter-ms) jitter_ms="${2:-}" ;;
+    --sensor-delay-ms) sensor_ms="${2:-}" ;;
+    *) return 1 ;;
+  esac
+  [ -n "${2:-}" ] || { echo "error: $1 needs a value (see --help)" >&2; exit 2; }
+}
+
+csmc_ms_to_s() {  # flag value -> seconds (6 decimals) on stdout; exits 2 unless a number >= 0
+  case "$2" in
+    ''|.|*[!0-9.]*|*.*.*) echo "error: $1 must be a number of milliseconds >= 0, got '$2'" >&2; exit 2 ;;
+  esac
+  awk -v ms="$2" 'BEGIN { printf "%.6f", ms / 1000.0 }'
+}
+
+csmc_bus_args() {  # the simulator's sync mode and fieldbus, the controller's horizon
+  case "$sync" in
+    lockstep|realtime) ;;
+    *) echo "error: --sync must be lockstep or realtime, got '$sync'" >&2; exit 2 ;;
+  esac
+  local act jitter sensor horizon compensation=on
+  act="$(csmc_ms_to_s --actuation-delay-ms "$act_ms")" || exit 2
+  jitter="$(csmc_ms_to_s --jitter-ms "$jitter_ms")" || exit 2
+  sensor="$(csmc_ms_to_s --sensor-delay-ms "$sensor_ms")" || exit 2
+  horizon="$(awk -v a="$act" -v j="$jitter" 'BEGIN { printf "%.6f", a + j }')"
+  sim_bus_args=(-p "sync:=$sync" -p "actuation_delay_s:=$act" -p "actuation_jitter_s:=$jitter"
+                -p "sensor_delay_s:=$sensor")
+  # the controller's horizon: the upper estimate of the actuation delay.  In lockstep the world
+  # waits for each command and the stamps are simulated time: nothing to compensate.
+  ctrl_bus_args=(-p "actuation_delay:=$horizon")
+  if [ "$sync" = lockstep ]; then
+    ctrl_bus_args+=(-p "delay_compensation:=false")
+    compensation=off
+  fi
+  bus_line="sync $sync; fieldbus: actuation delay $act_ms ms + jitter 0..$jitter_ms ms, sensor delay $sensor_ms ms; controller actuation_delay $horizon s, delay compensation $compensation"
 }
 
 csmc_python() {  # $CSMC_PYTHON, else the checkout's .venv (created on first use), else python3
@@ -68,6 +116,7 @@ csmc_processes() {
   interrupted=0
   trap 'interrupted=1' INT TERM
   echo "run folder: $run_dir (ROS_DOMAIN_ID=$ROS_DOMAIN_ID${ns:+, namespace $ns})"
+  echo "$bus_line"
 }
 
 csmc_start() {  # name module args...: the node's output goes to the run folder and, prefixed, here
@@ -155,6 +204,7 @@ csmc_report() {  # figure code args...
   if [ -f "$summary" ]; then
     "$py" -c "$code" "$summary" "$@"
     ok=$?
+    "$py" -c "$csmc_simulator_report" "$summary"
     if [ "$record" = 1 ] && [ "$(dirname "$bag")" != "$run_dir" ]; then
       cp "$summary" "${bag%/}_summary.json" && summary="${bag%/}_summary.json"
     fi
@@ -166,3 +216,17 @@ csmc_report() {  # figure code args...
   if [ "$interrupted" = 1 ] || [ "$manager_rc" != 0 ]; then ok=1; fi
   exit $ok
 }
+
+# The summary's simulator line: its newest sim_status (in the manager's summary).
+read -r -d '' csmc_simulator_report <<'EOF'
+import json, sys
+s = json.load(open(sys.argv[1])).get("simulator")
+if not s:
+    print("  simulator: no sim_status received")
+    sys.exit(0)
+rtf = s["real_time_factor"]
+print(f"  simulator: sync {s['sync']}, real-time factor " + ("n/a" if rtf is None else f"{rtf:.4f}")
+      + f", paused {s['paused_s']:.3f} s (for commands {s['paused_for_commands_s']:.3f} s, scheduling gaps "
+      f"{s['paused_in_gaps_s']:.3f} s) in {s['wall_s']:.3f} s since its {s['since']}; command expiries "
+      f"{s['command_expiries']} (braked {s['braked_on_expiry_s']:.3f} s; {s['stale_commands']} stale commands)")
+EOF

@@ -4,11 +4,21 @@
 #   launch/paper_scenario.sh [--namespace NS] [--domain-id N] [--rate-hz HZ] [--params FILE]
 #   (--rate-hz sets the controller rate and the simulator's joint-state rate; default 1000)
 #                            [--bag DIR | --no-bag] [--any-host] [--timeout S]
+#                            [--sync lockstep|realtime] [--actuation-delay-ms MS] [--jitter-ms MS]
+#                            [--sensor-delay-ms MS]
 #
+# --sync: lockstep (default) pauses the simulated world for a late controller; realtime runs it
+# on the wall clock, never waiting (a command 10 ms late brakes until a valid one, the
+# simulator's command_validity).  The emulated fieldbus (default 0): a command takes effect
+# --actuation-delay-ms after it arrives, plus a random 0..--jitter-ms; a joint state is
+# published --sensor-delay-ms after it is sampled, stamped with its sample time.  The
+# controller's actuation_delay is the actuation delay plus the jitter; in lockstep its
+# delay_compensation is off (the world waits for each command; stamps are simulated time).
 # Starts the nodes with config/two_link.yaml, limits discovery to localhost (unless --any-host),
 # waits for the manager to finish, stops every node with SIGINT (also on Ctrl-C or when a node
-# dies), prints a summary and exits 0 only if every waypoint was reached without a bound
-# violation.  Python: $CSMC_PYTHON, else the checkout's .venv (created on first use), else python3.
+# dies), prints a summary (with the simulator's real-time factor and time paused) and exits 0
+# only if every waypoint was reached without a bound violation; 2 on a bad argument.
+# Python: $CSMC_PYTHON, else the checkout's .venv (created on first use), else python3.
 set -u -o pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -16,8 +26,9 @@ source "$here/common.sh"
 csmc_defaults
 config="$share/config/two_link.yaml"
 
-usage() { sed -n '2,11p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 while [ $# -gt 0 ]; do
+  csmc_bus_option "$@" && { shift 2; continue; }
   case "$1" in
     --namespace) ns="${2:?--namespace needs a value}"; shift 2 ;;
     --domain-id) domain="${2:?--domain-id needs a value}"; shift 2 ;;
@@ -32,6 +43,7 @@ while [ $# -gt 0 ]; do
   esac
 done
 case "$domain" in ''|*[!0-9]*) echo "error: --domain-id must be a number 0..232, got '$domain'" >&2; exit 2 ;; esac
+csmc_bus_args
 [ -f "$config" ] || { echo "error: parameter file $config not found" >&2; exit 2; }
 if [ -n "$ns" ]; then
   case "$ns" in /*) ;; *) ns="/$ns" ;; esac
@@ -42,8 +54,8 @@ csmc_environment
 
 ros_args=(--ros-args --params-file "$config")
 [ -n "$ns" ] && ros_args+=(-r "__ns:=$ns")
-ctrl_args=()
-sim_args=()
+ctrl_args=("${ctrl_bus_args[@]}")
+sim_args=("${sim_bus_args[@]}")
 if [ -n "$rate" ]; then  # controller rate and joint-state rate together
   ctrl_args+=(-p "rate_hz:=$rate")
   sim_args+=(-p "publish_rate_hz:=$rate")

@@ -5,29 +5,36 @@ every simulator); :class:`DriveTopics` puts a :class:`~sim_node.drive.Drive` on 
 publishes ``joint_states`` (sensor_msgs/JointState, reliable keep-last 10) and ``brake``
 (std_msgs/Bool, latched), takes ``effort_controller/commands`` (std_msgs/Float64MultiArray, any
 usual publisher QoS; a wrong length or a non-finite torque is ignored with a throttled WARN;
-``layout.data_offset`` is the tag of the state the command was built from), and ticks the drive
-at ``publish_rate_hz``.
+``layout.data_offset`` is the tag of the state the command was built from), ticks the drive
+at ``publish_rate_hz``, and publishes the drive's counters (:meth:`Drive.stats
+<sim_node.drive.Drive.stats>`: real-time factor, time paused, command expiries) as JSON on
+``sim_status`` (std_msgs/String, latched) every :data:`STATUS_PERIOD_S` of wall clock.
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool, Float64MultiArray
+from std_msgs.msg import Bool, Float64MultiArray, String
 
 from constrained_smc_ros.node_common import (
     QOS_LATCHED,
     QOS_STREAM,
     InputTopic,
+    ParameterError,
     QosIncidents,
     check_non_negative,
     check_positive,
     declare,
 )
-from sim_node.drive import Drive, DriveParams, DrivePlant
+from sim_node.drive import SYNC_MODES, Drive, DriveParams, DrivePlant
+
+#: how often ``sim_status`` is published (s, wall clock)
+STATUS_PERIOD_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -40,16 +47,36 @@ class DriveConfig:
     command_timeout: float
     max_command_hold: float
     brake_deceleration: float
+    sync: str = "lockstep"
+    actuation_delay_s: float = 0.0
+    actuation_jitter_s: float = 0.0
+    sensor_delay_s: float = 0.0
+    command_validity: float = 0.01
+    realtime_max_catch_up: float = 1.0
 
     def params(self, step_s: float) -> DriveParams:
         return DriveParams(step_s=step_s, publish_period_s=1.0 / self.publish_rate_hz,
                            command_timeout_s=self.command_timeout, max_command_hold_s=self.max_command_hold,
-                           max_catch_up_s=self.max_catch_up)
+                           max_catch_up_s=self.max_catch_up, sync=self.sync,
+                           actuation_delay_s=self.actuation_delay_s, actuation_jitter_s=self.actuation_jitter_s,
+                           sensor_delay_s=self.sensor_delay_s, command_validity_s=self.command_validity,
+                           realtime_max_catch_up_s=self.realtime_max_catch_up)
+
+    def describe(self) -> str:
+        """One line: the sync mode and the emulated fieldbus (ms)."""
+        bus = (f"actuation delay {self.actuation_delay_s * 1e3:g} ms + jitter 0..{self.actuation_jitter_s * 1e3:g} ms, "
+               f"sensor delay {self.sensor_delay_s * 1e3:g} ms")
+        if self.sync == "realtime":
+            return (f"sync realtime (the world never waits; a command expires {self.command_validity * 1e3:g} ms "
+                    f"late, then the brake); {bus}")
+        return f"sync lockstep (a late controller pauses the world); {bus}"
 
 
 def declare_drive_parameters(node: Node) -> DriveConfig:
     """Declare and check ``executor``, ``publish_rate_hz``, ``max_catch_up``,
-    ``command_timeout``, ``max_command_hold`` and ``brake_deceleration`` (read-only)."""
+    ``command_timeout``, ``max_command_hold``, ``brake_deceleration``, ``sync``,
+    ``actuation_delay_s``, ``actuation_jitter_s``, ``sensor_delay_s``, ``command_validity`` and
+    ``realtime_max_catch_up`` (read-only; a bad value raises :class:`ParameterError` naming it)."""
     executor = declare(node, "executor", "events", "events or single", True)
     rate = check_positive("publish_rate_hz", declare(node, "publish_rate_hz", 1000.0, "joint_states rate (Hz)", True))
     catch_up = check_positive("max_catch_up", declare(
@@ -62,7 +89,25 @@ def declare_drive_parameters(node: Node) -> DriveConfig:
         "(s); 0 = one joint-state period", True))
     brake = check_positive("brake_deceleration", declare(node, "brake_deceleration", 20.0,
                                                          "holding brake deceleration (rad/s^2)", True))
-    return DriveConfig(executor, rate, catch_up, timeout, hold, brake)
+    sync = declare(node, "sync", "lockstep", "lockstep: a late controller pauses the simulated world; realtime: "
+                                             "the world runs on the wall clock and never waits", True)
+    if sync not in SYNC_MODES:
+        raise ParameterError(f"parameter 'sync' must be one of {', '.join(SYNC_MODES)}, got {sync!r}")
+    delays = [check_non_negative(name, declare(node, name, 0.0, text, True)) for name, text in (
+        ("actuation_delay_s", "emulated fieldbus: a command takes effect this long after it arrives (s)"),
+        ("actuation_jitter_s", "emulated fieldbus: a further random delay, uniform in 0..this (s), in order"),
+        ("sensor_delay_s", "emulated fieldbus: a joint state is published this long after it is sampled, "
+                           "stamped with its sample time (s)"))]
+    validity = check_positive("command_validity", declare(
+        node, "command_validity", 0.01, "realtime: a command expires this long past the time it would act had the "
+                                        "controller answered at once (s); then the brake engages", True))
+    if sync == "realtime" and validity <= 1.0 / rate:
+        raise ParameterError(f"parameter 'command_validity' must exceed one joint-state period ({1.0 / rate:g} s), "
+                             f"else every command expires before the next one; got {validity!r}")
+    rt_cap = check_positive("realtime_max_catch_up", declare(
+        node, "realtime_max_catch_up", 1.0, "realtime: longest wall-clock gap integrated at once (s); "
+                                            "the rest is dropped and counted", True))
+    return DriveConfig(executor, rate, catch_up, timeout, hold, brake, sync, *delays, validity, rt_cap)
 
 
 class DriveTopics:
@@ -82,6 +127,7 @@ class DriveTopics:
         self._brake_pub = node.create_publisher(Bool, "brake", QOS_LATCHED)
         self.drive = Drive(plant, n_commands, config.params(step_s), node.get_clock().now().nanoseconds,
                            on_brake=self._on_brake, on_pause=self._on_pause)
+        self._status_pub = node.create_publisher(String, "sim_status", QOS_LATCHED)
         self._js = JointState()
         self._js.name = list(joint_names)
         # inputs take publishers of any usual QoS (docs/topics.md)
@@ -89,6 +135,8 @@ class DriveTopics:
         InputTopic(node, Float64MultiArray, "effort_controller/commands", self._on_command, incidents=self.incidents)
         self._publish_brake()
         node.create_timer(1.0 / config.publish_rate_hz, self._tick)
+        node.create_timer(STATUS_PERIOD_S, self.publish_status)
+        self._log.info(config.describe())
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         if not self.drive.command(msg.data, msg.layout.data_offset):
@@ -97,14 +145,27 @@ class DriveTopics:
 
     def _on_brake(self, engaged: bool) -> None:
         self._publish_brake()
-        if engaged:
-            self._log.warn(f"no command for {self.drive.command_timeout} s: brake engaged")
+        drive = self.drive
+        if drive.brake_cause == "expired":  # may come and go quickly in a stall: throttled
+            if engaged:
+                self._log.warn(f"command expired ({drive.counts.expiries} so far): brake engaged until a "
+                               f"valid command", throttle_duration_sec=1.0)
+            else:
+                self._log.info("valid command: brake released", throttle_duration_sec=1.0)
+        elif engaged:
+            self._log.warn(f"no command for {drive.command_timeout} s: brake engaged")
         else:
             self._log.info("command received: brake released")
 
+    def publish_status(self) -> None:
+        """The drive's counters as JSON on ``sim_status``."""
+        self._status_pub.publish(String(data=json.dumps(self.drive.stats())))
+
     def _on_pause(self, paused_s: float, total_s: float) -> None:
-        self._log.warn(f"paused the simulated world for {paused_s * 1e3:.1f} ms (late controller or "
-                       f"scheduling gap; {total_s * 1e3:.0f} ms in all)", throttle_duration_sec=1.0)
+        why = ("not scheduled beyond realtime_max_catch_up" if self.drive.realtime
+               else "late controller or scheduling gap")
+        self._log.warn(f"paused the simulated world for {paused_s * 1e3:.1f} ms ({why}; {total_s * 1e3:.0f} ms "
+                       f"in all)", throttle_duration_sec=1.0)
 
     def _publish_brake(self) -> None:
         self._brake_pub.publish(Bool(data=self.drive.plant.brake_engaged))

@@ -8,7 +8,9 @@ that order) drive those joints; every other joint is held by a stiff PD.  ``join
 carries every joint of the model (position, velocity, effort = applied torque or PD force).  A
 ``payload`` Wrench (world frame: force N, torque N m) acts at the origin of ``payload_link``.
 
-Brake, watchdog, soft lock-step, stamps, tags and the publish schedule are those of the
+Brake, watchdog, the sync modes (``sync: lockstep`` with its soft lock-step, or ``realtime``
+with ``command_validity``), the emulated fieldbus (``actuation_delay_s``, ``actuation_jitter_s``,
+``sensor_delay_s``), stamps, tags, the publish schedule and ``sim_status`` are those of the
 two-link simulator (:class:`sim_node.drive.Drive`, same parameter names and defaults).
 
 Parameters of the true robot: ``armature`` (kg m^2 per command joint, a rotor inertia the

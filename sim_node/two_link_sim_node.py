@@ -7,16 +7,22 @@ stamped) at ``publish_rate_hz``.  Until the first command, and whenever no comma
 ``command_timeout``, the holding brake of :mod:`sim_node.plant` is engaged (state on ``brake``).
 A ``payload`` Wrench sets ``F_y`` = ``force.y`` (N).
 
-Stalls (a non-real-time OS, a shared machine): when this process was not scheduled for longer
-than ``max_catch_up`` the simulator integrates only ``max_catch_up``; and it never holds one
-command for more than ``max_command_hold`` of simulated time: if the controller is late, the
-simulated world waits for it (soft lock-step, like a fieldbus that expects a command every
-cycle).  Both pauses are counted in ``dropped_time``.  A controller that is gone for
-``command_timeout`` (wall clock) engages the brake, and the braked world runs on.  Joint
-states are stamped ``start time + simulated time`` (ROS clock at start-up): in step with the
-system clock, lagging it by the dropped time, so that durations computed from stamps are
-simulated durations.  The drive logic (brake, watchdog, lock-step, stamps, tags) is
-:class:`sim_node.drive.Drive`, on the node through :class:`sim_node.drive_ros.DriveTopics`.
+Stalls (a non-real-time OS, a shared machine), ``sync: lockstep`` (the default): when this
+process was not scheduled for longer than ``max_catch_up`` the simulator integrates only
+``max_catch_up``; and it never holds one command for more than ``max_command_hold`` of
+simulated time: if the controller is late, the simulated world waits for it (soft lock-step,
+like a fieldbus that expects a command every cycle).  Both pauses are counted in
+``dropped_time``.  ``sync: realtime``: the world runs on the wall clock and never waits (up to
+``realtime_max_catch_up`` per tick); a command older than ``command_validity`` (beyond the
+emulated delays) engages the brake until a valid one arrives.  ``actuation_delay_s``,
+``actuation_jitter_s`` and ``sensor_delay_s`` emulate a fieldbus in either mode.  A controller
+that is gone for ``command_timeout`` (wall clock) engages the brake, and the braked world runs
+on.  Joint states are stamped ``start time + simulated time`` of their sample (ROS clock at
+start-up): in step with the system clock, lagging it by the dropped time, so that durations
+computed from stamps are simulated durations.  The drive's counters (real-time factor, time
+paused, expiries) go out on ``sim_status``.  The drive logic (modes, fieldbus, brake, watchdog,
+lock-step, stamps, tags) is :class:`sim_node.drive.Drive`, on the node through
+:class:`sim_node.drive_ros.DriveTopics`.
 """
 
 from __future__ import annotations

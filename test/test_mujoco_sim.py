@@ -118,7 +118,10 @@ def _params_file(tmp_path: Path, **params) -> Path:
     ({"command_joints": PANDA_ARM, "armature": [0.1, 0.2]}, "armature"),
     ({"command_joints": PANDA_ARM, "initial_positions": [0.0] * 6}, "initial_positions"),
     ({"robot_description": PANDA}, "command_joints"),
-], ids=["unknown-joint", "timestep", "negative-damping", "armature-length", "initial-length", "no-command-joints"])
+    ({"command_joints": PANDA_ARM, "sync": "realtime", "command_validity": 0.0005}, "command_validity"),
+    ({"command_joints": PANDA_ARM, "actuation_delay_s": -0.002}, "actuation_delay_s"),
+], ids=["unknown-joint", "timestep", "negative-damping", "armature-length", "initial-length", "no-command-joints",
+        "validity-below-a-period", "negative-delay"])
 def test_bad_parameters_stop_the_node_with_one_error_line(node_env, tmp_path, params, name):
     sim = NodeProcess.module("mujoco_sim", SIM, node_env, tmp_path, params_file=_params_file(tmp_path, **params))
     try:

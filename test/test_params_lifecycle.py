@@ -99,6 +99,10 @@ STARTUP_CASES: List[Tuple[str, str, str]] = [
     (SIM, "command_timeout:=0.0", "command_timeout"),
     (SIM, "publish_rate_hz:=-5.0", "publish_rate_hz"),
     (SIM, "joints:=[j, j]", "joints"),
+    (SIM, "sync:=free", "sync"),
+    (SIM, "actuation_jitter_s:=-0.001", "actuation_jitter_s"),
+    (SIM, "sensor_delay_s:=-1.0", "sensor_delay_s"),
+    (SIM, "command_validity:=0.0", "command_validity"),
     (MANAGER, "switch_distance:=0.0", "switch_distance"),
 ]
 
