@@ -305,15 +305,16 @@ class Drive:
     def _release(self) -> None:
         self.plant.brake_engaged = False
         if self._window[0] == "start":  # the first command took effect: the statistics start here
-            if self._bus is None:
-                self._open_window(self._clock())
+            if self._bus is None:  # between ticks: plant.t is the world at the last tick
+                self._open_window()
             else:  # inside a tick's integration: at its end, when simulated time matches the clock
                 self._window = ("pending",) + self._window[1:]
         self._on_brake(False)
 
-    def _open_window(self, now: float) -> None:
+    def _open_window(self) -> None:
+        """The statistics start now: at the last tick (wall clock) and its simulated time."""
         c = self.counts
-        self._window = ("first command", now, self.plant.t, c.paused_for_commands_s, c.paused_in_gaps_s)
+        self._window = ("first command", self._t_wall, self.plant.t, c.paused_for_commands_s, c.paused_in_gaps_s)
 
     def _engage(self, cause: str) -> None:
         self.plant.brake_engaged = True
@@ -454,7 +455,7 @@ class Drive:
                 n = self._drop(n, limit)
         self._integrate(n)
         if self._window[0] == "pending":
-            self._open_window(now)
+            self._open_window()
         # the publish schedule of tick(), at the end of the tick (a state is sent when sampled)
         t = plant.t
         bus = self._bus
@@ -514,14 +515,15 @@ class Drive:
     # -- statistics ----------------------------------------------------------------------------
     def stats(self) -> Dict[str, object]:
         """The drive's counters: ``sync``, the delays (s), ``since`` (``first command``, or
-        ``start`` before one took effect), ``wall_s`` and ``sim_s`` elapsed, ``real_time_factor``
-        (sim_s / wall_s), ``paused_s`` = ``paused_for_commands_s`` (lockstep waits) +
-        ``paused_in_gaps_s`` (beyond the catch-up limit), ``command_expiries``,
+        ``start`` before one took effect), ``wall_s`` and ``sim_s`` elapsed up to the last tick,
+        ``real_time_factor`` (sim_s / wall_s), ``paused_s`` = ``paused_for_commands_s`` (lockstep
+        waits) + ``paused_in_gaps_s`` (beyond the catch-up limit), so that ``wall_s = sim_s +
+        paused_s`` to one plant step, ``command_expiries``,
         ``braked_on_expiry_s``, ``stale_commands``, ``brake_engaged`` and ``brake_cause``."""
         p = self.params
         c = self.counts
         since, wall0, sim0, cmd0, gaps0 = self._window
-        wall = self._clock() - wall0
+        wall = self._t_wall - wall0  # as of the last tick, so that wall_s = sim_s + paused_s (to a step)
         sim = self.plant.t - sim0
         paused_cmd = c.paused_for_commands_s - cmd0
         paused_gaps = c.paused_in_gaps_s - gaps0

@@ -444,12 +444,18 @@ def test_stats_report_the_real_time_factor_and_the_time_paused():
     st = drive.stats()
     assert st["since"] == "first command" and st["wall_s"] == pytest.approx(0.2)
     assert st["paused_for_commands_s"] == pytest.approx(0.099, abs=2 * H)
+    assert st["wall_s"] == pytest.approx(st["sim_s"] + st["paused_s"], abs=H)
     assert st["real_time_factor"] == pytest.approx(st["sim_s"] / st["wall_s"], abs=1e-3) and st["real_time_factor"] < 0.6
     rt, plant, clock, _ = make(sync="realtime", command_validity_s=0.5)
     run(rt, clock, 1, answer=True)
     run(rt, clock, 200)
+    assert rt.stats()["real_time_factor"] == pytest.approx(1.0, abs=1e-3) and rt.stats()["paused_s"] == 0.0
+    clock.t += 3.0  # a suspended process: 1 s integrated, 2 s dropped
+    rt.tick()
     st = rt.stats()
-    assert st["real_time_factor"] == pytest.approx(1.0, abs=1e-3) and st["paused_s"] == 0.0
+    assert st["paused_s"] == pytest.approx(2.0) and st["paused_for_commands_s"] == 0.0
+    assert st["wall_s"] == pytest.approx(st["sim_s"] + st["paused_s"], abs=H)
+    assert st["real_time_factor"] == pytest.approx(st["sim_s"] / st["wall_s"], abs=1e-4)
 
 
 @pytest.mark.parametrize("kw, match", [

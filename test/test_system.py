@@ -64,9 +64,56 @@ def test_launch_script_completes_the_paper_scenario(node_env, domain_id, tmp_pat
         t_c = summary["reached"]["C"]
         t_off = offline_1khz["t_waypoints"]["C"]
         assert abs(t_c - t_off) <= 0.10 * t_off, f"ROS run {t_c} s vs offline {t_off} s"
+        # the lockstep world's real-time factor and time paused (issue 11): simulated time plus
+        # the pauses is the wall clock, and the controller's commands never expire in lockstep
+        sim = _check_simulator_summary(summary, out, "lockstep")
+        assert sim["command_expiries"] == 0 and sim["real_time_factor"] <= 1.0001
         _check_bag(tmp_path / "run" / "bag", tmp_path)
     finally:
         probe.close()
+
+
+def _check_simulator_summary(summary, out: str, sync: str) -> dict:
+    """The summary's simulator part (issue 11): the mode, the real-time factor and the time
+    paused, consistent with each other, over the motion; and the script's line of them."""
+    sim = summary["simulator"]
+    assert sim is not None and sim["sync"] == sync and sim["since"] == "first command", sim
+    assert sim["wall_s"] > summary["reached"]["C"] - 0.5  # published every 0.1 s: at most that old
+    assert sim["wall_s"] == pytest.approx(sim["sim_s"] + sim["paused_s"], abs=1e-3)
+    assert sim["real_time_factor"] == pytest.approx(sim["sim_s"] / sim["wall_s"], abs=1e-3)
+    assert sim["paused_s"] == pytest.approx(sim["paused_for_commands_s"] + sim["paused_in_gaps_s"], abs=1e-5)
+    line = next(ln for ln in out.splitlines() if ln.startswith("  simulator: "))
+    assert f"sync {sync}, real-time factor {sim['real_time_factor']:.4f}, paused {sim['paused_s']:.3f} s" in line
+    print(line.strip())
+    return sim
+
+
+def test_launch_script_realtime_with_a_fieldbus_completes_and_reports_the_real_time_factor(node_env, tmp_path):
+    """Issue 11: ``--sync realtime`` (the world never waits) through the emulated fieldbus (2 ms
+    actuation delay, 1 ms jitter) completes the scenario, and the summary reports the real-time
+    factor and the time paused.  The bound is not asserted: a free-running world on this host
+    (the nodes late by 2 to 4 ms at times) with a 2 to 3 ms uncompensated delay leaves the
+    sampled law's tolerance of about one period (the controller's delay compensation is
+    another change); the ratio is printed."""
+    launch = _launch(node_env, tmp_path, "--sync", "realtime", "--actuation-delay-ms", "2", "--jitter-ms", "1")
+    try:
+        rc = launch.wait(timeout=120)
+    finally:
+        launch.stop(signal.SIGINT, timeout=10)
+        launch.close()
+    out = launch.output()
+    assert "stopped: manager finished" in out and "C: reached at" in out, out[-4000:]
+    assert "sync realtime; fieldbus: actuation delay 2 ms + jitter 0..1 ms" in out
+    assert "controller actuation_delay 0.003000 s, delay compensation on" in out
+    summary = read_summary(tmp_path / "run" / "summary.json")
+    assert summary["reached"].keys() == {"B", "C"}
+    assert rc == (0 if summary["completed"] else 1), out[-4000:]
+    sim = _check_simulator_summary(summary, out, "realtime")
+    assert sim["actuation_delay_s"] == 0.002 and sim["actuation_jitter_s"] == 0.001 and sim["sensor_delay_s"] == 0.0
+    # realtime never waits for a command; a gap beyond the 1 s cap is the only pause
+    assert sim["paused_for_commands_s"] == 0.0 and sim["real_time_factor"] > 0.9
+    print(f"realtime: max |qdot_j|/l_j = {summary['max_velocity_ratio']}, {sim['command_expiries']} command "
+          f"expiries, braked {sim['braked_on_expiry_s']} s")
 
 
 def _check_bag(bag, tmp_path):
