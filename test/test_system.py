@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from typing import Tuple
 
 import pytest
 from sensor_msgs.msg import JointState
@@ -40,17 +41,22 @@ def _launch(node_env, tmp_path, *args: str, bag: bool = False) -> NodeProcess:
                        env, tmp_path)
 
 
+def _run_launch(node_env, tmp_path, *args: str, bag: bool = False, timeout: float = 90) -> Tuple[int, str]:
+    """Run the launch script to its end; its exit status and output."""
+    launch = _launch(node_env, tmp_path, *args, bag=bag)
+    try:
+        rc = launch.wait(timeout=timeout)
+    finally:
+        launch.stop(signal.SIGINT, timeout=10)
+        launch.close()
+    return rc, launch.output()
+
+
 def test_launch_script_completes_the_paper_scenario(node_env, domain_id, tmp_path, offline_1khz):
     probe = Probe(domain_id)
     try:
         states = probe.collect(JointState, "joint_states", 100, joint_state_row)
-        launch = _launch(node_env, tmp_path, bag=True)
-        try:
-            rc = launch.wait(timeout=90)
-        finally:
-            launch.stop(signal.SIGINT, timeout=10)
-            launch.close()
-        out = launch.output()
+        rc, out = _run_launch(node_env, tmp_path, bag=True)
         assert rc == 0, out[-4000:]
         assert "C: reached at" in out and "completed without bound violation" in out
         summary = read_summary(tmp_path / "run" / "summary.json")
@@ -95,13 +101,8 @@ def test_launch_script_realtime_with_a_fieldbus_completes_and_reports_the_real_t
     (the nodes late by 2 to 4 ms at times) with a 2 to 3 ms uncompensated delay leaves the
     sampled law's tolerance of about one period (the controller's delay compensation is
     another change); the ratio is printed."""
-    launch = _launch(node_env, tmp_path, "--sync", "realtime", "--actuation-delay-ms", "2", "--jitter-ms", "1")
-    try:
-        rc = launch.wait(timeout=120)
-    finally:
-        launch.stop(signal.SIGINT, timeout=10)
-        launch.close()
-    out = launch.output()
+    rc, out = _run_launch(node_env, tmp_path, "--sync", "realtime", "--actuation-delay-ms", "2", "--jitter-ms", "1",
+                          timeout=120)
     assert "stopped: manager finished" in out and "C: reached at" in out, out[-4000:]
     assert "sync realtime; fieldbus: actuation delay 2 ms + jitter 0..1 ms" in out
     assert "controller actuation_delay 0.003000 s, delay compensation on" in out
