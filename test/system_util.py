@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 from constrained_smc_ros.two_link import TwoLinkParams
 from constrained_smc_ros.waypoints import PAPER_WAYPOINTS, WaypointSequencer, funnel_bound, make_waypoints
-from rosutil import NodeProcess
+from rosutil import REPO, NodeProcess
 
 MODEL = TwoLinkParams()
 WAYPOINTS = make_waypoints(PAPER_WAYPOINTS, MODEL)
@@ -76,3 +78,15 @@ def read_summary(path: Path) -> Dict[str, object]:
 
 def all_finite(values) -> bool:
     return all(math.isfinite(v) for v in values)
+
+
+def script_error_lines(script: Path, args: Sequence[str], tmp_path: Path) -> List[str]:
+    """Run a launch script that must refuse ``args``: assert exit 2, nothing on stdout and no
+    run folder (nothing started); return its stderr lines."""
+    env = {"PATH": "/usr/bin:/bin", "CSMC_PYTHON": sys.executable, "PYTHONPATH": str(REPO),
+           "CSMC_RUN_DIR": str(tmp_path / "run"), "HOME": str(tmp_path)}
+    res = subprocess.run(["bash", str(script), *args], cwd=REPO, env=env, capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == 2 and res.stdout == "", (res.returncode, res.stdout, res.stderr)
+    assert not (tmp_path / "run").exists()
+    return res.stderr.splitlines()

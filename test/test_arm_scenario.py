@@ -12,7 +12,6 @@ errors exit 2 with one line.
 from __future__ import annotations
 
 import signal
-import subprocess
 import sys
 import time
 import xml.etree.ElementTree as ET
@@ -28,7 +27,7 @@ from std_msgs.msg import Float64MultiArray
 from constrained_smc_ros.robots import PRESET_JOINTS, preset_urdf_path
 from constrained_smc_ros.waypoints import JointSpaceSequencer, funnel_bound, load_joint_waypoints
 from rosutil import REPO, NodeProcess, Probe, wait_for
-from system_util import read_summary
+from system_util import read_summary, script_error_lines
 from test_bound_inputs import bound_publisher, newest_stamp, publish_next, rows_after, wait_output
 
 pytestmark = pytest.mark.ros
@@ -298,15 +297,11 @@ def test_panda_override_on_all_joints_is_obeyed_within_0_5_s_and_released(node_e
     (["--robot", "panda", "--mass-scale", "0"], "error: --mass-scale must be a number > 0, got '0'"),
     (["--urdf", "UR5", "--waypoints", "config/panda_waypoints.yaml"],
      "error: joints ['panda_joint1', 'panda_joint2'"),
+    (["--robot", "panda", "--sync", "free"], "error: --sync must be lockstep or realtime, got 'free'"),
+    (["--robot", "panda", "--jitter-ms", "-1"], "error: --jitter-ms must be a number of milliseconds >= 0, got '-1'"),
+    (["--robot", "panda", "--sensor-delay-ms"], "error: --sensor-delay-ms needs a value"),
 ])
 def test_argument_errors_exit_2_with_one_line(tmp_path, args, message):
     args = [str(preset_urdf_path("ur5")) if a == "UR5" else a for a in args]
-    env = {"PATH": "/usr/bin:/bin", "CSMC_PYTHON": sys.executable, "PYTHONPATH": str(REPO),
-           "CSMC_RUN_DIR": str(tmp_path / "run"), "HOME": str(tmp_path)}
-    res = subprocess.run(["bash", str(LAUNCH), *args], cwd=REPO, env=env, capture_output=True, text=True,
-                         timeout=60)
-    assert res.returncode == 2, (res.stdout, res.stderr)
-    assert res.stdout == ""
-    lines = res.stderr.splitlines()
-    assert len(lines) == 1 and lines[0].startswith(message), res.stderr
-    assert not (tmp_path / "run").exists()  # nothing started
+    lines = script_error_lines(LAUNCH, args, tmp_path)
+    assert len(lines) == 1 and lines[0].startswith(message), lines

@@ -16,6 +16,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from constrained_smc_ros.bag_io import STATE_FIELDS, read_trace, topic_counts, write_trace_bag
+from constrained_smc_ros.recorder_node import RECORDED_TOPICS
 from constrained_smc_ros.trace import FIELDS, Trace
 from sim_node.offline import ScenarioConfig, run_scenario
 
@@ -189,7 +190,7 @@ def test_recorder_writes_what_was_published(domain_id: int, node_env, tmp_path: 
     # the bag: counts as sent, zero on the other recorded topics, payloads intact
     counts = topic_counts(bag)
     for topic in ("/velocity_bounds", "/velocity_bounds_override", "/effort_controller/commands", "/brake",
-                  "/robot_description"):
+                  "/robot_description", "/sim_status"):
         assert counts.pop(topic) == 0
     assert counts == sent
     ts = get_typestore(Stores.ROS2_JAZZY)
@@ -240,7 +241,7 @@ def test_recorder_sigterm_finalizes_an_empty_bag(domain_id: int, node_env, tmp_p
         probe.close()
     assert (bag / "metadata.yaml").is_file()
     counts = topic_counts(bag)
-    assert len(counts) == 11 and set(counts.values()) == {0}
+    assert len(counts) == len(RECORDED_TOPICS) == 12 and set(counts.values()) == {0}
 
 
 def test_recorder_refuses_an_existing_bag_path(node_env, tmp_path: Path) -> None:

@@ -17,7 +17,7 @@ from std_msgs.msg import Float64MultiArray
 from constrained_smc_ros.node_common import QOS_LATCHED
 from rosutil import REPO, NodeProcess, Probe, wait_for
 from sim_node.offline import ScenarioConfig, run_scenario
-from system_util import all_finite, funnel_ratios, joint_state_row, read_summary, start_system
+from system_util import all_finite, funnel_ratios, joint_state_row, read_summary, script_error_lines, start_system
 
 pytestmark = pytest.mark.ros
 
@@ -115,6 +115,18 @@ def test_launch_script_realtime_with_a_fieldbus_completes_and_reports_the_real_t
     assert sim["paused_for_commands_s"] == 0.0 and sim["real_time_factor"] > 0.9
     print(f"realtime: max |qdot_j|/l_j = {summary['max_velocity_ratio']}, {sim['command_expiries']} command "
           f"expiries, braked {sim['braked_on_expiry_s']} s")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--sync", "fast"], "error: --sync must be lockstep or realtime, got 'fast'"),
+    (["--actuation-delay-ms", "2ms"], "error: --actuation-delay-ms must be a number of milliseconds >= 0, got '2ms'"),
+    (["--jitter-ms", "-0.5"], "error: --jitter-ms must be a number of milliseconds >= 0, got '-0.5'"),
+    (["--sensor-delay-ms", "1.2.3"], "error: --sensor-delay-ms must be a number of milliseconds >= 0"),
+    (["--sync"], "error: --sync needs a value"),
+])
+def test_launch_script_fieldbus_argument_errors_exit_2_with_one_line(tmp_path, args, message):
+    lines = script_error_lines(LAUNCH, args, tmp_path)
+    assert len(lines) == 1 and lines[0].startswith(message), lines
 
 
 def _check_bag(bag, tmp_path):
