@@ -58,19 +58,25 @@ csmc_bus_args() {  # the simulator's sync mode and fieldbus, the controller's ho
     lockstep|realtime) ;;
     *) echo "error: --sync must be lockstep or realtime, got '$sync'" >&2; exit 2 ;;
   esac
-  local act jitter sensor horizon compensation=on
+  local act jitter sensor horizon max_horizon compensation=on
   act="$(csmc_ms_to_s --actuation-delay-ms "$act_ms")" || exit 2
   jitter="$(csmc_ms_to_s --jitter-ms "$jitter_ms")" || exit 2
   sensor="$(csmc_ms_to_s --sensor-delay-ms "$sensor_ms")" || exit 2
   horizon="$(awk -v a="$act" -v j="$jitter" 'BEGIN { printf "%.6f", a + j }')"
   sim_bus_args=(-p "sync:=$sync" -p "actuation_delay_s:=$act" -p "actuation_jitter_s:=$jitter"
                 -p "sensor_delay_s:=$sensor")
-  # the controller's horizon: the upper estimate of the actuation delay.  In lockstep the world
-  # waits for each command and the stamps are simulated time: nothing to compensate.
+  # the controller's horizon: the upper estimate of the actuation delay, and a prediction bound
+  # (max_prediction_horizon, default 20 ms) that covers it plus the sensor delay and 10 ms of
+  # lateness.  In lockstep the world waits for each command and the stamps are simulated time:
+  # nothing to compensate; in realtime compensate (the parameter files say false: lock-step).
   ctrl_bus_args=(-p "actuation_delay:=$horizon")
+  max_horizon="$(awk -v h="$horizon" -v s="$sensor" 'BEGIN { m = h + s + 0.01; if (m > 0.02) printf "%.6f", m }')"
+  [ -n "$max_horizon" ] && ctrl_bus_args+=(-p "max_prediction_horizon:=$max_horizon")
   if [ "$sync" = lockstep ]; then
     ctrl_bus_args+=(-p "delay_compensation:=false")
     compensation=off
+  else
+    ctrl_bus_args+=(-p "delay_compensation:=true")
   fi
   bus_line="sync $sync; fieldbus: actuation delay $act_ms ms + jitter 0..$jitter_ms ms, sensor delay $sensor_ms ms; controller actuation_delay $horizon s, delay compensation $compensation"
 }
