@@ -97,10 +97,10 @@ def _check_simulator_summary(summary, out: str, sync: str) -> dict:
 def test_launch_script_realtime_with_a_fieldbus_completes_and_reports_the_real_time_factor(node_env, tmp_path):
     """Issue 11: ``--sync realtime`` (the world never waits) through the emulated fieldbus (2 ms
     actuation delay, 1 ms jitter) completes the scenario, and the summary reports the real-time
-    factor and the time paused.  The bound is not asserted: a free-running world on this host
-    (the nodes late by 2 to 4 ms at times) with a 2 to 3 ms uncompensated delay leaves the
-    sampled law's tolerance of about one period (the controller's delay compensation is
-    another change); the ratio is printed."""
+    factor and the time paused.  The bound is not asserted: in a free-running world on this
+    host the nodes are late by 2 to 4 ms at times, beyond what the sampled law tolerates even
+    with the controller's delay compensation (which the script turns on; max ratio 1.3 to 2.4
+    measured with one core kept busy); the ratio is printed."""
     rc, out = _run_launch(node_env, tmp_path, "--sync", "realtime", "--actuation-delay-ms", "2", "--jitter-ms", "1",
                           timeout=120)
     assert "stopped: manager finished" in out and "C: reached at" in out, out[-4000:]
