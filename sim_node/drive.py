@@ -10,18 +10,19 @@ states and receives torque commands:
 * **Zero-order hold.**  The newest command that took effect is applied until the next one.
 * **Command/state pairing.**  A joint state is tagged with the low 32 bits of its stamp in
   microseconds (never 0); a controller writes the tag of the state it used into the command
-  (``layout.data_offset``), and the drive counts from that state's simulated time.  An
-  untagged command (tag 0, or a tag no longer known) counts from its arrival.
+  (``layout.data_offset``), and the drive counts from the simulated time that state was
+  published (its sample time; with ``sensor_delay_s``, when it left the sensor line, to a tick;
+  a republished state from its republish).  An untagged command (tag 0, or a tag no longer
+  known) counts from its arrival.  Call that time ``t_ref``.
 * **Stamps and publish schedule.**  One joint state per publish period of simulated time,
   stamped ``stamp0_ns + simulated time`` (of the sample); a world paused for 5 ticks
   republishes its last state so that a controller that is behind can answer the current one.
 
 Two ways to run the world (``sync``):
 
-* ``lockstep`` (the default).  One command is never held longer than ``max_command_hold_s`` of
-  simulated time past the state it was built from (counted from the state's publication, i.e.
-  its sample time plus ``sensor_delay_s``; from the arrival for an untagged command): a late
-  controller pauses the simulated world (like a fieldbus that expects a command every cycle).
+* ``lockstep`` (the default).  The world never runs more than ``max_command_hold_s`` of
+  simulated time past the ``t_ref`` of the newest command received: a late controller pauses
+  the simulated world (like a fieldbus that expects a command every cycle).
   A scheduling stall of this process integrates at most ``max_catch_up_s``.  The world never
   applies a stale torque, but it runs slower than the wall clock whenever it waits.
 * ``realtime``.  The world runs on the wall clock and never waits: every tick integrates the
@@ -29,9 +30,8 @@ Two ways to run the world (``sync``):
   ``realtime_max_catch_up_s`` (1 s; anything beyond is dropped and counted, a sanity cap for a
   suspended process).  A late command is simply late.  Fail-safe: a command is valid until
   ``command_validity_s`` past the time it would take effect had the controller answered at
-  once, i.e. until ``t_state + sensor_delay_s + actuation_delay_s + actuation_jitter_s +
-  command_validity_s`` (``t_state``: the sample time of the state it was built from; for an
-  untagged command its arrival time replaces ``t_state + sensor_delay_s``).  When the applied
+  once, i.e. until ``t_ref + actuation_delay_s + actuation_jitter_s + command_validity_s``
+  (the delays the emulated bus adds on purpose never expire a prompt command).  When the applied
   command expires the holding brake engages (each velocity to zero at the brake's
   deceleration) until a command that is still valid takes effect; a command already expired
   when it becomes due is discarded (counted).  The expiry splits the integration, also inside
@@ -49,8 +49,9 @@ The emulated fieldbus (both modes; :class:`sim_node.fieldbus.DelayLine`, in orde
   simulated time.  The watchdog's brake clears the line (anything in flight is older than
   ``command_timeout_s``); the expiry brake does not: each command in flight is judged by its
   own validity when it becomes due, so a valid one releases the brake as soon as it acts.
-* ``sensor_delay_s``: a joint state is sampled on the publish schedule and returned by
-  :meth:`Drive.tick` that delay later (to one tick), stamped with its sample time.
+* ``sensor_delay_s``: a joint state is sampled on the publish schedule (at the end of a tick)
+  and returned by :meth:`Drive.tick` that delay later (to one tick), stamped with its sample
+  time; when several are due after a gap, the newest.
 
 With no delay, lockstep runs exactly as before these modes existed, on the same (cheapest) code
 path.  Counters (:meth:`Drive.stats`): the real-time factor (simulated / wall time) and the
