@@ -55,6 +55,7 @@ from .models.two_link import TwoLinkModel
 from .node_common import (
     QOS_COMMAND,
     QOS_STREAM,
+    VALID_FOR_PREFIX,
     InputTopic,
     ParameterError,
     QosIncidents,
@@ -214,6 +215,10 @@ class ConstrainedSmcController(LifecycleNode):
         d["actuation_delay"] = declare(self, "actuation_delay", 0.0,
                                        "from sending a command to its effect on the robot (s), an upper "
                                        "estimate (fieldbus, drive); with delay_compensation", True)
+        d["command_validity_margin"] = declare(
+            self, "command_validity_margin", 0.001,
+            "each command carries its validity (layout.dim[0].label valid_for_us=): the age of its state "
+            "+ actuation_delay + one period + this margin (s); a drive that reads it brakes after that", True)
         d["max_prediction_horizon"] = declare(
             self, "max_prediction_horizon", DEFAULT_MAX_HORIZON_S,
             "bound on the prediction horizon (s); a joint state older than this predicts over "
@@ -315,6 +320,7 @@ class ConstrainedSmcController(LifecycleNode):
         stale_steps = max(1, int(math.ceil(state_timeout * rate)))
         actuation_delay = check_non_negative("actuation_delay", v["actuation_delay"])
         horizon = check_positive("max_prediction_horizon", v["max_prediction_horizon"])
+        validity_margin = check_non_negative("command_validity_margin", v["command_validity_margin"])
         if actuation_delay > horizon:
             raise ParameterError(f"parameter 'actuation_delay' ({actuation_delay} s) must not exceed "
                                  f"'max_prediction_horizon' ({horizon} s)")
@@ -325,7 +331,7 @@ class ConstrainedSmcController(LifecycleNode):
                     armature=armature, payload_link=payload_link, description=str(v["robot_description"]),
                     compensate=bool(v["compensate_urdf_friction"]), required=tuple(required),
                     delay_compensation=bool(v["delay_compensation"]), actuation_delay=actuation_delay,
-                    max_horizon=horizon)
+                    max_horizon=horizon, valid_for_base=actuation_delay + 1.0 / rate + validity_margin)
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         changes = {p.name: p.value for p in params}
@@ -416,6 +422,7 @@ class ConstrainedSmcController(LifecycleNode):
         self._predictor = (StatePredictor(model, cfg["actuation_delay"], cfg["max_horizon"], step_s=1.0 / cfg["rate"])
                            if cfg["delay_compensation"] else None)
         self._stale_ages_logged = 0
+        self._valid_for_base = cfg["valid_for_base"]
         self._apply_runtime(cfg)
         self._locks_pending = bool(getattr(model, "locked_joint_names", ()))
         if self._pending_payload is not None and cfg["payload_link"]:
@@ -477,6 +484,9 @@ class ConstrainedSmcController(LifecycleNode):
         for topic in self._inputs.values():
             self._io += topic.subscriptions
         self._cmd = Float64MultiArray()
+        # the command's validity travels in its layout: ros2_control's forward controllers read only data
+        self._valid_dim = MultiArrayDimension(label=VALID_FOR_PREFIX + "0", size=n, stride=n)
+        self._cmd.layout.dim = [self._valid_dim]
         self._state_msg = Float64MultiArray()
         k = len(STATE_FIELDS)
         self._state_msg.layout.dim = [MultiArrayDimension(label="joint", size=n, stride=n * k),
@@ -727,10 +737,10 @@ class ConstrainedSmcController(LifecycleNode):
                 f"first command: bounds upper {[round(v, 4) for v in up]}, lower {[round(v, 4) for v in lo]} "
                 f"rad/s, set by {self.arbiter.limiting}")
         pred = self._predictor
+        t_wall = time.time()  # ROS time of the stamps: the system clock (synchronised across hosts)
         if pred is None:
             q, qd = self._q, self._qd
-        else:  # ROS time of the stamps: the system clock (synchronised across hosts)
-            t_wall = time.time()
+        else:
             q, qd = pred.predict(self._q, self._qd, self._stamp_state, t_wall)
         tau = ctrl.step(q, qd, self._w, up, lo, upd, lod)
         if not math.isfinite(math.fsum(tau)):  # cannot happen with finite inputs
@@ -740,6 +750,8 @@ class ConstrainedSmcController(LifecycleNode):
             return
         self._cmd.data = tau
         self._cmd.layout.data_offset = self._state_tag
+        age = t_wall - self._stamp_state
+        self._valid_dim.label = f"{VALID_FOR_PREFIX}{int(((age if age > 0.0 else 0.0) + self._valid_for_base) * 1e6)}"
         self._cmd_pub.publish(self._cmd)
         if pred is not None:
             pred.record(t_wall, tau)

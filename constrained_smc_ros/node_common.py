@@ -43,6 +43,11 @@ QOS_COMMAND = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, histor
 QOS_LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+#: a torque command may carry its validity: ``layout.dim[0].label`` = this prefix + microseconds
+#: past the sample time of the state it was built from (the tag in ``layout.data_offset``); a
+#: drive that knows it brakes after that instead of holding a stale torque (docs/topics.md)
+VALID_FOR_PREFIX = "valid_for_us="
+
 
 #: the input reader every publisher matches (best effort, volatile: it requests the least of both),
 #: keep last 1, so a node that fell behind computes from the newest sample

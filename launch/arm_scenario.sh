@@ -8,6 +8,7 @@
 #            [--mass-scale S] [--joint-friction-nm F] [--joint-damping D]
 #            [--bag DIR | --no-bag] [--any-host] [--timeout S]
 #            [--sync lockstep|realtime] [--actuation-delay-ms MS] [--jitter-ms MS] [--sensor-delay-ms MS]
+#            [--transport-ms MS] [--delay-compensation on|off]
 #
 # --robot: config/ROBOT.yaml and config/ROBOT_waypoints.yaml, the URDF from example-robot-data.
 # --urdf/--waypoints: your arm; parameters config/arm_defaults.yaml unless --params (docs/your_robot.md).
@@ -21,7 +22,8 @@
 # simulated world for a late controller, realtime never waits (a command 10 ms late brakes); a
 # command acts --actuation-delay-ms (+ 0..--jitter-ms) after it arrives, a joint state is
 # published --sensor-delay-ms after it is sampled; the controller's actuation_delay is the
-# actuation delay plus the jitter, its delay_compensation off in lockstep.
+# actuation delay plus the jitter (plus --transport-ms in realtime), its delay_compensation off
+# in lockstep, on in realtime unless --delay-compensation off.
 # The URDF reaches the nodes on the latched robot_description topic (description_publisher, as
 # robot_state_publisher publishes it).  Discovery stays on localhost unless --any-host.  Waits for
 # the manager to finish, stops every node with SIGINT (also on Ctrl-C or when a node dies),
@@ -41,7 +43,7 @@ mass_scale=""
 friction=""
 damping=""
 
-usage() { sed -n '2,30p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,32p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 fail() { echo "error: $*" >&2; exit 2; }
 value() { [ -n "${2:-}" ] || fail "$1 needs a value (see --help)"; }
 while [ $# -gt 0 ]; do

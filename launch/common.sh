@@ -33,14 +33,18 @@ csmc_defaults() {  # the options both scripts share, before parsing
   act_ms=0
   jitter_ms=0
   sensor_ms=0
+  transport_ms=0.5
+  compensation=on
 }
 
-csmc_bus_option() {  # option value: --sync, --actuation-delay-ms, --jitter-ms, --sensor-delay-ms
-  case "$1" in      # (returns 1 if $1 is none of them)
+csmc_bus_option() {  # option value: --sync, --actuation-delay-ms, --jitter-ms, --sensor-delay-ms,
+  case "$1" in      # --transport-ms, --delay-compensation (returns 1 if $1 is none of them)
     --sync) sync="${2:-}" ;;
     --actuation-delay-ms) act_ms="${2:-}" ;;
     --jitter-ms) jitter_ms="${2:-}" ;;
     --sensor-delay-ms) sensor_ms="${2:-}" ;;
+    --transport-ms) transport_ms="${2:-}" ;;
+    --delay-compensation) compensation="${2:-}" ;;
     *) return 1 ;;
   esac
   [ -n "${2:-}" ] || { echo "error: $1 needs a value (see --help)" >&2; exit 2; }
@@ -58,11 +62,19 @@ csmc_bus_args() {  # the simulator's sync mode and fieldbus, the controller's ho
     lockstep|realtime) ;;
     *) echo "error: --sync must be lockstep or realtime, got '$sync'" >&2; exit 2 ;;
   esac
-  local act jitter sensor horizon max_horizon compensation=on
+  case "$compensation" in
+    on|off) ;;
+    *) echo "error: --delay-compensation must be on or off, got '$compensation'" >&2; exit 2 ;;
+  esac
+  local act jitter sensor transport horizon max_horizon
   act="$(csmc_ms_to_s --actuation-delay-ms "$act_ms")" || exit 2
+  transport="$(csmc_ms_to_s --transport-ms "$transport_ms")" || exit 2
   jitter="$(csmc_ms_to_s --jitter-ms "$jitter_ms")" || exit 2
   sensor="$(csmc_ms_to_s --sensor-delay-ms "$sensor_ms")" || exit 2
-  horizon="$(awk -v a="$act" -v j="$jitter" 'BEGIN { printf "%.6f", a + j }')"
+  # realtime: the command's own way to the drive (ROS transport and the simulator's dispatch,
+  # --transport-ms, measured ~0.3-0.5 ms on one host) is part of the delay too; lockstep waits
+  [ "$sync" = realtime ] || transport=0
+  horizon="$(awk -v a="$act" -v j="$jitter" -v t="$transport" 'BEGIN { printf "%.6f", a + j + t }')"
   sim_bus_args=(-p "sync:=$sync" -p "actuation_delay_s:=$act" -p "actuation_jitter_s:=$jitter"
                 -p "sensor_delay_s:=$sensor")
   # the controller's horizon: the upper estimate of the actuation delay, and a prediction bound
@@ -72,9 +84,9 @@ csmc_bus_args() {  # the simulator's sync mode and fieldbus, the controller's ho
   ctrl_bus_args=(-p "actuation_delay:=$horizon")
   max_horizon="$(awk -v h="$horizon" -v s="$sensor" 'BEGIN { m = h + s + 0.01; if (m > 0.02) printf "%.6f", m }')"
   [ -n "$max_horizon" ] && ctrl_bus_args+=(-p "max_prediction_horizon:=$max_horizon")
-  if [ "$sync" = lockstep ]; then
+  [ "$sync" = lockstep ] && compensation=off
+  if [ "$compensation" = off ]; then
     ctrl_bus_args+=(-p "delay_compensation:=false")
-    compensation=off
   else
     ctrl_bus_args+=(-p "delay_compensation:=true")
   fi

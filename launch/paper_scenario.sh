@@ -6,14 +6,17 @@
 #                            [--bag DIR | --no-bag] [--any-host] [--timeout S]
 #                            [--sync lockstep|realtime] [--actuation-delay-ms MS] [--jitter-ms MS]
 #                            [--sensor-delay-ms MS]
+#                            [--transport-ms MS] [--delay-compensation on|off]
 #
 # --sync: lockstep (default) pauses the simulated world for a late controller; realtime runs it
 # on the wall clock, never waiting (a command 10 ms late brakes until a valid one, the
 # simulator's command_validity).  The emulated fieldbus (default 0): a command takes effect
 # --actuation-delay-ms after it arrives, plus a random 0..--jitter-ms; a joint state is
 # published --sensor-delay-ms after it is sampled, stamped with its sample time.  The
-# controller's actuation_delay is the actuation delay plus the jitter; in lockstep its
-# delay_compensation is off (the world waits for each command; stamps are simulated time).
+# controller's actuation_delay is the actuation delay plus the jitter plus, in realtime,
+# --transport-ms (default 0.5: a command's way to the drive on one host; ~1 across hosts); in
+# lockstep its delay_compensation is off (the world waits for each command; stamps are
+# simulated time), in realtime on unless --delay-compensation off.
 # Starts the nodes with config/two_link.yaml, limits discovery to localhost (unless --any-host),
 # waits for the manager to finish, stops every node with SIGINT (also on Ctrl-C or when a node
 # dies), prints a summary (with the simulator's real-time factor and time paused) and exits 0
@@ -26,7 +29,7 @@ source "$here/common.sh"
 csmc_defaults
 config="$share/config/two_link.yaml"
 
-usage() { sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,24p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 while [ $# -gt 0 ]; do
   csmc_bus_option "$@" && { shift 2; continue; }
   case "$1" in

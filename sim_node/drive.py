@@ -262,10 +262,11 @@ class Drive:
         return self.counts.dropped_s
 
     # -- commands ------------------------------------------------------------------------------
-    def command(self, tau: Sequence[float], tag: int = 0) -> bool:
-        """A command arrived: ``n_commands`` torques (N m) and the tag of the state it was built
-        from (0: none).  Returns False, and changes nothing, unless all torques are finite and
-        there are ``n_commands`` of them."""
+    def command(self, tau: Sequence[float], tag: int = 0, valid_for_s: Optional[float] = None) -> bool:
+        """A command arrived: ``n_commands`` torques (N m), the tag of the state it was built
+        from (0: none) and, if the command carries it, how long past that state's sample time it
+        is valid (s; realtime only, see :meth:`_expiry`).  Returns False, and changes nothing,
+        unless all torques are finite and there are ``n_commands`` of them."""
         if len(tau) != self.n_commands or not all(map(math.isfinite, tau)):
             return False
         self._t_cmd_wall = self._clock()
@@ -283,7 +284,7 @@ class Drive:
         if self.plant.brake_engaged:
             self._release()
 
-    def _command_general(self, tau: Sequence[float], tag: int = 0) -> bool:
+    def _command_general(self, tau: Sequence[float], tag: int = 0, valid_for_s: Optional[float] = None) -> bool:
         """:meth:`command` through the actuation line (realtime, or an actuation delay)."""
         if len(tau) != self.n_commands or not all(map(math.isfinite, tau)):
             return False
@@ -300,8 +301,21 @@ class Drive:
             self._apply(tuple(tau), t_ref)
             return True
         self._t_cmd_plant = t_ref  # lockstep: the newest command received, not the one applied
-        bus.act.push(t_arrival, (tuple(tau), t_ref + bus.validity_s))
+        bus.act.push(t_arrival, (tuple(tau), self._expiry(tag, valid_for_s, t_ref)))
         return True
+
+    def _expiry(self, tag: int, valid_for_s: Optional[float], t_ref: float) -> float:
+        """When a command expires (simulated time).  One that carries its validity (the
+        controller's ``valid_for``: the age of its state plus its prediction horizon, one period
+        and a margin) expires that long after the sample time of its state (known from the tag:
+        the low 32 bits of the stamp in us, within the last ~71 min); any other command
+        ``validity_s`` after ``t_ref`` (the module docstring's rule)."""
+        bus = self._bus
+        if valid_for_s is None or not tag or not self.realtime:
+            return t_ref + bus.validity_s
+        now_us = (self._stamp0_ns + int(self.plant.t * 1e9)) // 1000
+        age_s = ((now_us - tag) & 0xFFFFFFFF) * 1e-6  # of the state the command was built from
+        return self.plant.t - age_s + valid_for_s
 
     def _release(self) -> None:
         self.plant.brake_engaged = False

@@ -24,6 +24,7 @@ from std_msgs.msg import Bool, Float64MultiArray, String
 from constrained_smc_ros.node_common import (
     QOS_LATCHED,
     QOS_STREAM,
+    VALID_FOR_PREFIX,
     InputTopic,
     ParameterError,
     QosIncidents,
@@ -139,7 +140,15 @@ class DriveTopics:
         self._log.info(config.describe())
 
     def _on_command(self, msg: Float64MultiArray) -> None:
-        if not self.drive.command(msg.data, msg.layout.data_offset):
+        # a command may carry its validity: layout.dim[0].label "valid_for_us=<N>" (docs/topics.md)
+        dims = msg.layout.dim
+        valid_for = None
+        if dims and dims[0].label.startswith(VALID_FOR_PREFIX):
+            try:
+                valid_for = int(dims[0].label[len(VALID_FOR_PREFIX):]) * 1e-6
+            except ValueError:
+                valid_for = None
+        if not self.drive.command(msg.data, msg.layout.data_offset, valid_for):
             self._log.warn(f"ignored command {list(msg.data)}: need {self.drive.n_commands} finite torques",
                            throttle_duration_sec=1.0)
 

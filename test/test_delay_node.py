@@ -7,6 +7,9 @@ from __future__ import annotations
 import time
 
 import pytest
+from std_msgs.msg import Float64MultiArray
+
+from constrained_smc_ros.node_common import VALID_FOR_PREFIX
 
 from test_faults import WARN, Robot, assert_close, close_all, expected_tau, running, start_controller, wait_diag
 
@@ -22,7 +25,9 @@ def test_stamp_age_and_horizon_are_measured_and_the_law_runs_on_the_predicted_st
     try:
         robot = Robot(domain_id)
         robot.offset_s = -0.004  # every state was sampled 4 ms before it is published
-        ctrl = _compensating(node_env, tmp_path, "actuation_delay:=0.002")
+        labels = robot.probe.collect(Float64MultiArray, "effort_controller/commands", 100,
+                                     lambda m: [d.label for d in m.layout.dim])
+        ctrl = _compensating(node_env, tmp_path, "actuation_delay:=0.002", "command_validity_margin:=0.001")
         running(robot, ctrl)
         t0 = time.monotonic()
         _, _, v = wait_diag(robot, lambda lv, m, v: v.get("delay_compensation") == "true"
@@ -38,6 +43,11 @@ def test_stamp_age_and_horizon_are_measured_and_the_law_runs_on_the_predicted_st
         raw = expected_tau()
         cmds = robot.cmds(since=t0)
         assert cmds and all(max(abs(a - b) for a, b in zip(c, raw)) > 1e-9 for c in cmds[-20:])
+        # every command carries its validity: its state's age + actuation_delay + one period (4 ms at
+        # 250 Hz) + command_validity_margin, in us past the state's sample time
+        with robot.probe.lock:
+            valid = [int(dims[0][len(VALID_FOR_PREFIX):]) * 1e-6 for dims in labels[-20:]]
+        assert valid and all(0.004 + 0.002 + 0.004 + 0.001 <= x < 0.05 for x in valid), valid
     finally:
         close_all(robot, ctrl)
 

@@ -524,3 +524,35 @@ def test_a_controller_stall_brakes_instead_of_violating_the_bound():
     safe, drive = _paper_loop_with_a_stall(5.63, 0.040, 5.8)
     assert safe < 0.97 and drive.counts.expiries == 1
     assert drive.counts.braked_on_expiry_s == pytest.approx(0.030, abs=2 * PERIOD)
+
+
+@pytest.mark.parametrize("valid_for", [0.003, 0.007])
+def test_realtime_a_command_carrying_its_validity_expires_that_long_past_its_state_sample(valid_for):
+    """The controller's own validity (valid_for_us in the command) wins over command_validity_s:
+    the command stops acting ``valid_for`` after the sample time of the state it was built from."""
+    drive, plant, clock, events = make(sync="realtime", command_validity_s=0.02)
+    last = None
+    for _ in range(5):
+        clock.t += PERIOD
+        s = drive.tick()
+        if s is not None:
+            last = s
+            drive.command((1.0, 2.0, 3.0), s.tag, valid_for)
+    run(drive, clock, 30)  # the controller falls silent
+    released_until = max(t + n * H for t, tau, n, braked in segments(plant) if not braked)
+    assert released_until == pytest.approx(last.t + valid_for, abs=H + 1e-9)
+    assert plant.brake_engaged and drive.brake_cause == "expired" and drive.counts.expiries == 1
+    # a validity already over when the command arrives: discarded, the brake stays
+    now = run(drive, clock, 1)[0]
+    clock.t += 0.004
+    drive.command((1.0, 1.0, 1.0), now.tag, 0.003)
+    run(drive, clock, 1)
+    assert plant.brake_engaged and drive.counts.stale_commands == 1
+
+
+def test_lockstep_ignores_a_carried_validity():
+    drive, plant, clock, events = make()
+    samples = run(drive, clock, 3)
+    drive.command((1.0, 1.0, 1.0), samples[-1].tag, 1e-6)
+    run(drive, clock, 50, answer=True)
+    assert not plant.brake_engaged and drive.counts.expiries == 0
