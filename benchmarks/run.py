@@ -22,6 +22,8 @@ runs the sections in order; each section is a module ``benchmarks/section_*.py``
 9. ``scenario_cpu`` (``section_scenario_cpu``): CPU of each node (controller, simulator, manager,
    recorder) of ``launch/paper_scenario.sh`` during the motion, from ``/proc``, one robot and two
    namespaced robots, with and without recording, and the simulated world's paused time (issue 12).
+11. ``realtime`` (``section_realtime``): free-running ROS runs (``--sync realtime``), plain and with
+    2 ms + 0..1 ms of fieldbus delay, with and without compensation: states over the bound per run.
 10. ``delay`` (``section_delay``): the paper's scenario offline with an actuation delay and jitter,
    with and without the controller's prediction over it (max ratio, T / T_min), and the
    predictor's cost (issue 11).
@@ -70,6 +72,7 @@ from benchmarks import (  # noqa: E402
     section_latency,
     section_node_loop,
     section_offline,
+    section_realtime,
     section_recorder_impact,
     section_robustness,
     section_scenario_cpu,
@@ -93,6 +96,7 @@ SECTIONS: List[Tuple[Union[int, str], Callable[[RunOptions], Section]]] = [
         section_arm,
         section_scenario_cpu,
         section_delay,
+        section_realtime,
     )
 ]
 
