@@ -22,8 +22,9 @@ The effective bound per joint and side is the minimum over the active sources an
   a timed-out source: a bound the controller has not heard yet is never "no bound".  An empty
   message (clear) is a valid first message;
 * a falling bound that carries its rate (4N layout) is followed along that rate until the next
-  message (first-order hold, conservative: only downward, at most to half its value), so a late
-  message never leaves the controller with a bound above the true one.
+  message (first-order hold, conservative: only downward, at most to half its value;
+  :func:`follow_bound`), so a late message never leaves the controller with a bound above the
+  true one.
 
 No ROS and no I/O in this module; times are seconds on any monotonic clock.
 """
@@ -64,6 +65,19 @@ def parse_bounds(data: Sequence[float], n_joints: int) -> Optional[BoundSet]:
     if n == 4 * n_joints:
         return upper, lower, values[2 * n_joints:3 * n_joints], values[3 * n_joints:]
     return upper, lower, None, None
+
+
+def follow_bound(bound: float, rate: float, lag_s: float) -> float:
+    """What a bound message of the 4N layout stands for ``lag_s`` seconds of measurement time
+    after it was received (rad/s): a falling bound (``rate`` < 0, rad/s^2) is followed along its
+    rate (first-order hold), never below half its value; a rising or constant bound is held, and
+    so is any bound at ``lag_s <= 0``.
+
+    The one place of this rule: :meth:`BoundArbiter.effective` applies it, and the manager's
+    send-on-delta (:mod:`constrained_smc_ros.bound_sender`) models the controller with it."""
+    if rate < 0.0 and lag_s > 0.0:
+        return max(bound + rate * lag_s, 0.5 * bound)
+    return bound
 
 
 class _Source:
@@ -227,10 +241,8 @@ class BoundArbiter:
             predict = not src.estimated and lag > 0.0
             for i in range(m):
                 b = src.bounds[i]
-                if predict and src.rates[i] < 0.0:
-                    # a falling bound whose message is late: follow its own rate (first-order hold),
-                    # never below half the message's value; rising bounds are not extrapolated
-                    b = max(b + src.rates[i] * lag, 0.5 * b)
+                if predict and src.rates[i] < 0.0:  # a falling bound whose message is late
+                    b = follow_bound(b, src.rates[i], lag)
                 if b < target[i]:
                     target[i] = b
                     rate[i] = 0.0 if hold else src.rates[i]

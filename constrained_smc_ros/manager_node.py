@@ -12,8 +12,13 @@ Two waypoint sources, one behaviour (:class:`~constrained_smc_ros.waypoints.Sequ
   are the file's; ``joints``, if given, must equal them.  The Table I parameters are ignored.
 
 Publishes the set-point on ``joint_reference`` (transient local, the controlled joints in command
-order), and on every accepted joint state the funnel bound of eq. (61) with its analytic time
-derivative on ``velocity_bounds`` (4N layout: upper, lower, their rates); publishes the payload
+order), and the funnel bound of eq. (61) with a rate on ``velocity_bounds`` (4N layout: upper,
+lower, their rates) when the controller's view of it needs it
+(:class:`~constrained_smc_ros.bound_sender.FunnelStream`: on a new waypoint, before the view could
+rise above the funnel, when it falls ``bounds_tolerance_rad_s`` below it, and every
+``bounds_heartbeat_s``; ``bounds_send_on_delta: false``: the analytic rate on every accepted joint
+state); each message's ``layout.data_offset`` is the tag of the joint state it was computed from
+(low 32 bits of its stamp in us, as the controller's commands carry it); publishes the payload
 (``payload``, Wrench, latched) when its waypoint is reached; logs one line per waypoint.
 ``joint_states`` may carry other joints too; a message in which a controlled joint is missing,
 named twice, or has a non-finite position or velocity is rejected (counted in the status, one
@@ -31,10 +36,13 @@ Cartesian), ``max_velocity_ratio`` (per joint, max |qdot_j| / l_j, with l_j lowe
 ``peak_torque_nm`` (per joint, max |effort_j| of the joint states since the start; None before an
 effort is seen), ``t_s``, ``t0_stamp_s``, ``completed``, ``joints``, ``waypoint_space``
 (cartesian or joint), ``waypoints_file``, ``payload_at``, ``payload_link``,
-``velocity_limits_rad_s``, ``rejected_joint_states``, and ``simulator``: the newest
+``velocity_limits_rad_s``, ``rejected_joint_states``, ``simulator``: the newest
 ``sim_status`` of the simulator (its sync mode, fieldbus delays, ``real_time_factor`` and
 ``paused_s`` since its first command, command expiries: :meth:`sim_node.drive.Drive.stats`;
-published every 0.1 s, so at most that old; None without a simulator that publishes it).
+published every 0.1 s, so at most that old; None without a simulator that publishes it);
+``velocity_bounds_sent`` ({reason: messages}
+since the node started, reasons of :data:`~constrained_smc_ros.bound_sender.REASONS`),
+``velocity_bounds_per_s`` (messages per second of scenario time since the start; None before).
 """
 
 from __future__ import annotations
@@ -62,10 +70,12 @@ from .node_common import (
     check_joints,
     subscriber_nodes,
     volatile_publisher_events,
+    check_non_negative,
     check_positive,
     declare,
     run_node,
 )
+from .bound_sender import FunnelStream, SendOnDeltaParams
 from .params import MODEL_DEFAULTS, model_from_values
 from .waypoints import (
     PAPER_FUNNEL_A_C,
@@ -141,6 +151,8 @@ class WaypointManager(Node):
         self._peak_torque: Optional[List[float]] = None
         self._distance = math.nan
         self._bounds = Float64MultiArray()
+        self._funnel = self._funnel_stream()
+        self._sent_at_start = 0  # bound messages sent before the scenario's time started
         self._index_cache: Dict[Tuple[str, ...], Union[Tuple[int, ...], str]] = {}  # indices or why not
         self.rejected_states = 0
         self._reject_logged = -math.inf
@@ -199,6 +211,29 @@ class WaypointManager(Node):
             raise ParameterError(f"parameter 'joints' {list(joints_param)} differs from the joints "
                                  f"{list(seq.joints)} of waypoints_file {self.waypoints_file!r}")
         return list(seq.joints), seq
+
+    def _funnel_stream(self) -> FunnelStream:
+        """The ``velocity_bounds`` stream from the ``bounds_*`` parameters."""
+        on = bool(declare(self, "bounds_send_on_delta", True,
+                          "publish velocity_bounds only when the controller's view of the funnel needs it "
+                          "(false: on every joint state)", True))
+        d = SendOnDeltaParams()
+        heartbeat = check_positive("bounds_heartbeat_s", declare(
+            self, "bounds_heartbeat_s", d.heartbeat_s,
+            "longest time between velocity_bounds messages (s); keep it well below the controller's "
+            "velocity_bounds_timeout", True))
+        tolerance = check_positive("bounds_tolerance_rad_s", declare(
+            self, "bounds_tolerance_rad_s", d.tolerance_rad_s,
+            "send when the controller's view of the funnel is this far below it (rad/s)", True))
+        latency = check_non_negative("bounds_latency_s", declare(
+            self, "bounds_latency_s", d.latency_s,
+            "largest advance of the joint-state stamps between the state a bound message is computed "
+            "from and its reception by the controller (s)", True))
+        try:
+            params = SendOnDeltaParams(heartbeat, tolerance, latency)
+        except ValueError as exc:
+            raise ParameterError(f"parameters 'bounds_*': {exc}") from None
+        return FunnelStream(self.seq, params, enabled=on)
 
     @staticmethod
     def _check_limits(limits: Optional[Sequence[float]], n: int) -> Optional[List[float]]:
@@ -271,6 +306,9 @@ class WaypointManager(Node):
             "payload_link": None if payload is None else payload.link,
             "rejected_joint_states": self.rejected_states,
             "simulator": self._sim_status,
+            "velocity_bounds_sent": dict(self._funnel.sent),
+            "velocity_bounds_per_s": (round((self._funnel.sender.total - self._sent_at_start) / self._t_now, 2)
+                                      if self._t0 is not None and self._t_now > 0.0 else None),
         }
 
     def _publish_status(self, state: str) -> Dict[str, object]:
@@ -344,6 +382,7 @@ class WaypointManager(Node):
         if self._t0 is None and (not self.wait_for_brake or self._braked is False
                                  or any(e != 0.0 for e in msg.effort)):
             self._t0 = stamp
+            self._sent_at_start = self._funnel.sender.total
             self.get_logger().info(f"motion started: moving to {self.seq.target.name}")
             self._check_start(q)
             self._publish_status("running")
@@ -363,9 +402,12 @@ class WaypointManager(Node):
                 self.get_logger().info(
                     f"t = {t:6.2f} s  -> {doc['active']}  distance {self.seq.distance_text(self._distance)}  "
                     f"max |qdot|/l = {self._ratios_text()}")
-        bounds, rates = self.seq.funnel(q, qd)  # eq. (61), analytic rate
-        self._bounds.data = bounds + bounds + rates + rates
-        self._bounds_pub.publish(self._bounds)
+        data = self._funnel.on_state(stamp, time.monotonic(), q, qd)  # eq. (61), when needed
+        if data is not None:
+            st = msg.header.stamp
+            self._bounds.data = data
+            self._bounds.layout.data_offset = ((st.sec * 1_000_000 + st.nanosec // 1000) & 0xFFFFFFFF) or 1
+            self._bounds_pub.publish(self._bounds)
 
     def _monitor(self, q: Sequence[float], qd: Sequence[float], eff: Optional[Sequence[float]]) -> None:
         """|qdot_j| / l_j with the active waypoint's bound (eq. 61), lowered to the joint's

@@ -13,7 +13,8 @@ Two sequencers share one interface (:class:`Sequencer`):
 
 Both bound every joint's velocity by the funnel of eq. (61) toward the active waypoint,
 ``l_j = (a (w_j - q_j)^2 + b) * 2 pi / 360`` rad/s (``a`` in deg/s per rad^2, ``b`` in deg/s),
-and give its analytic time derivative.
+and give its analytic time derivative (and the second one, :func:`funnel_bound_curvature`, which
+the manager's send-on-delta needs).
 
 No ROS and no I/O in this module except :func:`load_joint_waypoints` reading its file.
 """
@@ -57,6 +58,16 @@ def funnel_bound_rate(
 ) -> float:
     """Analytic time derivative of eq. (61) along the motion, rad/s^2: ``-2 a_c (WP_q - q) q_dot * 2 pi/360``."""
     return -2.0 * a_c * (target_rad - q_rad) * q_dot_rad_s * DEG
+
+
+def funnel_bound_curvature(
+    target_rad: float, q_rad: float, q_dot_rad_s: float, q_ddot_rad_s2: float, a_c: float = PAPER_FUNNEL_A_C
+) -> float:
+    """Second time derivative of eq. (61) along the motion, rad/s^3:
+    ``2 a_c (q_dot^2 - (WP_q - q) q_ddot) * 2 pi/360``.  Negative (the bound is concave in time,
+    so its tangent runs above it) while the joint accelerates toward its set-point faster than
+    ``q_dot^2 / (WP_q - q)``."""
+    return 2.0 * a_c * (q_dot_rad_s * q_dot_rad_s - (target_rad - q_rad) * q_ddot_rad_s2) * DEG
 
 
 def joint_indices(names: Sequence[str], joints: Sequence[str]) -> Tuple[int, ...]:
@@ -162,6 +173,8 @@ class Sequencer(Protocol):
 
     def funnel(self, q: Sequence[float], q_dot: Sequence[float]) -> Tuple[List[float], List[float]]: ...
 
+    def funnel_curvature(self, q: Sequence[float], q_dot: Sequence[float], q_ddot: Sequence[float]) -> List[float]: ...
+
     def describe(self) -> str: ...
 
     def distance_text(self, d: float) -> str: ...
@@ -240,6 +253,12 @@ class _FunnelSequencer:
             bounds.append((a * e * e + b) * DEG)  # eq. (61)
             rates.append(-2.0 * a * e * v * DEG)  # its derivative along the motion
         return bounds, rates
+
+    def funnel_curvature(self, q: Sequence[float], q_dot: Sequence[float], q_ddot: Sequence[float]) -> List[float]:
+        """Second time derivatives of the funnel bounds toward the active goal (rad/s^3, per joint,
+        :func:`funnel_bound_curvature`) for the joint accelerations ``q_ddot`` (rad/s^2)."""
+        a = self.funnel_a
+        return [funnel_bound_curvature(w, x, v, acc, a) for w, x, v, acc in zip(self.target.q, q, q_dot, q_ddot)]
 
     def distance_text(self, d: float) -> str:
         """``d`` (in :attr:`distance_unit`) for a log line."""
