@@ -28,6 +28,7 @@ The load average is taken at the end of every run.  Never imports rclpy.
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import shutil
@@ -38,10 +39,18 @@ import sys
 import tempfile
 import threading
 import time
+from collections import deque
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Deque, Dict, List, Optional, Sequence, Tuple
 
 from benchmarks.common import RunOptions, Section, fmt, load_avg, load_rosutil
+from constrained_smc_ros.bound_sender import FunnelStream, SendOnDeltaParams
+from constrained_smc_ros.bounds import BoundArbiter
+from constrained_smc_ros.controller import ConstrainedController
+from constrained_smc_ros.models.two_link import TwoLinkModel
+from constrained_smc_ros.two_link import TwoLinkParams
+from constrained_smc_ros.waypoints import WaypointSequencer, make_waypoints
+from sim_node.offline import ScenarioConfig, run_scenario
 
 NUMBER = 9
 KEY = "scenario_cpu"
@@ -400,6 +409,98 @@ def run_launches(namespaces: Sequence[str], record: bool, quick: bool, *, python
                     pass
         lease.release()
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+# ----------------------------------------------------------------------------- offline: the bound stream
+
+
+#: the controller's side of the offline bound stream: config/two_link.yaml's values
+OFFLINE_MAX_VELOCITY = math.pi
+OFFLINE_BOUNDS_TIMEOUT_S = 0.1
+OFFLINE_FALLBACK = 0.2
+#: the start of the motion, left out of ``worst_excess_after_start_rad_s``: the first message is
+#: computed at rest, where no acceleration is known yet (docs/cpu_profile.md)
+OFFLINE_START_S = 0.01
+
+
+class _StreamedBoundsController:
+    """The paper's controller obeying what a :class:`BoundArbiter` makes of the manager's
+    ``velocity_bounds`` stream (:class:`FunnelStream`), delivered ``lag`` periods late, with the
+    controller's bound at every step compared with the true funnel at the same state."""
+
+    def __init__(self, cfg: ScenarioConfig, model: TwoLinkParams, params: SendOnDeltaParams,
+                 send_on_delta: bool, lag: int) -> None:
+        self.inner = ConstrainedController(cfg.smc, TwoLinkModel(model), cfg.margin_rad_s)
+        # the manager's sequencer, fed the same states as the run's own, switches with it
+        self.seq = WaypointSequencer(make_waypoints(cfg.waypoints, model), model, cfg.switch_distance_m,
+                                     cfg.payload_at)
+        self.stream = FunnelStream(self.seq, params, send_on_delta)
+        self.arbiter = BoundArbiter(2, [OFFLINE_MAX_VELOCITY] * 2, cfg.smc.eta_dot_max,
+                                    {"velocity_bounds": OFFLINE_BOUNDS_TIMEOUT_S}, fallback=OFFLINE_FALLBACK)
+        self.arbiter.expect("velocity_bounds", True)  # required_bound_sources
+        self.period = 1.0 / cfg.rate_hz
+        self.lag = lag
+        self.k = 0
+        #: (step before which it is taken, data, stamp the controller has when it takes it)
+        self.in_flight: Deque[Tuple[int, List[float], float]] = deque()
+        self.worst = -math.inf
+        self.worst_t = math.nan
+        self.worst_after_start = -math.inf
+        self.worst_after_start_t = math.nan
+
+    def step(self, q: Sequence[float], q_dot: Sequence[float], w: Sequence[float], upper: Sequence[float],
+             lower: Sequence[float], upper_dot: Sequence[float], lower_dot: Sequence[float]) -> Tuple[float, ...]:
+        k = self.k
+        self.k += 1
+        t = k * self.period  # the state's stamp; also the wall clock (no pauses offline)
+        self.seq.update(t, q)
+        data = self.stream.on_state(t, t, q, q_dot)
+        if data is not None:
+            # taken by the controller once it has the state ``lag`` periods newer, used from the next
+            # step on; the first is sent while the arm is braked at A, so it is there before the motion
+            self.in_flight.append((k + self.lag + 1, data, (k + self.lag) * self.period) if k else (0, data, 0.0))
+        while self.in_flight and self.in_flight[0][0] <= k:
+            _, d, t_data = self.in_flight.popleft()
+            self.arbiter.update("velocity_bounds", t_data, d, t_data)
+        up, lo, upd, lod = self.arbiter.effective(t, t)
+        truth = self.seq.bounds(q)
+        for j, l in enumerate(truth):
+            x = max(up[j], lo[j]) - l
+            if x > self.worst:
+                self.worst, self.worst_t = x, t
+            if t >= OFFLINE_START_S and x > self.worst_after_start:
+                self.worst_after_start, self.worst_after_start_t = x, t
+        return self.inner.step(q, q_dot, w, up, lo, upd, lod)
+
+
+def offline_bound_stream(params: SendOnDeltaParams = SendOnDeltaParams(), send_on_delta: bool = True,
+                         lag: int = 0, cfg: Optional[ScenarioConfig] = None) -> Dict[str, Any]:
+    """The offline paper scenario (``sim_node.offline.run_scenario``: plant, friction, payload,
+    monitor at every plant step) with the controller obeying the manager's ``velocity_bounds``
+    stream as its :class:`BoundArbiter` takes it: each message taken when the controller's newest
+    state is ``lag`` periods newer than the state it was computed from (0: before the next state).
+
+    Returns B, C (s), max |qdot_j| / l_j, messages per simulated second and per reason, and the
+    worst excess of the controller's bound over the true funnel at the same state (rad/s), over
+    the whole motion and after its first ``OFFLINE_START_S``, with the time it occurred."""
+    cfg = cfg or ScenarioConfig()
+    made: List[_StreamedBoundsController] = []
+
+    def factory(c: ScenarioConfig, model: TwoLinkParams) -> _StreamedBoundsController:
+        made.append(_StreamedBoundsController(c, model, params, send_on_delta, lag))
+        return made[-1]
+
+    metrics, _ = run_scenario(cfg, controller_factory=factory)
+    ctl = made[0]
+    sim_s = float(metrics["sim_time_s"])  # type: ignore[arg-type]
+    reached = metrics["t_waypoints"]
+    return {"send_on_delta": send_on_delta, "lag_periods": lag, "completed": metrics["completed"],
+            "t_b_s": reached.get("B"), "t_c_s": reached.get("C"),  # type: ignore[union-attr]
+            "max_velocity_ratio": metrics["max_velocity_ratio"],
+            "messages": ctl.stream.sender.total, "messages_per_s": ctl.stream.sender.total / sim_s,
+            "sent": dict(ctl.stream.sent), "worst_excess_rad_s": ctl.worst, "worst_excess_t_s": ctl.worst_t,
+            "worst_excess_after_start_rad_s": ctl.worst_after_start,
+            "worst_excess_after_start_t_s": ctl.worst_after_start_t}
 
 
 # ----------------------------------------------------------------------------- the section

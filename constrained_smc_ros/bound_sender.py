@@ -68,6 +68,9 @@ from .waypoints import AnyWaypoint, Sequencer
 #: what a sent message is placed below the truth (rad/s); the ``unsafe`` test fires at half of it,
 #: so the rest absorbs the error of the truth's second-order expansion over one period
 GUARD_RAD_S = 2e-5
+#: a heartbeat is due this much before ``heartbeat_s`` (s): stamps of whole periods, summed in
+#: floating point, reach it at the state they should
+HEARTBEAT_SLACK_S = 1e-6
 #: the reasons a message is sent (keys of :attr:`BoundSender.sent`)
 REASONS = ("first", "target", "stamp", "heartbeat", "unsafe", "conservative", "every_state")
 
@@ -138,7 +141,8 @@ class BoundSender:
                 reason = "first"
             elif stamp_s < self._t_sent:
                 reason = "stamp"
-            elif stamp_s - self._t_sent >= p.heartbeat_s or wall_s - self._wall_sent >= p.heartbeat_s:
+            elif (stamp_s - self._t_sent >= p.heartbeat_s - HEARTBEAT_SLACK_S
+                  or wall_s - self._wall_sent >= p.heartbeat_s - HEARTBEAT_SLACK_S):
                 reason = "heartbeat"
             else:
                 advance = stamp_s - self._t_prev if stamp_s > self._t_prev else 0.0

@@ -42,7 +42,7 @@ effort is seen), ``t_s``, ``t0_stamp_s``, ``completed``, ``joints``, ``waypoint_
 published every 0.1 s, so at most that old; None without a simulator that publishes it);
 ``velocity_bounds_sent`` ({reason: messages}
 since the node started, reasons of :data:`~constrained_smc_ros.bound_sender.REASONS`),
-``velocity_bounds_per_s`` (messages per second of scenario time since the start; None before).
+``velocity_bounds_per_s`` (messages per second of wall time since the motion started; None before).
 """
 
 from __future__ import annotations
@@ -153,6 +153,7 @@ class WaypointManager(Node):
         self._bounds = Float64MultiArray()
         self._funnel = self._funnel_stream()
         self._sent_at_start = 0  # bound messages sent before the scenario's time started
+        self._wall_t0 = math.nan  # monotonic wall time (s) at which it started
         self._index_cache: Dict[Tuple[str, ...], Union[Tuple[int, ...], str]] = {}  # indices or why not
         self.rejected_states = 0
         self._reject_logged = -math.inf
@@ -307,9 +308,15 @@ class WaypointManager(Node):
             "rejected_joint_states": self.rejected_states,
             "simulator": self._sim_status,
             "velocity_bounds_sent": dict(self._funnel.sent),
-            "velocity_bounds_per_s": (round((self._funnel.sender.total - self._sent_at_start) / self._t_now, 2)
-                                      if self._t0 is not None and self._t_now > 0.0 else None),
+            "velocity_bounds_per_s": self._bounds_per_s(),
         }
+
+    def _bounds_per_s(self) -> Optional[float]:
+        """``velocity_bounds`` messages per second of wall time since the motion started."""
+        wall = time.monotonic() - self._wall_t0
+        if not wall > 0.0:  # not started (nan)
+            return None
+        return round((self._funnel.sender.total - self._sent_at_start) / wall, 2)
 
     def _publish_status(self, state: str) -> Dict[str, object]:
         doc = self.status(state)
@@ -383,6 +390,7 @@ class WaypointManager(Node):
                                  or any(e != 0.0 for e in msg.effort)):
             self._t0 = stamp
             self._sent_at_start = self._funnel.sender.total
+            self._wall_t0 = time.monotonic()
             self.get_logger().info(f"motion started: moving to {self.seq.target.name}")
             self._check_start(q)
             self._publish_status("running")
