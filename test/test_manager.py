@@ -16,6 +16,7 @@ from geometry_msgs.msg import Wrench
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
+from constrained_smc_ros.bound_sender import GUARD_RAD_S
 from constrained_smc_ros.node_common import QOS_LATCHED
 from constrained_smc_ros.waypoints import DEG, load_joint_waypoints
 from rosutil import REPO, NodeProcess, Probe, wait_for
@@ -43,7 +44,9 @@ class FakeRobot:
         self.pub = node.create_publisher(JointState, "joint_states", 10)
         self.refs = self.probe.collect(JointState, "joint_reference", QOS_LATCHED,
                                        lambda m: (list(m.name), list(m.position)))
-        self.bounds = self.probe.collect(Float64MultiArray, "velocity_bounds", 10, lambda m: list(m.data))
+        self.bounds = self.probe.collect(Float64MultiArray, "velocity_bounds", 10,
+                                         lambda m: (list(m.data), m.layout.data_offset))
+        self.state_tags: List[int] = []  # of every state published
         self.payloads = self.probe.collect(Wrench, "payload", QOS_LATCHED,
                                            lambda m: (m.force.x, m.force.y, m.force.z))
         self.status = self.probe.collect(String, "manager_status", QOS_LATCHED, lambda m: json.loads(m.data))
@@ -73,6 +76,8 @@ class FakeRobot:
         msg.position = [by_name[n][0] for n in names]
         msg.velocity = [by_name[n][1] for n in names]
         msg.effort = [by_name[n][2] for n in names]
+        with self.probe.lock:
+            self.state_tags.append(((ns // 1000) & 0xFFFFFFFF) or 1)
         self.pub.publish(msg)
 
     def last(self, items: list):
@@ -107,14 +112,21 @@ def test_manager_runs_a_joint_space_file(node_env, domain_id, tmp_path: Path) ->
         assert "['panda_joint7'] are missing" in out, out
         assert robot.bounds == []
 
-        # with the fingers as extra joints: accepted, 4N bounds of eq. (61) toward B with their rates
+        # with the fingers as extra joints: accepted, 4N bounds of eq. (61) toward B with their rates.
+        # States come every 20 ms, the heartbeat: each is sent.  The velocities are constant, so the
+        # funnel is convex in time and the message is its tangent, shifted down by what it falls in
+        # the 1 ms reception allowance and by the guard (constrained_smc_ros.bound_sender)
         robot.set_state(TASK.start)
-        wait_for(lambda: robot.last(robot.bounds) is not None, 20, "velocity_bounds", procs=procs)
-        data = robot.last(robot.bounds)
+        wait_for(lambda: len(robot.bounds) >= 3, 20, "three velocity_bounds messages", procs=procs)
+        data = robot.last(robot.bounds)[0]
         assert len(data) == 4 * 7
         l = eq61(b, TASK.start)
         rates = [-2.0 * TASK.funnel_a * (wj - qj) * v * DEG for wj, qj, v in zip(b, TASK.start, QD)]
-        assert data == pytest.approx(l + l + rates + rates, rel=1e-12)
+        sent = [lj + min(0.0, rj) * 0.001 - GUARD_RAD_S for lj, rj in zip(l, rates)]
+        assert data == pytest.approx(sent + sent + rates + rates, rel=1e-12)
+        # each message names the state it was computed from (layout.data_offset: the stamp's tag)
+        with robot.probe.lock:
+            assert {tag for _, tag in robot.bounds} <= set(robot.state_tags)
         wait_for(lambda: (robot.last(robot.status) or {}).get("state") == "running", 20, "running", procs=procs)
         assert robot.payloads == []
 
@@ -149,6 +161,10 @@ def test_manager_runs_a_joint_space_file(node_env, domain_id, tmp_path: Path) ->
     assert ratio[6] == pytest.approx(QD[6] / 0.1, rel=1e-4)
     assert ratio[:6] == pytest.approx([QD[j] / (TASK.funnel_b * DEG) for j in range(6)], rel=1e-4)
     assert math.isfinite(s["t0_stamp_s"]) and s["reached"]["C"] >= s["reached"]["B"] >= 0.0
+    # the bound messages by reason: the first, the set-point C, and heartbeats (a state every 20 ms)
+    by_reason = s["velocity_bounds_sent"]
+    assert by_reason["first"] == 1 and by_reason["target"] == 1 and by_reason["heartbeat"] >= 2
+    assert by_reason["every_state"] == 0 and 0.0 < s["velocity_bounds_per_s"] <= 60.0
 
 
 def test_manager_parameter_errors(node_env, tmp_path: Path) -> None:
@@ -161,6 +177,8 @@ def test_manager_parameter_errors(node_env, tmp_path: Path) -> None:
         (["-p", f"waypoints_file:={bad}"], None, "key 'tolerance_rad' must be > 0"),
         (["-p", f"waypoints_file:={tmp_path / 'none.yaml'}"], None, "cannot read the waypoint file"),
         (["-p", f"waypoints_file:={PANDA}", "-p", "velocity_limits:=[1.0, 2.0]"], None, "'velocity_limits' must be 7"),
+        (["-p", f"waypoints_file:={PANDA}", "-p", "bounds_latency_s:=0.05"], None, "latency_s must be >= 0 and below"),
+        (["-p", f"waypoints_file:={PANDA}", "-p", "bounds_heartbeat_s:=0"], None, "'bounds_heartbeat_s' must be > 0"),
         # the two-link parameter file names joint1, joint2: not the file's joints
         (["-p", f"waypoints_file:={PANDA}"], REPO / "config" / "two_link.yaml", "'joints' ['joint1', 'joint2']"),
     ]

@@ -55,15 +55,19 @@ def _run_launch(node_env, tmp_path, *args: str, bag: bool = False, timeout: floa
 def test_launch_script_completes_the_paper_scenario(node_env, domain_id, tmp_path, offline_1khz):
     probe = Probe(domain_id)
     try:
-        states = probe.collect(JointState, "joint_states", 100, joint_state_row)
+        received = probe.collect(JointState, "joint_states", 100, lambda m: (joint_state_row(m), time.monotonic()))
+        bounds_wall = probe.collect(Float64MultiArray, "velocity_bounds", 100, lambda m: time.monotonic())
         rc, out = _run_launch(node_env, tmp_path, bag=True)
         assert rc == 0, out[-4000:]
         assert "C: reached at" in out and "completed without bound violation" in out
         summary = read_summary(tmp_path / "run" / "summary.json")
         assert summary["reached"].keys() == {"B", "C"}
         with probe.lock:
-            rows = list(states)
+            rows = [r for r, _ in received]
+            walls = [w for _, w in received]
+            bounds_received = list(bounds_wall)
         assert len(rows) > 5000, f"only {len(rows)} joint states received"
+        _check_bound_rate(rows, walls, bounds_received, summary)
         worst, reached, _ = funnel_ratios(rows)
         assert reached == ["B", "C"]
         assert max(worst) < 1.0, f"max |qdot_j|/l_j = {worst}"
@@ -77,6 +81,23 @@ def test_launch_script_completes_the_paper_scenario(node_env, domain_id, tmp_pat
         _check_bag(tmp_path / "run" / "bag", tmp_path)
     finally:
         probe.close()
+
+
+def _check_bound_rate(rows, walls, bounds_received, summary) -> None:
+    """velocity_bounds is sent on delta: over the motion (the probe's wall time from the first
+    state to the state at C) at most one heartbeat per 20 ms of stamps or of wall time, plus 2 % of
+    the states (1 kHz of stamps) for the other reasons.  A bound on every state would be 1000 per
+    second of stamps."""
+    t0, t_c = summary["t0_stamp_s"], summary["t0_stamp_s"] + summary["reached"]["C"]
+    window = [k for k, r in enumerate(rows) if t0 <= r[0] <= t_c]
+    w0, w1 = walls[window[0]], walls[window[-1]]
+    n = sum(1 for w in bounds_received if w0 <= w <= w1)
+    stamps_s, wall_s = t_c - t0, w1 - w0
+    print(f"velocity_bounds: {n} messages over {stamps_s:.2f} s of stamps, {wall_s:.2f} s of wall time "
+          f"({n / wall_s:.1f} per wall second); manager: {summary['velocity_bounds_sent']}, "
+          f"{summary['velocity_bounds_per_s']} per wall second")
+    assert 0 < n <= (stamps_s + wall_s) / 0.02 + 0.02 * 1000.0 * stamps_s
+    assert summary["velocity_bounds_sent"]["every_state"] == 0
 
 
 def _check_simulator_summary(summary, out: str, sync: str) -> dict:
