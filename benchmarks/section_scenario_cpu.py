@@ -28,6 +28,7 @@ The load average is taken at the end of every run.  Never imports rclpy.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -41,16 +42,14 @@ import threading
 import time
 from collections import deque
 from pathlib import Path
-from typing import Any, Callable, Deque, Dict, List, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Any, Callable, Deque, Dict, List, Optional, Sequence, Tuple
 
 from benchmarks.common import RunOptions, Section, fmt, load_avg, load_rosutil
-from constrained_smc_ros.bound_sender import FunnelStream, SendOnDeltaParams
-from constrained_smc_ros.bounds import BoundArbiter
-from constrained_smc_ros.controller import ConstrainedController
-from constrained_smc_ros.models.two_link import TwoLinkModel
-from constrained_smc_ros.two_link import TwoLinkParams
-from constrained_smc_ros.waypoints import WaypointSequencer, make_waypoints
-from sim_node.offline import ScenarioConfig, run_scenario
+
+if TYPE_CHECKING:  # the offline bound stream imports these when it runs (the profiled nodes import this module)
+    from constrained_smc_ros.bound_sender import SendOnDeltaParams
+    from constrained_smc_ros.two_link import TwoLinkParams
+    from sim_node.offline import ScenarioConfig
 
 NUMBER = 9
 KEY = "scenario_cpu"
@@ -68,12 +67,18 @@ NODES: Dict[str, str] = {
 }
 #: the last waypoint of config/two_link.yaml
 LAST_WAYPOINT = "C"
-#: the four configurations: (key, namespaces, recording)
-CONFIGS: List[Tuple[str, Tuple[str, ...], bool]] = [
-    ("one robot, recording", ("",), True),
-    ("one robot, --no-bag", ("",), False),
-    ("two robots, recording", ("robot1", "robot2"), True),
-    ("two robots, --no-bag", ("robot1", "robot2"), False),
+#: suffix of a configuration's key whose manager publishes velocity_bounds on every joint state
+#: (``bounds_send_on_delta: false``: the behaviour before send-on-delta, for the before/after)
+EVERY_STATE = ", bounds every state"
+#: the configurations: (key, namespaces, recording, velocity_bounds sent on delta); each with
+#: send-on-delta (the default) and with bounds on every state, run interleaved
+CONFIGS: List[Tuple[str, Tuple[str, ...], bool, bool]] = [
+    (key + suffix, namespaces, record, on)
+    for key, namespaces, record in (("one robot, recording", ("",), True),
+                                    ("one robot, --no-bag", ("",), False),
+                                    ("two robots, recording", ("robot1", "robot2"), True),
+                                    ("two robots, --no-bag", ("robot1", "robot2"), False))
+    for suffix, on in (("", True), (EVERY_STATE, False))
 ]
 QUICK_DELAY_S = 0.5
 QUICK_WINDOW_S = 3.0
@@ -185,7 +190,7 @@ class Launch:
 
     def __init__(self, ns: str, domain: int, record: bool, env: Dict[str, str], run_dir: str,
                  on_event: Optional[Callable[["Launch", str], None]] = None, python: Optional[str] = None,
-                 timeout_s: float = 90.0) -> None:
+                 timeout_s: float = 90.0, params_file: Optional[str] = None) -> None:
         self.ns = ns
         self.record = record
         self.run_dir = run_dir
@@ -203,6 +208,8 @@ class Launch:
             argv += ["--namespace", ns]
         if not record:
             argv.append("--no-bag")
+        if params_file is not None:
+            argv += ["--params", params_file]
         env = dict(env, CSMC_PYTHON=python or sys.executable, CSMC_RUN_DIR=run_dir)
         self.proc = subprocess.Popen(argv, env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      start_new_session=True, text=True, errors="replace", bufsize=1)
@@ -271,6 +278,17 @@ class Launch:
     def output(self) -> str:
         return "".join(line for _, line in self.lines)
 
+    def summary(self) -> Dict[str, Any]:
+        """From the manager's summary: the times B and C were reached (s) and its
+        ``velocity_bounds`` messages (per wall second since the start, and by reason); {} if none."""
+        try:
+            with open(os.path.join(self.run_dir, "summary.json")) as f:
+                doc = json.load(f)
+        except (OSError, ValueError):
+            return {}
+        return {k: doc.get(k) for k in ("reached", "max_velocity_ratio", "velocity_bounds_per_s",
+                                        "velocity_bounds_sent")}
+
     def paused(self, until: float = float("inf")) -> Dict[str, Optional[float]]:
         """Wall time minus simulated time between the manager's ``motion started`` line and its
         last line with a ``t = ...`` that arrived by ``until`` (monotonic): ms and % of that wall time."""
@@ -287,17 +305,32 @@ class Launch:
 # ----------------------------------------------------------------------------- one configuration run
 
 
+def every_state_params(folder: str) -> str:
+    """A copy of the launch script's parameter file whose manager publishes ``velocity_bounds``
+    on every joint state (``bounds_send_on_delta: false``); its path."""
+    import yaml  # PyYAML comes with rclpy
+
+    with open(os.path.join(REPO, "config", "two_link.yaml")) as f:
+        doc = yaml.safe_load(f)
+    doc["/**/waypoint_manager"]["ros__parameters"]["bounds_send_on_delta"] = False
+    path = os.path.join(folder, "two_link_bounds_every_state.yaml")
+    with open(path, "w") as f:
+        yaml.safe_dump(doc, f)
+    return path
+
+
 def run_launches(namespaces: Sequence[str], record: bool, quick: bool, *, python: Optional[str] = None,
                  extra_env: Optional[Dict[str, str]] = None,
                  on_window: Optional[Callable[[Launch, str], None]] = None,
-                 motion_timeout_s: float = 60.0) -> Dict[str, Any]:
+                 motion_timeout_s: float = 60.0, send_on_delta: bool = True) -> Dict[str, Any]:
     """Start one launch script per namespace (together, one fresh domain), measure every node over
     one common window, wait for the scripts; return the run's figures.  The window opens when the
     last robot's motion started (``--quick``: ``QUICK_DELAY_S`` later) and closes when the first
     robot reaches the last waypoint (``--quick``: ``QUICK_WINDOW_S`` later, then every script is
     interrupted), so that the nodes of all robots are measured over the same interval.
     ``on_window(launch, "start" | "end")`` is called for every launch at both edges (the
-    profiles use it)."""
+    profiles use it).  ``send_on_delta`` False: the managers publish ``velocity_bounds`` on every
+    joint state (:func:`every_state_params`)."""
     ru = load_rosutil()
     lease = ru.DomainLease()
     tmp = tempfile.mkdtemp(prefix="csmc_scpu_")
@@ -338,12 +371,14 @@ def run_launches(namespaces: Sequence[str], record: bool, quick: bool, *, python
         if kind == "end":
             done.set()
 
-    row: Dict[str, Any] = {"namespaces": list(namespaces), "record": record}
+    row: Dict[str, Any] = {"namespaces": list(namespaces), "record": record, "send_on_delta": send_on_delta}
     t_begin = time.monotonic()
     try:
+        params_file = None if send_on_delta else every_state_params(tmp)
         for k, ns in enumerate(namespaces):
             run_dir = os.path.join(tmp, f"run{k}")
-            launches.append(Launch(ns, lease.domain_id, record, env, run_dir, on_event, python=python))
+            launches.append(Launch(ns, lease.domain_id, record, env, run_dir, on_event, python=python,
+                                   params_file=params_file))
         deadline = time.monotonic() + 40.0 + motion_timeout_s
         while not done.is_set() and time.monotonic() < deadline:
             for launch in launches:
@@ -374,7 +409,7 @@ def run_launches(namespaces: Sequence[str], record: bool, quick: bool, *, python
                                  "completed": "completed without bound violation" in launch.output(),
                                  "reached": dict(launch.reached), "pids": dict(launch.pids),
                                  "sim_log_paused_ms": launch.sim_in_all_ms,
-                                 "sim_pause_warnings": launch.sim_pause_warnings}
+                                 "sim_pause_warnings": launch.sim_pause_warnings, "summary": launch.summary()}
             if a is None or b is None:
                 r["error"] = ("no motion window (" + ("no start" if a is None else "no end") + "): "
                               + launch.output()[-1500:])
@@ -428,8 +463,14 @@ class _StreamedBoundsController:
     ``velocity_bounds`` stream (:class:`FunnelStream`), delivered ``lag`` periods late, with the
     controller's bound at every step compared with the true funnel at the same state."""
 
-    def __init__(self, cfg: ScenarioConfig, model: TwoLinkParams, params: SendOnDeltaParams,
+    def __init__(self, cfg: "ScenarioConfig", model: "TwoLinkParams", params: "SendOnDeltaParams",
                  send_on_delta: bool, lag: int) -> None:
+        from constrained_smc_ros.bound_sender import FunnelStream
+        from constrained_smc_ros.bounds import BoundArbiter
+        from constrained_smc_ros.controller import ConstrainedController
+        from constrained_smc_ros.models.two_link import TwoLinkModel
+        from constrained_smc_ros.waypoints import WaypointSequencer, make_waypoints
+
         self.inner = ConstrainedController(cfg.smc, TwoLinkModel(model), cfg.margin_rad_s)
         # the manager's sequencer, fed the same states as the run's own, switches with it
         self.seq = WaypointSequencer(make_waypoints(cfg.waypoints, model), model, cfg.switch_distance_m,
@@ -473,8 +514,8 @@ class _StreamedBoundsController:
         return self.inner.step(q, q_dot, w, up, lo, upd, lod)
 
 
-def offline_bound_stream(params: SendOnDeltaParams = SendOnDeltaParams(), send_on_delta: bool = True,
-                         lag: int = 0, cfg: Optional[ScenarioConfig] = None) -> Dict[str, Any]:
+def offline_bound_stream(params: Optional["SendOnDeltaParams"] = None, send_on_delta: bool = True,
+                         lag: int = 0, cfg: Optional["ScenarioConfig"] = None) -> Dict[str, Any]:
     """The offline paper scenario (``sim_node.offline.run_scenario``: plant, friction, payload,
     monitor at every plant step) with the controller obeying the manager's ``velocity_bounds``
     stream as its :class:`BoundArbiter` takes it: each message taken when the controller's newest
@@ -482,12 +523,17 @@ def offline_bound_stream(params: SendOnDeltaParams = SendOnDeltaParams(), send_o
 
     Returns B, C (s), max |qdot_j| / l_j, messages per simulated second and per reason, and the
     worst excess of the controller's bound over the true funnel at the same state (rad/s), over
-    the whole motion and after its first ``OFFLINE_START_S``, with the time it occurred."""
+    the whole motion and after its first ``OFFLINE_START_S``, with the time it occurred.
+    ``params`` default: the manager's defaults."""
+    from constrained_smc_ros.bound_sender import SendOnDeltaParams
+    from sim_node.offline import ScenarioConfig, run_scenario
+
     cfg = cfg or ScenarioConfig()
+    p = params or SendOnDeltaParams()
     made: List[_StreamedBoundsController] = []
 
-    def factory(c: ScenarioConfig, model: TwoLinkParams) -> _StreamedBoundsController:
-        made.append(_StreamedBoundsController(c, model, params, send_on_delta, lag))
+    def factory(c: "ScenarioConfig", model: "TwoLinkParams") -> _StreamedBoundsController:
+        made.append(_StreamedBoundsController(c, model, p, send_on_delta, lag))
         return made[-1]
 
     metrics, _ = run_scenario(cfg, controller_factory=factory)
@@ -529,6 +575,13 @@ def _aggregate(rows: List[Dict[str, Any]]) -> Dict[str, Any]:
                               for k in range(n_robots)],
         "window_s": _median([r["window_s"] for r in good]),
         "t_last_s": [_median([r["robots"][k]["reached"].get(LAST_WAYPOINT) for r in good]) for k in range(n_robots)],
+        # from the managers' summaries (None in --quick: the scripts are interrupted before C)
+        "t_b_s": [_median([(r["robots"][k]["summary"].get("reached") or {}).get("B") for r in good])
+                  for k in range(n_robots)],
+        "t_c_s": [_median([(r["robots"][k]["summary"].get("reached") or {}).get(LAST_WAYPOINT) for r in good])
+                  for k in range(n_robots)],
+        "bounds_per_s": [_median([r["robots"][k]["summary"].get("velocity_bounds_per_s") for r in good])
+                         for k in range(n_robots)],
         "completed": [sum(1 for r in good if r["robots"][k]["completed"]) for k in range(n_robots)],
         "load_avg_1min": [r["load_avg_1min"] for r in rows],
     }
@@ -546,34 +599,92 @@ def _pct(x: Optional[float], spec: str = ".1f") -> str:
     return "-" if x is None else f"{x:{spec}} %"
 
 
-def run(opts: RunOptions) -> Section:
-    """Section 9: CPU of the scenario's nodes during the motion, four configurations."""
-    repeats = 1 if opts.quick else 2
-    t0 = time.monotonic()
+def measure(configs: Sequence[Tuple[str, Tuple[str, ...], bool, bool]], repeats: int, quick: bool
+            ) -> Tuple[List[Dict[str, Any]], Dict[str, Dict[str, Any]]]:
+    """Every configuration ``repeats`` times (interleaved): the runs and the medians per configuration."""
     rows: List[Dict[str, Any]] = []
-    for rep in range(repeats):
-        for key, namespaces, record in CONFIGS:
-            row = run_launches(namespaces, record, opts.quick)
-            row["config"], row["repeat"] = key, rep
+    for rep_ in range(repeats):
+        for key, namespaces, record, on in configs:
+            row = run_launches(namespaces, record, quick, send_on_delta=on)
+            row["config"], row["repeat"] = key, rep_
             rows.append(row)
-    per_config = {key: _aggregate([r for r in rows if r["config"] == key]) for key, _, _ in CONFIGS}
-    s = Section(NUMBER, KEY, TITLE)
     for r in rows:
         for rb in r.get("robots", []):
             rb.pop("pids", None)
+    return rows, {key: _aggregate([r for r in rows if r["config"] == key]) for key, _, _, _ in configs}
+
+
+def _ratio(a: Optional[float], b: Optional[float]) -> str:
+    return "-" if a is None or b is None or b == 0.0 else f"{a / b:.2f}"
+
+
+def before_after_lines(per_config: Dict[str, Dict[str, Any]]) -> List[str]:
+    """Send-on-delta against bounds on every state, per configuration pair of one run: % of a core
+    per node and in total (after / before), velocity_bounds messages per wall second, B and C."""
+    L = ["| configuration | | controller | sim | manager | recorder | total | paused | velocity_bounds / s | "
+         "B (s) | C (s) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for key, _, _, on in CONFIGS:
+        if not on or key + EVERY_STATE not in per_config:
+            continue
+        after, before = per_config[key], per_config[key + EVERY_STATE]
+        if not (after.get("runs") and before.get("runs")):
+            continue
+        for label, a in (("every state (before)", before), ("on delta (after)", after)):
+            c = a["cpu_pct"]
+            L.append(f"| {key} | {label} | {_pct(c['controller'])} | {_pct(c['sim'])} | {_pct(c['manager'])} | "
+                     f"{_pct(c.get('recorder'))} | **{_pct(a['cpu_total_pct'])}** | "
+                     f"{' / '.join(_pct(x, '.1f') for x in a['paused_pct'])} | "
+                     f"{' / '.join(fmt(x, '.0f') for x in a['bounds_per_s'])} | "
+                     f"{' / '.join(fmt(x, '.3f') for x in a['t_b_s'])} | {' / '.join(fmt(x, '.3f') for x in a['t_c_s'])} |")
+        ca, cb = after["cpu_pct"], before["cpu_pct"]
+        L.append(f"| {key} | after / before | {_ratio(ca['controller'], cb['controller'])} | "
+                 f"{_ratio(ca['sim'], cb['sim'])} | {_ratio(ca['manager'], cb['manager'])} | "
+                 f"{_ratio(ca.get('recorder'), cb.get('recorder'))} | "
+                 f"**{_ratio(after['cpu_total_pct'], before['cpu_total_pct'])}** | | | | |")
+    return L
+
+
+def offline_lines(quick: bool) -> Tuple[List[str], List[Dict[str, Any]]]:
+    """The offline paper scenario with the controller obeying the bound stream through its
+    arbiter (:func:`offline_bound_stream`): bounds on every state and on delta, each message taken
+    0, 1 (the default allowance ``bounds_latency_s``) and 2 periods late."""
+    lags = (0, 1) if quick else (0, 1, 2)
+    runs = [offline_bound_stream(send_on_delta=on, lag=lag) for lag in lags for on in (False, True)]
+    L = ["| velocity_bounds | taken late by | messages / s | worst (controller bound - funnel), whole run | "
+         f"after the first {OFFLINE_START_S * 1e3:g} ms | B (s) | C (s) | max qdot / l |",
+         "|---|---|---|---|---|---|---|---|"]
+    for r in runs:
+        L.append(f"| {'on delta' if r['send_on_delta'] else 'every state'} | {r['lag_periods']} period(s) | "
+                 f"{r['messages_per_s']:.1f} | {r['worst_excess_rad_s']:+.2e} rad/s at {r['worst_excess_t_s']:.3f} s | "
+                 f"{r['worst_excess_after_start_rad_s']:+.2e} rad/s | {fmt(r['t_b_s'], '.3f')} | "
+                 f"{fmt(r['t_c_s'], '.3f')} | {max(r['max_velocity_ratio']):.4f} |")
+    return L, runs
+
+
+def run(opts: RunOptions) -> Section:
+    """Section 9: CPU of the scenario's nodes during the motion, eight configurations (four, each
+    with velocity_bounds on delta and on every state); the offline check of the bound stream."""
+    repeats = 1 if opts.quick else 2
+    t0 = time.monotonic()
+    rows, per_config = measure(CONFIGS, repeats, opts.quick)
+    offline, offline_runs = offline_lines(opts.quick)
+    s = Section(NUMBER, KEY, TITLE)
     window = (f"a fixed {QUICK_WINDOW_S:g} s from {QUICK_DELAY_S:g} s after the (last) motion started "
               "(`--quick`; the scripts are then interrupted)" if opts.quick else
               f"from the manager's `motion started` (brake released) to its `reached {LAST_WAYPOINT}` line; with "
               f"two robots one common window, from the later robot's start to the first `reached {LAST_WAYPOINT}`")
     s.data = {"repeats": repeats, "window": window, "quick_window_s": QUICK_WINDOW_S if opts.quick else None,
-              "clk_tck": CLK_TCK, "runs": rows, "per_config": per_config, "wall_s": time.monotonic() - t0,
+              "clk_tck": CLK_TCK, "runs": rows, "per_config": per_config, "offline_bound_stream": offline_runs,
+              "wall_s": time.monotonic() - t0,
               "issue_12_table_pct": {"controller": 41.8, "sim": 33.6, "manager": 22.8, "recorder": 20.5,
                                      "total": 118.7}}
     L = [
         "`launch/paper_scenario.sh` as a user starts it (`config/two_link.yaml`, 1 kHz, every node on the "
         "EventsExecutor, controller `trigger: state`): one robot, and two robots started together in one domain "
         "(`--namespace robot1`, `--namespace robot2`), each with recording (the default: the rosbag2 recorder "
-        "node) and with `--no-bag`.  Node processes found by their command line in each script's session; "
+        "node) and with `--no-bag`, each with `velocity_bounds` sent on delta (the default) and on every joint "
+        f"state (`{EVERY_STATE[2:]}`: `bounds_send_on_delta: false`, the behaviour before).  Node processes "
+        "found by their command line in each script's session; "
         f"window: {window}.  CPU = `/proc/<pid>/stat` utime + stime over the window, % of one core "
         "(2 cores = 200 %); with two robots each cell is the sum of both robots' nodes of that kind.  "
         f"{'Median of ' + str(repeats) + ' runs' if repeats > 1 else 'One run'} per configuration "
@@ -586,7 +697,7 @@ def run(opts: RunOptions) -> Section:
         "paused ms (sim log ms) | window wall (s) / C reached at (s) | completed | load avg (1 min) |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for key, namespaces, record in CONFIGS:
+    for key, _, _, _ in CONFIGS:
         a = per_config[key]
         if not a.get("runs"):
             errs = [r.get("error", "") for r in rows if r["config"] == key]
@@ -616,6 +727,14 @@ def run(opts: RunOptions) -> Section:
                      f"{busiest} |")
     L += ["", "Issue 12 measured (default scenario, 6 s window): controller 41.8 %, sim 33.6 %, manager 22.8 %, "
           "recorder 20.5 %, total 118.7 %; the simulated world paused for 14 % of the run."]
+    L += ["", "Before and after `velocity_bounds` on delta, from the table above (medians; velocity_bounds per "
+          "wall second since the motion started and B, C from the managers' summaries, per robot):", ""]
+    L += before_after_lines(per_config)
+    L += ["", "The offline paper scenario with the controller obeying the bound stream as its `BoundArbiter` "
+          "takes it (`offline_bound_stream`; each message taken when the controller's newest state is 0, 1 or 2 "
+          "periods newer than the state it was computed from; the manager's allowance `bounds_latency_s` is 1 "
+          "period): the worst excess of the controller's bound over the true funnel at the same state.", ""]
+    L += offline
     bad = [f"{r['config']} #{r['repeat'] + 1}: {r['error'][:300]}" for r in rows if "error" in r]
     if bad:
         L += ["", "Runs without a result: " + "; ".join(bad)]

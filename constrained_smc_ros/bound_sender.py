@@ -155,24 +155,27 @@ class BoundSender:
 
     def _check(self, s: float, h: float, bounds: Sequence[float], rates: Sequence[float],
                curvatures: Sequence[float]) -> Optional[str]:
-        """``unsafe``, ``conservative`` or None (module docstring)."""
+        """``unsafe``, ``conservative`` or None (module docstring).  The gap between the truth's
+        concave lower bound and the piecewise-linear model is smallest at the ends of
+        ``[s, s + h]`` or at a kink of the model inside: where it starts to fall (``t_hold``) and
+        where it reaches half its value."""
         threshold = 0.5 * GUARD_RAD_S
-        conservative = False
         t_hold = self._t_hold
-        for i, (l, ld, c) in enumerate(zip(bounds, rates, curvatures)):
-            b, r = self._b[i], self._r[i]  # type: ignore[index]
+        lag = s - t_hold
+        conservative = False
+        mb, mr = self._b, self._r
+        for i in range(len(bounds)):
+            l, ld, c = bounds[i], rates[i], curvatures[i]
+            b, r = mb[i], mr[i]  # type: ignore[index]
+            gap = l - follow_bound(b, r, lag)
             half_c = 0.5 * c if c < 0.0 else 0.0
-            # the ends of [s, s + h] and the model's kinks inside: where it starts to fall, and
-            # where it reaches half its value
-            taus = [0.0, h]
+            if gap < threshold or l + (ld + half_c * h) * h - follow_bound(b, r, lag + h) < threshold:
+                return "unsafe"
             if r < 0.0:
-                for kink in (t_hold, t_hold - 0.5 * b / r):
-                    if s < kink < s + h:
-                        taus.append(kink - s)
-            for tau in taus:
-                if l + (ld + half_c * tau) * tau - follow_bound(b, r, s + tau - t_hold) < threshold:
-                    return "unsafe"
-            if l - follow_bound(b, r, s - t_hold) > self.params.tolerance_rad_s:
+                for tau in (-lag, -lag - 0.5 * b / r):
+                    if 0.0 < tau < h and l + (ld + half_c * tau) * tau - follow_bound(b, r, lag + tau) < threshold:
+                        return "unsafe"
+            if gap > self.params.tolerance_rad_s:
                 conservative = True
         return "conservative" if conservative else None
 
@@ -236,11 +239,11 @@ class FunnelStream:
         """The message data to publish for this joint state (positions rad, velocities rad/s,
         stamp and monotonic wall time s), or None."""
         seq = self.seq
-        bounds, rates = seq.funnel(q, q_dot)  # eq. (61), analytic rate
         if not self.enabled:
+            bounds, rates = seq.funnel(q, q_dot)  # eq. (61), analytic rate
             self.sender.sent["every_state"] += 1
             return bounds + bounds + rates + rates
-        curvatures = seq.funnel_curvature(q, q_dot, self.acceleration(stamp_s, q_dot))
+        bounds, rates, curvatures = seq.funnel_curved(q, q_dot, self.acceleration(stamp_s, q_dot))
         target = seq.target
         force = "target" if self._target is not None and target is not self._target else None
         self._target = target

@@ -173,7 +173,8 @@ class Sequencer(Protocol):
 
     def funnel(self, q: Sequence[float], q_dot: Sequence[float]) -> Tuple[List[float], List[float]]: ...
 
-    def funnel_curvature(self, q: Sequence[float], q_dot: Sequence[float], q_ddot: Sequence[float]) -> List[float]: ...
+    def funnel_curved(self, q: Sequence[float], q_dot: Sequence[float], q_ddot: Sequence[float]
+                      ) -> Tuple[List[float], List[float], List[float]]: ...
 
     def describe(self) -> str: ...
 
@@ -254,11 +255,20 @@ class _FunnelSequencer:
             rates.append(-2.0 * a * e * v * DEG)  # its derivative along the motion
         return bounds, rates
 
-    def funnel_curvature(self, q: Sequence[float], q_dot: Sequence[float], q_ddot: Sequence[float]) -> List[float]:
-        """Second time derivatives of the funnel bounds toward the active goal (rad/s^3, per joint,
+    def funnel_curved(self, q: Sequence[float], q_dot: Sequence[float], q_ddot: Sequence[float]
+                      ) -> Tuple[List[float], List[float], List[float]]:
+        """:meth:`funnel` and the second time derivatives of its bounds (rad/s^3, per joint,
         :func:`funnel_bound_curvature`) for the joint accelerations ``q_ddot`` (rad/s^2)."""
-        a = self.funnel_a
-        return [funnel_bound_curvature(w, x, v, acc, a) for w, x, v, acc in zip(self.target.q, q, q_dot, q_ddot)]
+        a, b = self.funnel_a, self.funnel_b
+        bounds: List[float] = []
+        rates: List[float] = []
+        curvatures: List[float] = []
+        for w, x, v, acc in zip(self.target.q, q, q_dot, q_ddot):  # the three functions written out
+            e = w - x
+            bounds.append((a * e * e + b) * DEG)
+            rates.append(-2.0 * a * e * v * DEG)
+            curvatures.append(2.0 * a * (v * v - e * acc) * DEG)
+        return bounds, rates, curvatures
 
     def distance_text(self, d: float) -> str:
         """``d`` (in :attr:`distance_unit`) for a log line."""

@@ -57,6 +57,13 @@ def test_funnel_curvature_is_the_second_derivative_along_a_motion() -> None:
     assert funnel_bound_rate(w, q0, v) == pytest.approx((l_at(h) - l_at(-h)) / (2 * h), rel=1e-6)
     # accelerating toward the set-point from rest: concave in time
     assert funnel_bound_curvature(w, q0, 0.0, 3.0) < 0.0 < funnel_bound_curvature(w, q0, 0.5, -3.0)
+    # the sequencer's written-out form is the same
+    seq = _paper_seq()
+    q, qd, qdd = [0.1, -0.4], [0.7, -0.2], [-1.5, 4.0]
+    bounds, rates, curvatures = seq.funnel_curved(q, qd, qdd)
+    assert (bounds, rates) == seq.funnel(q, qd)
+    assert curvatures == pytest.approx([funnel_bound_curvature(seq.target.q[j], q[j], qd[j], qdd[j]) for j in range(2)],
+                                       rel=1e-14)
 
 
 def test_a_message_is_the_chord_over_the_heartbeat_shifted_by_the_latency() -> None:
