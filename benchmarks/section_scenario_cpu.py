@@ -3,7 +3,9 @@
 The scenario exactly as a user starts it (the launch script, ``config/two_link.yaml``, 1 kHz), in
 four configurations: one robot with recording (the default) and with ``--no-bag``, and two
 namespaced robots (``--namespace robot1`` and ``robot2``) started together in one domain, with and
-without recording.  Each script runs in its own session; its node processes (controller,
+without recording; each twice, with the manager's ``velocity_bounds`` sent on delta (the default)
+and on every joint state (``bounds_send_on_delta: false`` in a copy of the parameter file: the
+behaviour before send-on-delta), so that before and after come from one run.  Each script runs in its own session; its node processes (controller,
 two_link_sim, manager, recorder) are found by their command line (``python -m <module>``) among the
 processes of that session.  The window is the motion: from the manager's ``motion started`` line
 (the brake is released: the first state with a torque) to its ``reached C`` line; with two robots
@@ -21,6 +23,14 @@ of that wall time, with the simulator's own running total from its last
 ``paused the simulated world ... (N ms in all)`` warning (a lower bound: the warning is throttled and
 only a single pause longer than ``max_catch_up`` triggers it; the total it prints counts every pause
 up to then).
+
+Per second of simulated motion: % of a core divided by the share of the window the world was not
+paused (a loaded machine pauses the world, and the nodes idle meanwhile); B, C and the
+``velocity_bounds`` messages per wall second from each manager's summary.
+
+Offline (:func:`offline_bound_stream`): the paper scenario of ``sim_node.offline`` with the
+controller obeying the manager's bound stream as its ``BoundArbiter`` takes it, each message taken
+0, 1 or 2 periods late: the worst excess of the controller's bound over the true funnel.
 
 Full mode: two repeats of every configuration (interleaved), medians; ``--quick``: one each.
 The load average is taken at the end of every run.  Never imports rclpy.
@@ -432,6 +442,12 @@ def run_launches(namespaces: Sequence[str], record: bool, quick: bool, *, python
             row["other_threads_pct"] = {n: sum(r["nodes"][n]["other_threads_pct"] for r in good) for n in per_node}
             paused = [r["paused_pct"] for r in good if r["paused_pct"] is not None]
             row["paused_pct_max"] = max(paused) if paused else None
+            if len(paused) == len(good) and all(p < 100.0 for p in paused):
+                # per second of simulated (= real-time) motion: what the nodes need at real time, with
+                # the paused share of the window taken out (the nodes wait while the world is paused)
+                row["cpu_per_sim_pct"] = {n: sum(r["nodes"][n]["cpu_pct"] / (1.0 - 0.01 * r["paused_pct"])
+                                                 for r in good) for n in per_node}
+                row["cpu_per_sim_total_pct"] = sum(row["cpu_per_sim_pct"].values())
         else:
             row["error"] = "; ".join(r.get("error", "") for r in robots if "error" in r)[:3000]
         return row
@@ -567,6 +583,8 @@ def _aggregate(rows: List[Dict[str, Any]]) -> Dict[str, Any]:
         "runs": len(good),
         "cpu_pct": {n: _median([r["cpu_pct"][n] for r in good]) for n in nodes},
         "cpu_total_pct": _median([r["cpu_total_pct"] for r in good]),
+        "cpu_per_sim_pct": {n: _median([r.get("cpu_per_sim_pct", {}).get(n) for r in good]) for n in nodes},
+        "cpu_per_sim_total_pct": _median([r.get("cpu_per_sim_total_pct") for r in good]),
         "main_thread_pct": {n: _median([r["main_thread_pct"][n] for r in good]) for n in nodes},
         "other_threads_pct": {n: _median([r["other_threads_pct"][n] for r in good]) for n in nodes},
         "paused_pct": [_median([r["robots"][k]["paused_pct"] for r in good]) for k in range(n_robots)],
@@ -620,7 +638,9 @@ def _ratio(a: Optional[float], b: Optional[float]) -> str:
 
 def before_after_lines(per_config: Dict[str, Dict[str, Any]]) -> List[str]:
     """Send-on-delta against bounds on every state, per configuration pair of one run: % of a core
-    per node and in total (after / before), velocity_bounds messages per wall second, B and C."""
+    per node and in total, velocity_bounds messages per wall second, B and C; the ratios after /
+    before of % of a core per wall second and per second of simulated motion (the paused share of
+    the window taken out: a loaded machine pauses the world, and the nodes idle meanwhile)."""
     L = ["| configuration | | controller | sim | manager | recorder | total | paused | velocity_bounds / s | "
          "B (s) | C (s) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for key, _, _, on in CONFIGS:
@@ -636,11 +656,14 @@ def before_after_lines(per_config: Dict[str, Dict[str, Any]]) -> List[str]:
                      f"{' / '.join(_pct(x, '.1f') for x in a['paused_pct'])} | "
                      f"{' / '.join(fmt(x, '.0f') for x in a['bounds_per_s'])} | "
                      f"{' / '.join(fmt(x, '.3f') for x in a['t_b_s'])} | {' / '.join(fmt(x, '.3f') for x in a['t_c_s'])} |")
-        ca, cb = after["cpu_pct"], before["cpu_pct"]
-        L.append(f"| {key} | after / before | {_ratio(ca['controller'], cb['controller'])} | "
-                 f"{_ratio(ca['sim'], cb['sim'])} | {_ratio(ca['manager'], cb['manager'])} | "
-                 f"{_ratio(ca.get('recorder'), cb.get('recorder'))} | "
-                 f"**{_ratio(after['cpu_total_pct'], before['cpu_total_pct'])}** | | | | |")
+        for what, node_key, total_key in (("after / before", "cpu_pct", "cpu_total_pct"),
+                                          ("after / before, per simulated s", "cpu_per_sim_pct",
+                                           "cpu_per_sim_total_pct")):
+            ca, cb = after[node_key], before[node_key]
+            L.append(f"| {key} | {what} | {_ratio(ca['controller'], cb['controller'])} | "
+                     f"{_ratio(ca['sim'], cb['sim'])} | {_ratio(ca['manager'], cb['manager'])} | "
+                     f"{_ratio(ca.get('recorder'), cb.get('recorder'))} | "
+                     f"**{_ratio(after[total_key], before[total_key])}** | | | | |")
     return L
 
 

@@ -35,7 +35,9 @@ When a message is sent, at a joint state of stamp ``s`` with the funnel ``l``, `
 ``l_ddot`` (``l_ddot`` from the measured joint acceleration, the difference of the last two
 velocities):
 
-* ``first``: no message yet; ``target``: the active waypoint changed (the funnel jumps);
+* ``first``: no message yet; ``start``: the motion is about to start (the manager sends the bound
+  right before the first set-point, so that the controller does not start on its fallback while
+  it waits for a heartbeat); ``target``: the active waypoint changed (the funnel jumps);
   ``stamp``: the stamp went backwards (a restarted robot); these are forced;
 * ``unsafe``: the model could come within ``GUARD_RAD_S / 2`` of the truth before the next
   state's message can take effect, ``h = (s - s_prev) + latency_s`` from now; the truth over ``h``
@@ -72,7 +74,7 @@ GUARD_RAD_S = 2e-5
 #: floating point, reach it at the state they should
 HEARTBEAT_SLACK_S = 1e-6
 #: the reasons a message is sent (keys of :attr:`BoundSender.sent`)
-REASONS = ("first", "target", "stamp", "heartbeat", "unsafe", "conservative", "every_state")
+REASONS = ("first", "start", "target", "stamp", "heartbeat", "unsafe", "conservative", "every_state")
 
 
 @dataclass(frozen=True)
@@ -234,10 +236,11 @@ class FunnelStream:
         self._qd_prev = list(q_dot)
         return self._qdd
 
-    def on_state(self, stamp_s: float, wall_s: float, q: Sequence[float], q_dot: Sequence[float]
-                 ) -> Optional[List[float]]:
+    def on_state(self, stamp_s: float, wall_s: float, q: Sequence[float], q_dot: Sequence[float],
+                 force: Optional[str] = None) -> Optional[List[float]]:
         """The message data to publish for this joint state (positions rad, velocities rad/s,
-        stamp and monotonic wall time s), or None."""
+        stamp and monotonic wall time s), or None; ``force``: send, for this reason (of
+        :data:`REASONS`; a state may be given again for it)."""
         seq = self.seq
         if not self.enabled:
             bounds, rates = seq.funnel(q, q_dot)  # eq. (61), analytic rate
@@ -245,7 +248,8 @@ class FunnelStream:
             return bounds + bounds + rates + rates
         bounds, rates, curvatures = seq.funnel_curved(q, q_dot, self.acceleration(stamp_s, q_dot))
         target = seq.target
-        force = "target" if self._target is not None and target is not self._target else None
+        if force is None and self._target is not None and target is not self._target:
+            force = "target"
         self._target = target
         out = self.sender.update(stamp_s, wall_s, bounds, rates, curvatures, force)
         if out is None:

@@ -152,6 +152,7 @@ class WaypointManager(Node):
         self._distance = math.nan
         self._bounds = Float64MultiArray()
         self._funnel = self._funnel_stream()
+        self._last_state: Optional[Tuple[JointState, List[float], List[float]]] = None  # msg, q, qdot
         self._sent_at_start = 0  # bound messages sent before the scenario's time started
         self._wall_t0 = math.nan  # monotonic wall time (s) at which it started
         self._index_cache: Dict[Tuple[str, ...], Union[Tuple[int, ...], str]] = {}  # indices or why not
@@ -267,6 +268,8 @@ class WaypointManager(Node):
                                    f"{self.start_timeout} s: publishing the set-point anyway")
         self.destroy_timer(self._start_timer)
         self._started = True
+        if self._last_state is not None:  # the bound first: the controller must not start on its fallback
+            self._publish_bounds(*self._last_state, force="start")
         self._publish_reference()
 
     def _publish_reference(self) -> None:
@@ -410,9 +413,15 @@ class WaypointManager(Node):
                 self.get_logger().info(
                     f"t = {t:6.2f} s  -> {doc['active']}  distance {self.seq.distance_text(self._distance)}  "
                     f"max |qdot|/l = {self._ratios_text()}")
-        data = self._funnel.on_state(stamp, time.monotonic(), q, qd)  # eq. (61), when needed
+        self._last_state = (msg, q, qd)
+        self._publish_bounds(msg, q, qd)
+
+    def _publish_bounds(self, msg: JointState, q: List[float], qd: List[float], force: Optional[str] = None) -> None:
+        """The funnel of eq. (61) for this joint state on ``velocity_bounds``, if the controller's
+        view needs it (or ``force``), tagged with the state."""
+        st = msg.header.stamp
+        data = self._funnel.on_state(st.sec + 1e-9 * st.nanosec, time.monotonic(), q, qd, force)
         if data is not None:
-            st = msg.header.stamp
             self._bounds.data = data
             self._bounds.layout.data_offset = ((st.sec * 1_000_000 + st.nanosec // 1000) & 0xFFFFFFFF) or 1
             self._bounds_pub.publish(self._bounds)

@@ -214,6 +214,8 @@ def test_funnel_stream_sends_on_a_new_waypoint_and_estimates_the_acceleration() 
     q = list(seq.waypoints[0].q)
     assert stream.on_state(0.0, 0.0, q, [0.0, 0.0]) is not None and stream.sent["first"] == 1
     assert stream.on_state(0.0, 0.0005, q, [0.0, 0.0]) is None  # a repeated state
+    assert stream.on_state(0.0, 0.0006, q, [0.0, 0.0], force="start") is not None  # right before the set-point
+    assert stream.sent["start"] == 1
     stream.on_state(0.001, 0.001, q, [0.002, -0.001])
     assert stream.acceleration(0.002, [0.004, -0.002]) == pytest.approx([2.0, -1.0])
     seq.index += 1  # the sequencer switched to C
