@@ -25,6 +25,8 @@ reception allowance:
 
     ``r = l_dot + min(0, l_ddot) H / 2``,   ``b = l + min(0, r) latency_s - GUARD_RAD_S``
 
+(``r`` no steeper than ``-MAX_CHORD_RATE_RAD_S2`` unless ``l_dot`` is.)
+
 With ``l(s_k + t) >= l + l_dot t + min(0, l_ddot) t^2 / 2`` this keeps ``model <= l - GUARD_RAD_S``
 for ``t`` up to ``H``: on ``[0, latency_s]`` the model is the constant ``b``, below ``l`` and below
 ``l(s_k + latency_s)``; afterwards it falls at ``r``, at or below the chord.  Where the funnel is
@@ -70,6 +72,11 @@ from .waypoints import AnyWaypoint, Sequencer
 #: what a sent message is placed below the truth (rad/s); the ``unsafe`` test fires at half of it,
 #: so the rest absorbs the error of the truth's second-order expansion over one period
 GUARD_RAD_S = 2e-5
+#: the chord never falls faster than this (rad/s^2) unless the funnel itself does: ``etadot_M`` of
+#: eq. (11) in the paper's parameters (the controller's ``eta_dot_max``), so that a message never
+#: asks more of the constraint law than the funnel or eq. (11) does (a noisy acceleration would);
+#: where the cap holds the chord covers less than the heartbeat and ``unsafe`` sends sooner
+MAX_CHORD_RATE_RAD_S2 = 6.0
 #: a heartbeat is due this much before ``heartbeat_s`` (s): stamps of whole periods, summed in
 #: floating point, reach it at the state they should
 HEARTBEAT_SLACK_S = 1e-6
@@ -190,7 +197,11 @@ class BoundSender:
         out_b: List[float] = []
         out_r: List[float] = []
         for l, ld, c in zip(bounds, rates, curvatures):
-            r = ld + 0.5 * c * horizon if c < 0.0 else ld
+            r = ld
+            if c < 0.0:
+                r += 0.5 * c * horizon
+                if r < -MAX_CHORD_RATE_RAD_S2 and r < ld:
+                    r = ld if ld < -MAX_CHORD_RATE_RAD_S2 else -MAX_CHORD_RATE_RAD_S2
             b = l + (r * latency if r < 0.0 else 0.0) - GUARD_RAD_S
             out_b.append(b if b > 0.5 * l else 0.5 * l)  # a valid (positive) bound in any case
             out_r.append(r)

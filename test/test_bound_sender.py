@@ -12,7 +12,13 @@ from typing import Callable, Deque, Dict, List, Tuple
 import pytest
 
 from benchmarks.section_scenario_cpu import OFFLINE_START_S, offline_bound_stream
-from constrained_smc_ros.bound_sender import GUARD_RAD_S, BoundSender, FunnelStream, SendOnDeltaParams
+from constrained_smc_ros.bound_sender import (
+    GUARD_RAD_S,
+    MAX_CHORD_RATE_RAD_S2,
+    BoundSender,
+    FunnelStream,
+    SendOnDeltaParams,
+)
 from constrained_smc_ros.bounds import BoundArbiter, follow_bound
 from constrained_smc_ros.two_link import TwoLinkParams
 from constrained_smc_ros.waypoints import (
@@ -77,6 +83,9 @@ def test_a_message_is_the_chord_over_the_heartbeat_shifted_by_the_latency() -> N
     assert b == pytest.approx([1.0 - 1.7 * 0.001 - GUARD_RAD_S, 0.5 - 0.2 * 0.001 - GUARD_RAD_S, 0.4 - GUARD_RAD_S])
     # the receiver model: held for the allowance, then falling along the rate
     assert s.model(0, 1.0005) == b[0] and s.model(0, 1.011) == pytest.approx(b[0] - 1.7 * 0.01)
+    # a chord never steeper than eq. (11)'s 6 rad/s^2 unless the funnel is (a noisy acceleration)
+    _, r = s.update(1.001, 50.001, [1.0, 1.0], [-1.0, -7.0], [-1e4, -1e4], force="target")
+    assert r == [-MAX_CHORD_RATE_RAD_S2, -7.0]
 
 
 def test_heartbeat_by_stamps_and_by_wall_time() -> None:
