@@ -14,10 +14,10 @@ Two waypoint sources, one behaviour (:class:`~constrained_smc_ros.waypoints.Sequ
 Publishes the set-point on ``joint_reference`` (transient local, the controlled joints in command
 order), and the funnel bound of eq. (61) with a rate on ``velocity_bounds`` (4N layout: upper,
 lower, their rates) when the controller's view of it needs it
-(:class:`~constrained_smc_ros.bound_sender.FunnelStream`: on a new waypoint, before the view could
-rise above the funnel, when it falls ``bounds_tolerance_rad_s`` below it, and every
-``bounds_heartbeat_s``; ``bounds_send_on_delta: false``: the analytic rate on every accepted joint
-state); each message's ``layout.data_offset`` is the tag of the joint state it was computed from
+(:class:`~constrained_smc_ros.bound_sender.FunnelStream`: right before the first set-point, on a
+new waypoint, before the view could rise above the funnel, when it falls
+``bounds_tolerance_rad_s`` below it, and every ``bounds_heartbeat_s``; ``bounds_send_on_delta:
+false``: the analytic rate on every accepted joint state); each message's ``layout.data_offset`` is the tag of the joint state it was computed from
 (low 32 bits of its stamp in us, as the controller's commands carry it); publishes the payload
 (``payload``, Wrench, latched) when its waypoint is reached; logs one line per waypoint.
 ``joint_states`` may carry other joints too; a message in which a controlled joint is missing,
@@ -40,9 +40,9 @@ effort is seen), ``t_s``, ``t0_stamp_s``, ``completed``, ``joints``, ``waypoint_
 ``sim_status`` of the simulator (its sync mode, fieldbus delays, ``real_time_factor`` and
 ``paused_s`` since its first command, command expiries: :meth:`sim_node.drive.Drive.stats`;
 published every 0.1 s, so at most that old; None without a simulator that publishes it);
-``velocity_bounds_sent`` ({reason: messages}
-since the node started, reasons of :data:`~constrained_smc_ros.bound_sender.REASONS`),
-``velocity_bounds_per_s`` (messages per second of wall time since the motion started; None before).
+``velocity_bounds_sent`` ({reason: messages} since the node started, reasons of
+:data:`~constrained_smc_ros.bound_sender.REASONS`), ``velocity_bounds_per_s`` (messages per second
+of wall time since the motion started; None before).
 """
 
 from __future__ import annotations
