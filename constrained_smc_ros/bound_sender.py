@@ -55,7 +55,12 @@ velocities):
 What this does not cover: a message that reaches the controller later than ``latency_s`` of
 stamps after its state (the manager starved for longer) is followed from a later stamp, above
 the model by ``|r|`` times the excess lag, as every message of the former every-state stream
-was; and a curvature that changes within one period more than the guard absorbs.
+was; a curvature that changes within one period more than the guard absorbs; and so the first
+milliseconds of a motion from rest, where no acceleration is known until the first moving state
+(above the truth by ``|l_ddot| ((lag + 1) T)^2 / 2`` minus the guard, T the period, while
+``|qdot|`` is still far below ``l``).  Noisy velocities (a real robot's) make the measured
+acceleration noisy: the chord then falls more steeply than needed (more conservative, more
+``conservative`` messages; no steeper than eq. (11)'s rate).
 
 No ROS and no I/O in this module.
 """
