@@ -3,7 +3,9 @@
 The scenario exactly as a user starts it (the launch script, ``config/two_link.yaml``, 1 kHz), in
 four configurations: one robot with recording (the default) and with ``--no-bag``, and two
 namespaced robots (``--namespace robot1`` and ``robot2``) started together in one domain, with and
-without recording.  Each script runs in its own session; its node processes (controller,
+without recording; each twice, with the manager's ``velocity_bounds`` sent on delta (the default)
+and on every joint state (``bounds_send_on_delta: false`` in a copy of the parameter file: the
+behaviour before send-on-delta), so that before and after come from one run.  Each script runs in its own session; its node processes (controller,
 two_link_sim, manager, recorder) are found by their command line (``python -m <module>``) among the
 processes of that session.  The window is the motion: from the manager's ``motion started`` line
 (the brake is released: the first state with a torque) to its ``reached C`` line; with two robots
@@ -22,12 +24,22 @@ of that wall time, with the simulator's own running total from its last
 only a single pause longer than ``max_catch_up`` triggers it; the total it prints counts every pause
 up to then).
 
+Per second of simulated motion: % of a core divided by the share of the window the world was not
+paused (a loaded machine pauses the world, and the nodes idle meanwhile); B, C and the
+``velocity_bounds`` messages per wall second from each manager's summary.
+
+Offline (:func:`offline_bound_stream`): the paper scenario of ``sim_node.offline`` with the
+controller obeying the manager's bound stream as its ``BoundArbiter`` takes it, each message taken
+0, 1 or 2 periods late: the worst excess of the controller's bound over the true funnel.
+
 Full mode: two repeats of every configuration (interleaved), medians; ``--quick``: one each.
 The load average is taken at the end of every run.  Never imports rclpy.
 """
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import re
 import shutil
@@ -38,10 +50,16 @@ import sys
 import tempfile
 import threading
 import time
+from collections import deque
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Any, Callable, Deque, Dict, List, Optional, Sequence, Tuple
 
 from benchmarks.common import RunOptions, Section, fmt, load_avg, load_rosutil
+
+if TYPE_CHECKING:  # the offline bound stream imports these when it runs (the profiled nodes import this module)
+    from constrained_smc_ros.bound_sender import SendOnDeltaParams
+    from constrained_smc_ros.two_link import TwoLinkParams
+    from sim_node.offline import ScenarioConfig
 
 NUMBER = 9
 KEY = "scenario_cpu"
@@ -59,12 +77,18 @@ NODES: Dict[str, str] = {
 }
 #: the last waypoint of config/two_link.yaml
 LAST_WAYPOINT = "C"
-#: the four configurations: (key, namespaces, recording)
-CONFIGS: List[Tuple[str, Tuple[str, ...], bool]] = [
-    ("one robot, recording", ("",), True),
-    ("one robot, --no-bag", ("",), False),
-    ("two robots, recording", ("robot1", "robot2"), True),
-    ("two robots, --no-bag", ("robot1", "robot2"), False),
+#: suffix of a configuration's key whose manager publishes velocity_bounds on every joint state
+#: (``bounds_send_on_delta: false``: the behaviour before send-on-delta, for the before/after)
+EVERY_STATE = ", bounds every state"
+#: the configurations: (key, namespaces, recording, velocity_bounds sent on delta); each with
+#: send-on-delta (the default) and with bounds on every state, run interleaved
+CONFIGS: List[Tuple[str, Tuple[str, ...], bool, bool]] = [
+    (key + suffix, namespaces, record, on)
+    for key, namespaces, record in (("one robot, recording", ("",), True),
+                                    ("one robot, --no-bag", ("",), False),
+                                    ("two robots, recording", ("robot1", "robot2"), True),
+                                    ("two robots, --no-bag", ("robot1", "robot2"), False))
+    for suffix, on in (("", True), (EVERY_STATE, False))
 ]
 QUICK_DELAY_S = 0.5
 QUICK_WINDOW_S = 3.0
@@ -176,7 +200,7 @@ class Launch:
 
     def __init__(self, ns: str, domain: int, record: bool, env: Dict[str, str], run_dir: str,
                  on_event: Optional[Callable[["Launch", str], None]] = None, python: Optional[str] = None,
-                 timeout_s: float = 90.0) -> None:
+                 timeout_s: float = 90.0, params_file: Optional[str] = None) -> None:
         self.ns = ns
         self.record = record
         self.run_dir = run_dir
@@ -194,6 +218,8 @@ class Launch:
             argv += ["--namespace", ns]
         if not record:
             argv.append("--no-bag")
+        if params_file is not None:
+            argv += ["--params", params_file]
         env = dict(env, CSMC_PYTHON=python or sys.executable, CSMC_RUN_DIR=run_dir)
         self.proc = subprocess.Popen(argv, env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      start_new_session=True, text=True, errors="replace", bufsize=1)
@@ -262,6 +288,17 @@ class Launch:
     def output(self) -> str:
         return "".join(line for _, line in self.lines)
 
+    def summary(self) -> Dict[str, Any]:
+        """From the manager's summary: the times B and C were reached (s) and its
+        ``velocity_bounds`` messages (per wall second since the start, and by reason); {} if none."""
+        try:
+            with open(os.path.join(self.run_dir, "summary.json")) as f:
+                doc = json.load(f)
+        except (OSError, ValueError):
+            return {}
+        return {k: doc.get(k) for k in ("reached", "max_velocity_ratio", "velocity_bounds_per_s",
+                                        "velocity_bounds_sent")}
+
     def paused(self, until: float = float("inf")) -> Dict[str, Optional[float]]:
         """Wall time minus simulated time between the manager's ``motion started`` line and its
         last line with a ``t = ...`` that arrived by ``until`` (monotonic): ms and % of that wall time."""
@@ -278,17 +315,32 @@ class Launch:
 # ----------------------------------------------------------------------------- one configuration run
 
 
+def every_state_params(folder: str) -> str:
+    """A copy of the launch script's parameter file whose manager publishes ``velocity_bounds``
+    on every joint state (``bounds_send_on_delta: false``); its path."""
+    import yaml  # PyYAML comes with rclpy
+
+    with open(os.path.join(REPO, "config", "two_link.yaml")) as f:
+        doc = yaml.safe_load(f)
+    doc["/**/waypoint_manager"]["ros__parameters"]["bounds_send_on_delta"] = False
+    path = os.path.join(folder, "two_link_bounds_every_state.yaml")
+    with open(path, "w") as f:
+        yaml.safe_dump(doc, f)
+    return path
+
+
 def run_launches(namespaces: Sequence[str], record: bool, quick: bool, *, python: Optional[str] = None,
                  extra_env: Optional[Dict[str, str]] = None,
                  on_window: Optional[Callable[[Launch, str], None]] = None,
-                 motion_timeout_s: float = 60.0) -> Dict[str, Any]:
+                 motion_timeout_s: float = 60.0, send_on_delta: bool = True) -> Dict[str, Any]:
     """Start one launch script per namespace (together, one fresh domain), measure every node over
     one common window, wait for the scripts; return the run's figures.  The window opens when the
     last robot's motion started (``--quick``: ``QUICK_DELAY_S`` later) and closes when the first
     robot reaches the last waypoint (``--quick``: ``QUICK_WINDOW_S`` later, then every script is
     interrupted), so that the nodes of all robots are measured over the same interval.
     ``on_window(launch, "start" | "end")`` is called for every launch at both edges (the
-    profiles use it)."""
+    profiles use it).  ``send_on_delta`` False: the managers publish ``velocity_bounds`` on every
+    joint state (:func:`every_state_params`)."""
     ru = load_rosutil()
     lease = ru.DomainLease()
     tmp = tempfile.mkdtemp(prefix="csmc_scpu_")
@@ -329,12 +381,14 @@ def run_launches(namespaces: Sequence[str], record: bool, quick: bool, *, python
         if kind == "end":
             done.set()
 
-    row: Dict[str, Any] = {"namespaces": list(namespaces), "record": record}
+    row: Dict[str, Any] = {"namespaces": list(namespaces), "record": record, "send_on_delta": send_on_delta}
     t_begin = time.monotonic()
     try:
+        params_file = None if send_on_delta else every_state_params(tmp)
         for k, ns in enumerate(namespaces):
             run_dir = os.path.join(tmp, f"run{k}")
-            launches.append(Launch(ns, lease.domain_id, record, env, run_dir, on_event, python=python))
+            launches.append(Launch(ns, lease.domain_id, record, env, run_dir, on_event, python=python,
+                                   params_file=params_file))
         deadline = time.monotonic() + 40.0 + motion_timeout_s
         while not done.is_set() and time.monotonic() < deadline:
             for launch in launches:
@@ -365,7 +419,7 @@ def run_launches(namespaces: Sequence[str], record: bool, quick: bool, *, python
                                  "completed": "completed without bound violation" in launch.output(),
                                  "reached": dict(launch.reached), "pids": dict(launch.pids),
                                  "sim_log_paused_ms": launch.sim_in_all_ms,
-                                 "sim_pause_warnings": launch.sim_pause_warnings}
+                                 "sim_pause_warnings": launch.sim_pause_warnings, "summary": launch.summary()}
             if a is None or b is None:
                 r["error"] = ("no motion window (" + ("no start" if a is None else "no end") + "): "
                               + launch.output()[-1500:])
@@ -388,6 +442,12 @@ def run_launches(namespaces: Sequence[str], record: bool, quick: bool, *, python
             row["other_threads_pct"] = {n: sum(r["nodes"][n]["other_threads_pct"] for r in good) for n in per_node}
             paused = [r["paused_pct"] for r in good if r["paused_pct"] is not None]
             row["paused_pct_max"] = max(paused) if paused else None
+            if len(paused) == len(good) and all(p < 100.0 for p in paused):
+                # per second of simulated (= real-time) motion: what the nodes need at real time, with
+                # the paused share of the window taken out (the nodes wait while the world is paused)
+                row["cpu_per_sim_pct"] = {n: sum(r["nodes"][n]["cpu_pct"] / (1.0 - 0.01 * r["paused_pct"])
+                                                 for r in good) for n in per_node}
+                row["cpu_per_sim_total_pct"] = sum(row["cpu_per_sim_pct"].values())
         else:
             row["error"] = "; ".join(r.get("error", "") for r in robots if "error" in r)[:3000]
         return row
@@ -400,6 +460,109 @@ def run_launches(namespaces: Sequence[str], record: bool, quick: bool, *, python
                     pass
         lease.release()
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+# ----------------------------------------------------------------------------- offline: the bound stream
+
+
+#: the controller's side of the offline bound stream: config/two_link.yaml's values
+OFFLINE_MAX_VELOCITY = math.pi
+OFFLINE_BOUNDS_TIMEOUT_S = 0.1
+OFFLINE_FALLBACK = 0.2
+#: the start of the motion, left out of ``worst_excess_after_start_rad_s``: the first message is
+#: computed at rest, where no acceleration is known yet (docs/cpu_profile.md)
+OFFLINE_START_S = 0.01
+
+
+class _StreamedBoundsController:
+    """The paper's controller obeying what a :class:`BoundArbiter` makes of the manager's
+    ``velocity_bounds`` stream (:class:`FunnelStream`), delivered ``lag`` periods late, with the
+    controller's bound at every step compared with the true funnel at the same state."""
+
+    def __init__(self, cfg: "ScenarioConfig", model: "TwoLinkParams", params: "SendOnDeltaParams",
+                 send_on_delta: bool, lag: int) -> None:
+        from constrained_smc_ros.bound_sender import FunnelStream
+        from constrained_smc_ros.bounds import BoundArbiter
+        from constrained_smc_ros.controller import ConstrainedController
+        from constrained_smc_ros.models.two_link import TwoLinkModel
+        from constrained_smc_ros.waypoints import WaypointSequencer, make_waypoints
+
+        self.inner = ConstrainedController(cfg.smc, TwoLinkModel(model), cfg.margin_rad_s)
+        # the manager's sequencer, fed the same states as the run's own, switches with it
+        self.seq = WaypointSequencer(make_waypoints(cfg.waypoints, model), model, cfg.switch_distance_m,
+                                     cfg.payload_at)
+        self.stream = FunnelStream(self.seq, params, send_on_delta)
+        self.arbiter = BoundArbiter(2, [OFFLINE_MAX_VELOCITY] * 2, cfg.smc.eta_dot_max,
+                                    {"velocity_bounds": OFFLINE_BOUNDS_TIMEOUT_S}, fallback=OFFLINE_FALLBACK)
+        self.arbiter.expect("velocity_bounds", True)  # required_bound_sources
+        self.period = 1.0 / cfg.rate_hz
+        self.lag = lag
+        self.k = 0
+        #: (step before which it is taken, data, stamp the controller has when it takes it)
+        self.in_flight: Deque[Tuple[int, List[float], float]] = deque()
+        self.worst = -math.inf
+        self.worst_t = math.nan
+        self.worst_after_start = -math.inf
+        self.worst_after_start_t = math.nan
+
+    def step(self, q: Sequence[float], q_dot: Sequence[float], w: Sequence[float], upper: Sequence[float],
+             lower: Sequence[float], upper_dot: Sequence[float], lower_dot: Sequence[float]) -> Tuple[float, ...]:
+        k = self.k
+        self.k += 1
+        t = k * self.period  # the state's stamp; also the wall clock (no pauses offline)
+        self.seq.update(t, q)
+        data = self.stream.on_state(t, t, q, q_dot)
+        if data is not None:
+            # taken by the controller once it has the state ``lag`` periods newer, used from the next
+            # step on; the first is sent while the arm is braked at A, so it is there before the motion
+            self.in_flight.append((k + self.lag + 1, data, (k + self.lag) * self.period) if k else (0, data, 0.0))
+        while self.in_flight and self.in_flight[0][0] <= k:
+            _, d, t_data = self.in_flight.popleft()
+            self.arbiter.update("velocity_bounds", t_data, d, t_data)
+        up, lo, upd, lod = self.arbiter.effective(t, t)
+        truth = self.seq.bounds(q)
+        for j, l in enumerate(truth):
+            x = max(up[j], lo[j]) - l
+            if x > self.worst:
+                self.worst, self.worst_t = x, t
+            if t >= OFFLINE_START_S and x > self.worst_after_start:
+                self.worst_after_start, self.worst_after_start_t = x, t
+        return self.inner.step(q, q_dot, w, up, lo, upd, lod)
+
+
+def offline_bound_stream(params: Optional["SendOnDeltaParams"] = None, send_on_delta: bool = True,
+                         lag: int = 0, cfg: Optional["ScenarioConfig"] = None) -> Dict[str, Any]:
+    """The offline paper scenario (``sim_node.offline.run_scenario``: plant, friction, payload,
+    monitor at every plant step) with the controller obeying the manager's ``velocity_bounds``
+    stream as its :class:`BoundArbiter` takes it: each message taken when the controller's newest
+    state is ``lag`` periods newer than the state it was computed from (0: before the next state).
+
+    Returns B, C (s), max |qdot_j| / l_j, messages per simulated second and per reason, and the
+    worst excess of the controller's bound over the true funnel at the same state (rad/s), over
+    the whole motion and after its first ``OFFLINE_START_S``, with the time it occurred.
+    ``params`` default: the manager's defaults."""
+    from constrained_smc_ros.bound_sender import SendOnDeltaParams
+    from sim_node.offline import ScenarioConfig, run_scenario
+
+    cfg = cfg or ScenarioConfig()
+    p = params or SendOnDeltaParams()
+    made: List[_StreamedBoundsController] = []
+
+    def factory(c: "ScenarioConfig", model: "TwoLinkParams") -> _StreamedBoundsController:
+        made.append(_StreamedBoundsController(c, model, p, send_on_delta, lag))
+        return made[-1]
+
+    metrics, _ = run_scenario(cfg, controller_factory=factory)
+    ctl = made[0]
+    sim_s = float(metrics["sim_time_s"])  # type: ignore[arg-type]
+    reached = metrics["t_waypoints"]
+    return {"send_on_delta": send_on_delta, "lag_periods": lag, "completed": metrics["completed"],
+            "t_b_s": reached.get("B"), "t_c_s": reached.get("C"),  # type: ignore[union-attr]
+            "max_velocity_ratio": metrics["max_velocity_ratio"],
+            "messages": ctl.stream.sender.total, "messages_per_s": ctl.stream.sender.total / sim_s,
+            "sent": dict(ctl.stream.sent), "worst_excess_rad_s": ctl.worst, "worst_excess_t_s": ctl.worst_t,
+            "worst_excess_after_start_rad_s": ctl.worst_after_start,
+            "worst_excess_after_start_t_s": ctl.worst_after_start_t}
 
 
 # ----------------------------------------------------------------------------- the section
@@ -420,6 +583,8 @@ def _aggregate(rows: List[Dict[str, Any]]) -> Dict[str, Any]:
         "runs": len(good),
         "cpu_pct": {n: _median([r["cpu_pct"][n] for r in good]) for n in nodes},
         "cpu_total_pct": _median([r["cpu_total_pct"] for r in good]),
+        "cpu_per_sim_pct": {n: _median([r.get("cpu_per_sim_pct", {}).get(n) for r in good]) for n in nodes},
+        "cpu_per_sim_total_pct": _median([r.get("cpu_per_sim_total_pct") for r in good]),
         "main_thread_pct": {n: _median([r["main_thread_pct"][n] for r in good]) for n in nodes},
         "other_threads_pct": {n: _median([r["other_threads_pct"][n] for r in good]) for n in nodes},
         "paused_pct": [_median([r["robots"][k]["paused_pct"] for r in good]) for k in range(n_robots)],
@@ -428,6 +593,13 @@ def _aggregate(rows: List[Dict[str, Any]]) -> Dict[str, Any]:
                               for k in range(n_robots)],
         "window_s": _median([r["window_s"] for r in good]),
         "t_last_s": [_median([r["robots"][k]["reached"].get(LAST_WAYPOINT) for r in good]) for k in range(n_robots)],
+        # from the managers' summaries (None in --quick: the scripts are interrupted before C)
+        "t_b_s": [_median([(r["robots"][k]["summary"].get("reached") or {}).get("B") for r in good])
+                  for k in range(n_robots)],
+        "t_c_s": [_median([(r["robots"][k]["summary"].get("reached") or {}).get(LAST_WAYPOINT) for r in good])
+                  for k in range(n_robots)],
+        "bounds_per_s": [_median([r["robots"][k]["summary"].get("velocity_bounds_per_s") for r in good])
+                         for k in range(n_robots)],
         "completed": [sum(1 for r in good if r["robots"][k]["completed"]) for k in range(n_robots)],
         "load_avg_1min": [r["load_avg_1min"] for r in rows],
     }
@@ -445,34 +617,97 @@ def _pct(x: Optional[float], spec: str = ".1f") -> str:
     return "-" if x is None else f"{x:{spec}} %"
 
 
-def run(opts: RunOptions) -> Section:
-    """Section 9: CPU of the scenario's nodes during the motion, four configurations."""
-    repeats = 1 if opts.quick else 2
-    t0 = time.monotonic()
+def measure(configs: Sequence[Tuple[str, Tuple[str, ...], bool, bool]], repeats: int, quick: bool
+            ) -> Tuple[List[Dict[str, Any]], Dict[str, Dict[str, Any]]]:
+    """Every configuration ``repeats`` times (interleaved): the runs and the medians per configuration."""
     rows: List[Dict[str, Any]] = []
-    for rep in range(repeats):
-        for key, namespaces, record in CONFIGS:
-            row = run_launches(namespaces, record, opts.quick)
-            row["config"], row["repeat"] = key, rep
+    for rep_ in range(repeats):
+        for key, namespaces, record, on in configs:
+            row = run_launches(namespaces, record, quick, send_on_delta=on)
+            row["config"], row["repeat"] = key, rep_
             rows.append(row)
-    per_config = {key: _aggregate([r for r in rows if r["config"] == key]) for key, _, _ in CONFIGS}
-    s = Section(NUMBER, KEY, TITLE)
     for r in rows:
         for rb in r.get("robots", []):
             rb.pop("pids", None)
+    return rows, {key: _aggregate([r for r in rows if r["config"] == key]) for key, _, _, _ in configs}
+
+
+def _ratio(a: Optional[float], b: Optional[float]) -> str:
+    return "-" if a is None or b is None or b == 0.0 else f"{a / b:.2f}"
+
+
+def before_after_lines(per_config: Dict[str, Dict[str, Any]]) -> List[str]:
+    """Send-on-delta against bounds on every state, per configuration pair of one run: % of a core
+    per node and in total, velocity_bounds messages per wall second, B and C; the ratios after /
+    before of % of a core per wall second and per second of simulated motion (the paused share of
+    the window taken out: a loaded machine pauses the world, and the nodes idle meanwhile)."""
+    L = ["| configuration | | controller | sim | manager | recorder | total | paused | velocity_bounds / s | "
+         "B (s) | C (s) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for key, _, _, on in CONFIGS:
+        if not on or key + EVERY_STATE not in per_config:
+            continue
+        after, before = per_config[key], per_config[key + EVERY_STATE]
+        if not (after.get("runs") and before.get("runs")):
+            continue
+        for label, a in (("every state (before)", before), ("on delta (after)", after)):
+            c = a["cpu_pct"]
+            L.append(f"| {key} | {label} | {_pct(c['controller'])} | {_pct(c['sim'])} | {_pct(c['manager'])} | "
+                     f"{_pct(c.get('recorder'))} | **{_pct(a['cpu_total_pct'])}** | "
+                     f"{' / '.join(_pct(x, '.1f') for x in a['paused_pct'])} | "
+                     f"{' / '.join(fmt(x, '.0f') for x in a['bounds_per_s'])} | "
+                     f"{' / '.join(fmt(x, '.3f') for x in a['t_b_s'])} | {' / '.join(fmt(x, '.3f') for x in a['t_c_s'])} |")
+        for what, node_key, total_key in (("after / before", "cpu_pct", "cpu_total_pct"),
+                                          ("after / before, per simulated s", "cpu_per_sim_pct",
+                                           "cpu_per_sim_total_pct")):
+            ca, cb = after[node_key], before[node_key]
+            L.append(f"| {key} | {what} | {_ratio(ca['controller'], cb['controller'])} | "
+                     f"{_ratio(ca['sim'], cb['sim'])} | {_ratio(ca['manager'], cb['manager'])} | "
+                     f"{_ratio(ca.get('recorder'), cb.get('recorder'))} | "
+                     f"**{_ratio(after[total_key], before[total_key])}** | | | | |")
+    return L
+
+
+def offline_lines(quick: bool) -> Tuple[List[str], List[Dict[str, Any]]]:
+    """The offline paper scenario with the controller obeying the bound stream through its
+    arbiter (:func:`offline_bound_stream`): bounds on every state and on delta, each message taken
+    0, 1 (the default allowance ``bounds_latency_s``) and 2 periods late."""
+    lags = (0, 1) if quick else (0, 1, 2)
+    runs = [offline_bound_stream(send_on_delta=on, lag=lag) for lag in lags for on in (False, True)]
+    L = ["| velocity_bounds | taken late by | messages / s | worst (controller bound - funnel), whole run | "
+         f"after the first {OFFLINE_START_S * 1e3:g} ms | B (s) | C (s) | max qdot / l |",
+         "|---|---|---|---|---|---|---|---|"]
+    for r in runs:
+        L.append(f"| {'on delta' if r['send_on_delta'] else 'every state'} | {r['lag_periods']} period(s) | "
+                 f"{r['messages_per_s']:.1f} | {r['worst_excess_rad_s']:+.2e} rad/s at {r['worst_excess_t_s']:.3f} s | "
+                 f"{r['worst_excess_after_start_rad_s']:+.2e} rad/s | {fmt(r['t_b_s'], '.3f')} | "
+                 f"{fmt(r['t_c_s'], '.3f')} | {max(r['max_velocity_ratio']):.4f} |")
+    return L, runs
+
+
+def run(opts: RunOptions) -> Section:
+    """Section 9: CPU of the scenario's nodes during the motion, eight configurations (four, each
+    with velocity_bounds on delta and on every state); the offline check of the bound stream."""
+    repeats = 1 if opts.quick else 2
+    t0 = time.monotonic()
+    rows, per_config = measure(CONFIGS, repeats, opts.quick)
+    offline, offline_runs = offline_lines(opts.quick)
+    s = Section(NUMBER, KEY, TITLE)
     window = (f"a fixed {QUICK_WINDOW_S:g} s from {QUICK_DELAY_S:g} s after the (last) motion started "
               "(`--quick`; the scripts are then interrupted)" if opts.quick else
               f"from the manager's `motion started` (brake released) to its `reached {LAST_WAYPOINT}` line; with "
               f"two robots one common window, from the later robot's start to the first `reached {LAST_WAYPOINT}`")
     s.data = {"repeats": repeats, "window": window, "quick_window_s": QUICK_WINDOW_S if opts.quick else None,
-              "clk_tck": CLK_TCK, "runs": rows, "per_config": per_config, "wall_s": time.monotonic() - t0,
+              "clk_tck": CLK_TCK, "runs": rows, "per_config": per_config, "offline_bound_stream": offline_runs,
+              "wall_s": time.monotonic() - t0,
               "issue_12_table_pct": {"controller": 41.8, "sim": 33.6, "manager": 22.8, "recorder": 20.5,
                                      "total": 118.7}}
     L = [
         "`launch/paper_scenario.sh` as a user starts it (`config/two_link.yaml`, 1 kHz, every node on the "
         "EventsExecutor, controller `trigger: state`): one robot, and two robots started together in one domain "
         "(`--namespace robot1`, `--namespace robot2`), each with recording (the default: the rosbag2 recorder "
-        "node) and with `--no-bag`.  Node processes found by their command line in each script's session; "
+        "node) and with `--no-bag`, each with `velocity_bounds` sent on delta (the default) and on every joint "
+        f"state (`{EVERY_STATE[2:]}`: `bounds_send_on_delta: false`, the behaviour before).  Node processes "
+        "found by their command line in each script's session; "
         f"window: {window}.  CPU = `/proc/<pid>/stat` utime + stime over the window, % of one core "
         "(2 cores = 200 %); with two robots each cell is the sum of both robots' nodes of that kind.  "
         f"{'Median of ' + str(repeats) + ' runs' if repeats > 1 else 'One run'} per configuration "
@@ -485,7 +720,7 @@ def run(opts: RunOptions) -> Section:
         "paused ms (sim log ms) | window wall (s) / C reached at (s) | completed | load avg (1 min) |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for key, namespaces, record in CONFIGS:
+    for key, _, _, _ in CONFIGS:
         a = per_config[key]
         if not a.get("runs"):
             errs = [r.get("error", "") for r in rows if r["config"] == key]
@@ -515,6 +750,14 @@ def run(opts: RunOptions) -> Section:
                      f"{busiest} |")
     L += ["", "Issue 12 measured (default scenario, 6 s window): controller 41.8 %, sim 33.6 %, manager 22.8 %, "
           "recorder 20.5 %, total 118.7 %; the simulated world paused for 14 % of the run."]
+    L += ["", "Before and after `velocity_bounds` on delta, from the table above (medians; velocity_bounds per "
+          "wall second since the motion started and B, C from the managers' summaries, per robot):", ""]
+    L += before_after_lines(per_config)
+    L += ["", "The offline paper scenario with the controller obeying the bound stream as its `BoundArbiter` "
+          "takes it (`offline_bound_stream`; each message taken when the controller's newest state is 0, 1 or 2 "
+          "periods newer than the state it was computed from; the manager's allowance `bounds_latency_s` is 1 "
+          "period): the worst excess of the controller's bound over the true funnel at the same state.", ""]
+    L += offline
     bad = [f"{r['config']} #{r['repeat'] + 1}: {r['error'][:300]}" for r in rows if "error" in r]
     if bad:
         L += ["", "Runs without a result: " + "; ".join(bad)]

@@ -12,8 +12,13 @@ Two waypoint sources, one behaviour (:class:`~constrained_smc_ros.waypoints.Sequ
   are the file's; ``joints``, if given, must equal them.  The Table I parameters are ignored.
 
 Publishes the set-point on ``joint_reference`` (transient local, the controlled joints in command
-order), and on every accepted joint state the funnel bound of eq. (61) with its analytic time
-derivative on ``velocity_bounds`` (4N layout: upper, lower, their rates); publishes the payload
+order), and the funnel bound of eq. (61) with a rate on ``velocity_bounds`` (4N layout: upper,
+lower, their rates) when the controller's view of it needs it
+(:class:`~constrained_smc_ros.bound_sender.FunnelStream`: right before the first set-point, on a
+new waypoint, before the view could rise above the funnel, when it falls
+``bounds_tolerance_rad_s`` below it, and every ``bounds_heartbeat_s``; ``bounds_send_on_delta:
+false``: the analytic rate on every accepted joint state); each message's ``layout.data_offset`` is the tag of the joint state it was computed from
+(low 32 bits of its stamp in us, as the controller's commands carry it); publishes the payload
 (``payload``, Wrench, latched) when its waypoint is reached; logs one line per waypoint.
 ``joint_states`` may carry other joints too; a message in which a controlled joint is missing,
 named twice, or has a non-finite position or velocity is rejected (counted in the status, one
@@ -31,10 +36,13 @@ Cartesian), ``max_velocity_ratio`` (per joint, max |qdot_j| / l_j, with l_j lowe
 ``peak_torque_nm`` (per joint, max |effort_j| of the joint states since the start; None before an
 effort is seen), ``t_s``, ``t0_stamp_s``, ``completed``, ``joints``, ``waypoint_space``
 (cartesian or joint), ``waypoints_file``, ``payload_at``, ``payload_link``,
-``velocity_limits_rad_s``, ``rejected_joint_states``, and ``simulator``: the newest
+``velocity_limits_rad_s``, ``rejected_joint_states``, ``simulator``: the newest
 ``sim_status`` of the simulator (its sync mode, fieldbus delays, ``real_time_factor`` and
 ``paused_s`` since its first command, command expiries: :meth:`sim_node.drive.Drive.stats`;
-published every 0.1 s, so at most that old; None without a simulator that publishes it).
+published every 0.1 s, so at most that old; None without a simulator that publishes it);
+``velocity_bounds_sent`` ({reason: messages} since the node started, reasons of
+:data:`~constrained_smc_ros.bound_sender.REASONS`), ``velocity_bounds_per_s`` (messages per second
+of wall time since the motion started; None before).
 """
 
 from __future__ import annotations
@@ -62,10 +70,12 @@ from .node_common import (
     check_joints,
     subscriber_nodes,
     volatile_publisher_events,
+    check_non_negative,
     check_positive,
     declare,
     run_node,
 )
+from .bound_sender import FunnelStream, SendOnDeltaParams
 from .params import MODEL_DEFAULTS, model_from_values
 from .waypoints import (
     PAPER_FUNNEL_A_C,
@@ -141,6 +151,10 @@ class WaypointManager(Node):
         self._peak_torque: Optional[List[float]] = None
         self._distance = math.nan
         self._bounds = Float64MultiArray()
+        self._funnel = self._funnel_stream()
+        self._last_state: Optional[Tuple[JointState, List[float], List[float]]] = None  # msg, q, qdot
+        self._sent_at_start = 0  # bound messages sent before the scenario's time started
+        self._wall_t0 = math.nan  # monotonic wall time (s) at which it started
         self._index_cache: Dict[Tuple[str, ...], Union[Tuple[int, ...], str]] = {}  # indices or why not
         self.rejected_states = 0
         self._reject_logged = -math.inf
@@ -200,6 +214,29 @@ class WaypointManager(Node):
                                  f"{list(seq.joints)} of waypoints_file {self.waypoints_file!r}")
         return list(seq.joints), seq
 
+    def _funnel_stream(self) -> FunnelStream:
+        """The ``velocity_bounds`` stream from the ``bounds_*`` parameters."""
+        on = bool(declare(self, "bounds_send_on_delta", True,
+                          "publish velocity_bounds only when the controller's view of the funnel needs it "
+                          "(false: on every joint state)", True))
+        d = SendOnDeltaParams()
+        heartbeat = check_positive("bounds_heartbeat_s", declare(
+            self, "bounds_heartbeat_s", d.heartbeat_s,
+            "longest time between velocity_bounds messages (s); keep it well below the controller's "
+            "velocity_bounds_timeout", True))
+        tolerance = check_positive("bounds_tolerance_rad_s", declare(
+            self, "bounds_tolerance_rad_s", d.tolerance_rad_s,
+            "send when the controller's view of the funnel is this far below it (rad/s)", True))
+        latency = check_non_negative("bounds_latency_s", declare(
+            self, "bounds_latency_s", d.latency_s,
+            "largest advance of the joint-state stamps between the state a bound message is computed "
+            "from and its reception by the controller (s)", True))
+        try:
+            params = SendOnDeltaParams(heartbeat, tolerance, latency)
+        except ValueError as exc:
+            raise ParameterError(f"parameters 'bounds_*': {exc}") from None
+        return FunnelStream(self.seq, params, enabled=on)
+
     @staticmethod
     def _check_limits(limits: Optional[Sequence[float]], n: int) -> Optional[List[float]]:
         """``velocity_limits``: None, or n values >= 0 (0 = no limit, stored as inf)."""
@@ -231,6 +268,8 @@ class WaypointManager(Node):
                                    f"{self.start_timeout} s: publishing the set-point anyway")
         self.destroy_timer(self._start_timer)
         self._started = True
+        if self._last_state is not None:  # the bound first: the controller must not start on its fallback
+            self._publish_bounds(*self._last_state, force="start")
         self._publish_reference()
 
     def _publish_reference(self) -> None:
@@ -271,7 +310,16 @@ class WaypointManager(Node):
             "payload_link": None if payload is None else payload.link,
             "rejected_joint_states": self.rejected_states,
             "simulator": self._sim_status,
+            "velocity_bounds_sent": dict(self._funnel.sent),
+            "velocity_bounds_per_s": self._bounds_per_s(),
         }
+
+    def _bounds_per_s(self) -> Optional[float]:
+        """``velocity_bounds`` messages per second of wall time since the motion started."""
+        wall = time.monotonic() - self._wall_t0
+        if not wall > 0.0:  # not started (nan)
+            return None
+        return round((self._funnel.sender.total - self._sent_at_start) / wall, 2)
 
     def _publish_status(self, state: str) -> Dict[str, object]:
         doc = self.status(state)
@@ -344,6 +392,8 @@ class WaypointManager(Node):
         if self._t0 is None and (not self.wait_for_brake or self._braked is False
                                  or any(e != 0.0 for e in msg.effort)):
             self._t0 = stamp
+            self._sent_at_start = self._funnel.sender.total
+            self._wall_t0 = time.monotonic()
             self.get_logger().info(f"motion started: moving to {self.seq.target.name}")
             self._check_start(q)
             self._publish_status("running")
@@ -363,9 +413,18 @@ class WaypointManager(Node):
                 self.get_logger().info(
                     f"t = {t:6.2f} s  -> {doc['active']}  distance {self.seq.distance_text(self._distance)}  "
                     f"max |qdot|/l = {self._ratios_text()}")
-        bounds, rates = self.seq.funnel(q, qd)  # eq. (61), analytic rate
-        self._bounds.data = bounds + bounds + rates + rates
-        self._bounds_pub.publish(self._bounds)
+        self._last_state = (msg, q, qd)
+        self._publish_bounds(msg, q, qd)
+
+    def _publish_bounds(self, msg: JointState, q: List[float], qd: List[float], force: Optional[str] = None) -> None:
+        """The funnel of eq. (61) for this joint state on ``velocity_bounds``, if the controller's
+        view needs it (or ``force``), tagged with the state."""
+        st = msg.header.stamp
+        data = self._funnel.on_state(st.sec + 1e-9 * st.nanosec, time.monotonic(), q, qd, force)
+        if data is not None:
+            self._bounds.data = data
+            self._bounds.layout.data_offset = ((st.sec * 1_000_000 + st.nanosec // 1000) & 0xFFFFFFFF) or 1
+            self._bounds_pub.publish(self._bounds)
 
     def _monitor(self, q: Sequence[float], qd: Sequence[float], eff: Optional[Sequence[float]]) -> None:
         """|qdot_j| / l_j with the active waypoint's bound (eq. 61), lowered to the joint's
