@@ -119,14 +119,16 @@ def test_launch_script_realtime_with_a_fieldbus_completes_and_reports_the_real_t
     """Issue 11: ``--sync realtime`` (the world never waits) through the emulated fieldbus (2 ms
     actuation delay, 1 ms jitter) completes the scenario, and the summary reports the real-time
     factor and the time paused.  The bound is not asserted: in a free-running world on this
-    host the nodes are late by 2 to 4 ms at times, beyond what the sampled law tolerates even
-    with the controller's delay compensation (which the script turns on; max ratio 1.3 to 2.4
-    measured with one core kept busy); the ratio is printed."""
+    host the nodes are late by 2 to 5 ms at times under load, beyond what the sampled law
+    tolerates even with the controller's delay compensation (which the script turns on); the
+    commands' carried validity then brakes the robot (docs/timing.md; benchmark section 11 counts
+    the states over the bound).  The ratio is printed."""
     rc, out = _run_launch(node_env, tmp_path, "--sync", "realtime", "--actuation-delay-ms", "2", "--jitter-ms", "1",
                           timeout=120)
     assert "stopped: manager finished" in out and "C: reached at" in out, out[-4000:]
     assert "sync realtime; fieldbus: actuation delay 2 ms + jitter 0..1 ms" in out
-    assert "controller actuation_delay 0.003000 s, delay compensation on" in out
+    # the controller's horizon: 2 ms + 1 ms of the bus + 0.5 ms of transport (--transport-ms)
+    assert "controller actuation_delay 0.003500 s, delay compensation on" in out
     summary = read_summary(tmp_path / "run" / "summary.json")
     assert summary["reached"].keys() == {"B", "C"}
     assert rc == (0 if summary["completed"] else 1), out[-4000:]

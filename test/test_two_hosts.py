@@ -50,7 +50,11 @@ def test_paper_scenario_across_two_hosts_in_realtime(domain_id, tmp_path):
             procs.append(NodeProcess.module("sim", "sim_node.two_link_sim_node", robot_env, tmp_path,
                                             ["-p", "sync:=realtime"], prefix=robot.exec_prefix()))
             procs.append(NodeProcess.module("controller", "constrained_smc_ros.controller_node", pc_env, tmp_path,
-                                            ["-p", "delay_compensation:=true"], prefix=pc.exec_prefix()))
+                                            # across the link ~1 ms of transport; a wider validity
+                                            # margin than the default keeps a loaded host from
+                                            # braking the run to a crawl (the bound is reported)
+                                            ["-p", "delay_compensation:=true", "-p", "actuation_delay:=0.001",
+                                             "-p", "command_validity_margin:=0.003"], prefix=pc.exec_prefix()))
             manager = NodeProcess.module("manager", "constrained_smc_ros.manager_node", pc_env, tmp_path,
                                          ["-p", f"summary_path:={summary}", "-p", "min_subscribers:=2"],
                                          prefix=pc.exec_prefix())
