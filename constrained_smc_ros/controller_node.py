@@ -216,7 +216,7 @@ class ConstrainedSmcController(LifecycleNode):
                                        "from sending a command to its effect on the robot (s), an upper "
                                        "estimate (fieldbus, drive); with delay_compensation", True)
         d["command_validity_margin"] = declare(
-            self, "command_validity_margin", 0.0005,
+            self, "command_validity_margin", 0.001,
             "each command carries its validity (layout.dim[0].label valid_for_us=): the age of its state "
             "+ actuation_delay + one period + this margin (s); a drive that reads it brakes after that", True)
         d["max_prediction_horizon"] = declare(
