@@ -467,9 +467,11 @@ class ConstrainedSmcController(LifecycleNode):
             "joint_states": InputTopic(self, JointState, "joint_states", self._on_state, incidents=inc),
             "joint_reference": InputTopic(self, JointState, "joint_reference", self._on_reference,
                                           latched=True, reliable=True, incidents=inc),
+            # reliable too: the manager sends a bound only when it changes (send-on-delta), so a
+            # lost message would not be replaced by the next state's
             "velocity_bounds": InputTopic(self, Float64MultiArray, "velocity_bounds",
                                           lambda m: self._on_bounds("velocity_bounds", m),
-                                          latched=True, incidents=inc),
+                                          latched=True, reliable=True, incidents=inc),
             "velocity_bounds_override": InputTopic(self, Float64MultiArray, "velocity_bounds_override",
                                                    lambda m: self._on_bounds("velocity_bounds_override", m),
                                                    latched=True, reliable=True, incidents=inc),
@@ -503,6 +505,8 @@ class ConstrainedSmcController(LifecycleNode):
         """Start the control timer and diagnostics."""
         self._active = True
         self._first_pending = True
+        if self._predictor is not None:  # the drive braked meanwhile: no command is in flight
+            self._predictor.reset()
         self._timer = self.create_timer(1.0 / self.cfg["rate"], self._tick)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
         self._graph_timer = self.create_timer(GRAPH_PERIOD_S, self._poll_graph)
@@ -729,19 +733,23 @@ class ConstrainedSmcController(LifecycleNode):
             self._poll_graph(everything=True)
         self._ticks[self._tick_count & 4095] = now
         self._tick_count += 1
-        eff = self.arbiter.effective(now, self._stamp_state)
+        pred = self._predictor
+        t_wall = time.time()  # ROS time of the stamps: the system clock (synchronised across hosts)
+        if pred is None:
+            q, qd = self._q, self._qd
+            t_bound = self._stamp_state
+        else:
+            q, qd = pred.predict(self._q, self._qd, self._stamp_state, t_wall)
+            # the bound at the instant the law's state is predicted for: a falling bound is
+            # followed along its rate that far (only ever lowers it)
+            t_bound = self._stamp_state + pred.last_horizon_s
+        eff = self.arbiter.effective(now, t_bound)
         self._eff = eff
         up, lo, upd, lod = eff
         if first:
             self.get_logger().info(
                 f"first command: bounds upper {[round(v, 4) for v in up]}, lower {[round(v, 4) for v in lo]} "
                 f"rad/s, set by {self.arbiter.limiting}")
-        pred = self._predictor
-        t_wall = time.time()  # ROS time of the stamps: the system clock (synchronised across hosts)
-        if pred is None:
-            q, qd = self._q, self._qd
-        else:
-            q, qd = pred.predict(self._q, self._qd, self._stamp_state, t_wall)
         tau = ctrl.step(q, qd, self._w, up, lo, upd, lod)
         if not math.isfinite(math.fsum(tau)):  # cannot happen with finite inputs
             self.get_logger().error("non-finite torque computed: safe command instead",

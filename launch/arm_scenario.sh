@@ -19,7 +19,7 @@
 # friction, N m), --joint-damping D (viscous, N m s/rad), on every commanded joint.
 # --rate-hz sets the controller rate and the simulator's joint-state rate (default 1000).
 # --sync and the emulated fieldbus as in launch/paper_scenario.sh: lockstep (default) pauses the
-# simulated world for a late controller, realtime never waits (a command 10 ms late brakes); a
+# simulated world for a late controller, realtime never waits (an expired command brakes); a
 # command acts --actuation-delay-ms (+ 0..--jitter-ms) after it arrives, a joint state is
 # published --sensor-delay-ms after it is sampled; the controller's actuation_delay is the
 # actuation delay plus the jitter (plus --transport-ms in realtime), its delay_compensation off

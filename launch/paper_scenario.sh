@@ -9,8 +9,8 @@
 #                            [--transport-ms MS] [--delay-compensation on|off]
 #
 # --sync: lockstep (default) pauses the simulated world for a late controller; realtime runs it
-# on the wall clock, never waiting (a command 10 ms late brakes until a valid one, the
-# simulator's command_validity).  The emulated fieldbus (default 0): a command takes effect
+# on the wall clock, never waiting (a command past the validity it carries brakes until a valid
+# one; docs/timing.md).  The emulated fieldbus (default 0): a command takes effect
 # --actuation-delay-ms after it arrives, plus a random 0..--jitter-ms; a joint state is
 # published --sensor-delay-ms after it is sampled, stamped with its sample time.  The
 # controller's actuation_delay is the actuation delay plus the jitter plus, in realtime,

@@ -315,7 +315,9 @@ class Drive:
             return t_ref + bus.validity_s
         now_us = (self._stamp0_ns + int(self.plant.t * 1e9)) // 1000
         age_s = ((now_us - tag) & 0xFFFFFFFF) * 1e-6  # of the state the command was built from
-        return self.plant.t - age_s + valid_for_s
+        # never longer than the drive's own rule: a late loop or a skewed clock cannot make a
+        # stale command valid
+        return min(self.plant.t - age_s + valid_for_s, t_ref + bus.validity_s)
 
     def _release(self) -> None:
         self.plant.brake_engaged = False
@@ -448,7 +450,8 @@ class Drive:
         now = self._clock()
         plant = self.plant
         h = self.h
-        if not plant.brake_engaged and now - self._t_cmd_wall > self.command_timeout:
+        if ((not plant.brake_engaged or self.brake_cause == "expired")
+                and now - self._t_cmd_wall > self.command_timeout):  # a dead controller: the watchdog
             self._engage("watchdog")
         gap = now - self._t_wall
         self._t_wall = now

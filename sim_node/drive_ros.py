@@ -68,8 +68,8 @@ class DriveConfig:
         bus = (f"actuation delay {self.actuation_delay_s * 1e3:g} ms + jitter 0..{self.actuation_jitter_s * 1e3:g} ms, "
                f"sensor delay {self.sensor_delay_s * 1e3:g} ms")
         if self.sync == "realtime":
-            return (f"sync realtime (the world never waits; a command expires {self.command_validity * 1e3:g} ms "
-                    f"late, then the brake); {bus}")
+            return (f"sync realtime (the world never waits; a command expires when the validity it carries is "
+                    f"over, at most {self.command_validity * 1e3:g} ms late, then the brake); {bus}")
         return f"sync lockstep (a late controller pauses the world); {bus}"
 
 

@@ -556,3 +556,30 @@ def test_lockstep_ignores_a_carried_validity():
     drive.command((1.0, 1.0, 1.0), samples[-1].tag, 1e-6)
     run(drive, clock, 50, answer=True)
     assert not plant.brake_engaged and drive.counts.expiries == 0
+
+
+def test_realtime_a_carried_validity_never_outlasts_the_drives_own_rule():
+    """A late loop or a skewed clock that claims a long validity cannot make a stale command
+    valid: it still expires ``command_validity_s`` past its state's publication."""
+    validity = 0.005
+    drive, plant, clock, events = make(sync="realtime", command_validity_s=validity)
+    last = None
+    for _ in range(5):
+        clock.t += PERIOD
+        s = drive.tick()
+        if s is not None:
+            last = s
+            drive.command((1.0, 2.0, 3.0), s.tag, 10.0)  # "valid for 10 s"
+    run(drive, clock, 30)
+    released_until = max(t + n * H for t, tau, n, braked in segments(plant) if not braked)
+    assert released_until == pytest.approx(last.t + validity, abs=H + 1e-9)
+    assert plant.brake_engaged and drive.brake_cause == "expired"
+
+
+def test_realtime_the_watchdog_still_fires_after_an_expiry():
+    drive, plant, clock, events = make(sync="realtime", command_validity_s=0.005, command_timeout_s=0.1)
+    run(drive, clock, 5, answer=True)
+    run(drive, clock, 20)
+    assert drive.brake_cause == "expired"
+    run(drive, clock, 120)  # the controller is gone for longer than the watchdog's timeout
+    assert plant.brake_engaged and drive.brake_cause == "watchdog"
