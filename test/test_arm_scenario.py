@@ -122,7 +122,10 @@ def read_bag(bag: Path):
     return rows, diags, cstate
 
 
-@pytest.mark.parametrize("robot", ["panda", "ur5"])
+# The UR5 preset through ROS is benchmark section 8's and README's figure; the suite runs the
+# Panda (7 joints, fingers in joint_states) to stay inside its time budget, and the UR5 offline
+# (test_offline_arm.py).
+@pytest.mark.parametrize("robot", ["panda"])
 def test_preset_completes_within_its_bounds_and_effort_limits(node_env, domain_id, tmp_path, robot):
     """Judged twice: by the manager's summary, and independently from the run's bag (the
     recorder holds every joint state from before the motion on; a probe in this process would

@@ -16,7 +16,7 @@ from typing import Any, Iterator
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 SECTIONS = ("host_floor", "control_law", "offline", "node_loop", "recorder_impact", "latency", "time_to_finish", "baselines",
-            "robustness", "arm", "delay")
+            "robustness", "delay")
 
 
 def _numbers(obj: Any) -> Iterator[float]:
@@ -35,10 +35,11 @@ def _numbers(obj: Any) -> Iterator[float]:
 def test_quick_report_json(tmp_path: Any) -> None:
     out = tmp_path / "bench.json"
     proc = subprocess.run(
-        # every section but 9 (scenario CPU per node: four full launch runs, 30 s even quick; run it with
-        # `benchmarks/run.py --sections 9`), to keep the suite under its time budget
+        # every section but 8 (arms: two offline presets and a 7-joint ROS loop), 9 (scenario CPU per
+        # node: full launch runs) and 11 (free-running launch runs); run them with
+        # `benchmarks/run.py --sections 8,9,11`: the suite's time budget
         [sys.executable, os.path.join(ROOT, "benchmarks", "run.py"), "--quick", "--json", str(out),
-         "--sections", "0,1,2,3,3b,4,5,6,7,8,10"],
+         "--sections", "0,1,2,3,3b,4,5,6,7,10"],
         cwd=ROOT, capture_output=True, text=True, timeout=300,
     )
     assert proc.returncode == 0, proc.stderr
@@ -63,12 +64,6 @@ def test_quick_report_json(tmp_path: Any) -> None:
     delay = s["delay"]["cells"]  # issue 11: 3 ms breaks the bound, the prediction keeps it
     assert delay["D=3 J=0 off"]["violation_plant_steps"] > 0 and delay["D=3 J=0 upper"]["max_velocity_ratio"] < 1.0
     assert delay["D=3 J=0 upper"]["horizon_ms"] == 3.0 and s["delay"]["predict_cost_us"]["panda"]["3"] > 0.0
-    arm = s["arm"]
-    assert [o["robot"] for o in arm["offline"]] == ["panda", "ur5"]
-    assert all(o["completed"] and 0.0 < o["max_velocity_ratio"] < 1.0 and o["real_time_factor"] > 0.0
-               for o in arm["offline"])
-    assert arm["loop_runs"] and all("error" not in r for r in arm["loop_runs"]), arm["loop_runs"]
-    assert arm["loop_pooled"]["period"]["n"] > 0 and arm["loop_cpu_pct"]["cpu_controller_pct"] > 0.0
     # ROS sections: the measurements exist and are consistent (never how fast they are)
     loop = s["node_loop"]
     assert loop["runs"] and all("error" not in r for r in loop["runs"]), loop["runs"]

@@ -34,7 +34,8 @@ OK, WARN, ERROR = 0, 1, 2
 def start(node_env, tmp_path, *params: str) -> NodeProcess:
     args = ["-p", "model:=urdf", "-p", f"joints:=[{', '.join(JOINTS)}]", "-p", "rate_hz:=250.0",
             "-p", "state_timeout:=1.0", "-p", "max_velocity:=[3.0]", "-p", "armature:=[0.1]",
-            "-p", "robustness_check:=warn"]  # 250 Hz: k_r T above the margin (test_refusal below)
+            "-p", "robustness_check:=warn",  # 250 Hz: k_r T above the margin (test_refusal below)
+            "-p", "delay_compensation:=false"]  # the core's torque for the sampled state, to the bit
     for p in params:
         args += ["-p", p]
     return NodeProcess.module("controller", CONTROLLER, node_env, tmp_path, args, params_file=None)

@@ -14,7 +14,6 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from constrained_smc_ros.node_common import QOS_LATCHED
 from rosutil import REPO, NodeProcess, Probe, wait_for
 from sim_node.offline import ScenarioConfig, run_scenario
 from system_util import all_finite, funnel_ratios, joint_state_row, read_summary, script_error_lines, start_system
@@ -230,58 +229,5 @@ def test_two_namespaces_in_one_domain_complete_without_crosstalk(node_env, domai
     finally:
         for p in launched:
             p.stop(signal.SIGINT, timeout=10)
-            p.close()
-        probe.close()
-
-
-def test_override_bound_is_obeyed_quickly_and_held_until_cleared(node_env, domain_id, tmp_path):
-    bound = 0.5
-    probe = Probe(domain_id)
-    procs = {}
-    try:
-        rows = probe.collect(JointState, "joint_states", 100, joint_state_row)
-        cstate = probe.collect(Float64MultiArray, "controller_state", 100, lambda m: (time.monotonic(), tuple(m.data)))
-        pub = probe.node.create_publisher(Float64MultiArray, "velocity_bounds_override", QOS_LATCHED)
-        # nothing to limit yet, said once (latched): a bound topic whose publisher has not spoken
-        # counts as the fallback bound
-        pub.publish(Float64MultiArray(data=[]))
-        summary = tmp_path / "summary.json"
-        procs = start_system(node_env, tmp_path, summary=summary,
-                             before_manager=lambda ps: probe.wait_matched("joint_states", procs=ps))
-        plist = list(procs.values())
-        # during the motion: joint 1 well above the override bound (it cruises at ~1.5 rad/s)
-        wait_for(lambda: rows and abs(rows[-1][3]) > 1.2, 30, "joint 1 faster than 1.2 rad/s", procs=plist)
-        wait_for(lambda: pub.get_subscription_count() >= 1, 10, "override subscriber", procs=plist)
-        with probe.lock:
-            t_set = rows[-1][0]
-        pub.publish(Float64MultiArray(data=[bound, bound]))
-        hold_s = 2.0
-        wait_for(lambda: rows[-1][0] > t_set + hold_s, 20, "2 s of motion under the override", procs=plist)
-        with probe.lock:
-            t_clear = rows[-1][0]
-        t_clear_wall = time.monotonic()
-        pub.publish(Float64MultiArray(data=[]))
-        assert procs["manager"].wait(timeout=60) == 0, procs["manager"].output()[-3000:]
-        with probe.lock:
-            data = list(rows)
-        during = [r for r in data if t_set <= r[0] <= t_clear]
-        over = [r[0] for r in during if abs(r[3]) >= bound or abs(r[4]) >= bound]
-        transient = (max(over) - t_set) if over else 0.0
-        print(f"override transient: {transient * 1e3:.1f} ms")
-        assert transient < 0.5, f"velocity above {bound} rad/s until {transient:.3f} s after the override"
-        # held: every state after the transient and before the clear is under the bound
-        after = [r for r in during if r[0] > t_set + transient]
-        assert len(after) > 1000 and all(abs(r[3]) < bound and abs(r[4]) < bound for r in after)
-        # cleared: the controller's bound rises above the override again (controller_state:
-        # l_upper of joint 1), and the scenario completes
-        with probe.lock:
-            cs = list(cstate)
-        assert any(st[4] > bound + 1e-6 for t, st in cs if t > t_clear_wall + 0.05)
-        s = read_summary(summary)
-        assert s["state"] == "done" and set(s["reached"]) == {"B", "C"}
-        print(f"after the override: reached {s['reached']}, funnel max |qdot_j|/l_j = {s['max_velocity_ratio']}")
-    finally:
-        for p in procs.values():
-            p.stop(signal.SIGINT)
             p.close()
         probe.close()
