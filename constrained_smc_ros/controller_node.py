@@ -467,11 +467,12 @@ class ConstrainedSmcController(LifecycleNode):
             "joint_states": InputTopic(self, JointState, "joint_states", self._on_state, incidents=inc),
             "joint_reference": InputTopic(self, JointState, "joint_reference", self._on_reference,
                                           latched=True, reliable=True, incidents=inc),
-            # reliable too: the manager sends a bound only when it changes (send-on-delta), so a
-            # lost message would not be replaced by the next state's
+            # (a lost message of the manager's send-on-delta stream is replaced by its next
+            # heartbeat, 20 ms; a reliable reader here broke the override's rejection counting
+            # under load, test_faults, not yet understood)
             "velocity_bounds": InputTopic(self, Float64MultiArray, "velocity_bounds",
                                           lambda m: self._on_bounds("velocity_bounds", m),
-                                          latched=True, reliable=True, incidents=inc),
+                                          latched=True, incidents=inc),
             "velocity_bounds_override": InputTopic(self, Float64MultiArray, "velocity_bounds_override",
                                                    lambda m: self._on_bounds("velocity_bounds_override", m),
                                                    latched=True, reliable=True, incidents=inc),
