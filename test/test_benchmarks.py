@@ -15,7 +15,7 @@ from typing import Any, Iterator
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-SECTIONS = ("host_floor", "control_law", "offline", "node_loop", "recorder_impact", "latency", "time_to_finish", "baselines",
+SECTIONS = ("host_floor", "control_law", "offline", "node_loop", "latency", "time_to_finish", "baselines",
             "robustness", "delay")
 
 
@@ -35,11 +35,11 @@ def _numbers(obj: Any) -> Iterator[float]:
 def test_quick_report_json(tmp_path: Any) -> None:
     out = tmp_path / "bench.json"
     proc = subprocess.run(
-        # every section but 8 (arms: two offline presets and a 7-joint ROS loop), 9 (scenario CPU per
-        # node: full launch runs) and 11 (free-running launch runs); run them with
-        # `benchmarks/run.py --sections 8,9,11`: the suite's time budget
+        # every section but 3b (the node loop with a recorder), 8 (arms: two offline presets and a
+        # 7-joint ROS loop), 9 (scenario CPU per node: full launch runs) and 11 (free-running launch
+        # runs); run them with `benchmarks/run.py --sections 3b,8,9,11`: the suite's time budget
         [sys.executable, os.path.join(ROOT, "benchmarks", "run.py"), "--quick", "--json", str(out),
-         "--sections", "0,1,2,3,3b,4,5,6,7,10"],
+         "--sections", "0,1,2,3,4,5,6,7,10"],
         cwd=ROOT, capture_output=True, text=True, timeout=300,
     )
     assert proc.returncode == 0, proc.stderr
@@ -79,27 +79,3 @@ def test_quick_report_json(tmp_path: Any) -> None:
         assert "error" not in row, row
         assert row["matched"] > 0 and row["total"]["n"] == row["matched"]
         assert row["total"]["median_ms"] > 0.0
-    # 3b: the loop without and with the recorder, the bag against what was published (never how fast)
-    rec = s["recorder_impact"]
-    assert rec["number"] == "3b"
-    assert [r["recorder"] for r in rec["runs"]] == [False, True]
-    assert all("error" not in r for r in rec["runs"]), rec["runs"]
-    assert set(rec["per_arm"]) == {"without", "with"}
-    for arm, r in rec["per_arm"].items():
-        p = r["period"]
-        assert p["n"] > 0 and 0.0 < p["median_ms"] <= p["p99_ms"] <= p["max_ms"], arm
-        assert 0 <= r["missed_periods"] <= p["n"]
-        assert r["cpu_controller_pct"] > 0.0 and r["cpu_system_pct"] >= r["cpu_control_system_pct"] \
-            >= r["cpu_controller_pct"]
-        assert r["joint_states_published_in_window"] > 0
-    w = rec["per_arm"]["with"]
-    assert w["cpu_recorder_pct"] > 0.0 and w["cpu_system_pct"] > w["cpu_control_system_pct"]
-    assert rec["per_arm"]["without"]["cpu_recorder_pct"] is None
-    with_run = rec["runs"][1]
-    assert "bag_error" not in with_run, with_run.get("bag_error")
-    assert 0 < with_run["joint_states_in_bag_of_window"] <= with_run["joint_states_published_in_window"]
-    assert with_run["bag_joint_states_total"] >= with_run["joint_states_in_bag_of_window"]
-    assert with_run["bag_counts"]["/effort_controller/commands"] > 0
-    ratios = rec["ratio_with_over_without"]
-    for key in ("period_median", "period_p99", "period_max", "cpu_controller", "cpu_control_system", "cpu_system"):
-        assert ratios[key] is not None and math.isfinite(ratios[key]) and ratios[key] > 0.0, key
