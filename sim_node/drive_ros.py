@@ -14,7 +14,7 @@ at ``publish_rate_hz``, and publishes the drive's counters (:meth:`Drive.stats
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Optional, Sequence
 
 from rclpy.node import Node
@@ -40,36 +40,29 @@ STATUS_PERIOD_S = 0.1
 
 @dataclass(frozen=True)
 class DriveConfig:
-    """The drive parameters of a simulator node (s, Hz, rad/s^2)."""
+    """The drive parameters of a simulator node: its executor, its brake (rad/s^2) and the
+    drive's timing as :class:`DriveParams` (``step_s`` is one joint-state period until
+    :meth:`params` gives the plant's step)."""
 
     executor: str
-    publish_rate_hz: float
-    max_catch_up: float
-    command_timeout: float
-    max_command_hold: float
     brake_deceleration: float
-    sync: str = "lockstep"
-    actuation_delay_s: float = 0.0
-    actuation_jitter_s: float = 0.0
-    sensor_delay_s: float = 0.0
-    command_validity: float = 0.01
-    realtime_max_catch_up: float = 1.0
+    timing: DriveParams
+
+    @property
+    def publish_rate_hz(self) -> float:
+        return 1.0 / self.timing.publish_period_s
 
     def params(self, step_s: float) -> DriveParams:
-        return DriveParams(step_s=step_s, publish_period_s=1.0 / self.publish_rate_hz,
-                           command_timeout_s=self.command_timeout, max_command_hold_s=self.max_command_hold,
-                           max_catch_up_s=self.max_catch_up, sync=self.sync,
-                           actuation_delay_s=self.actuation_delay_s, actuation_jitter_s=self.actuation_jitter_s,
-                           sensor_delay_s=self.sensor_delay_s, command_validity_s=self.command_validity,
-                           realtime_max_catch_up_s=self.realtime_max_catch_up)
+        return replace(self.timing, step_s=step_s)
 
     def describe(self) -> str:
         """One line: the sync mode and the emulated fieldbus (ms)."""
-        bus = (f"actuation delay {self.actuation_delay_s * 1e3:g} ms + jitter 0..{self.actuation_jitter_s * 1e3:g} ms, "
-               f"sensor delay {self.sensor_delay_s * 1e3:g} ms")
-        if self.sync == "realtime":
+        t = self.timing
+        bus = (f"actuation delay {t.actuation_delay_s * 1e3:g} ms + jitter 0..{t.actuation_jitter_s * 1e3:g} ms, "
+               f"sensor delay {t.sensor_delay_s * 1e3:g} ms")
+        if t.sync == "realtime":
             return (f"sync realtime (the world never waits; a command expires when the validity it carries is "
-                    f"over, at most {self.command_validity * 1e3:g} ms late, then the brake); {bus}")
+                    f"over, at most {t.command_validity_s * 1e3:g} ms late, then the brake); {bus}")
         return f"sync lockstep (a late controller pauses the world); {bus}"
 
 
@@ -108,7 +101,11 @@ def declare_drive_parameters(node: Node) -> DriveConfig:
     rt_cap = check_positive("realtime_max_catch_up", declare(
         node, "realtime_max_catch_up", 1.0, "realtime: longest wall-clock gap integrated at once (s); "
                                             "the rest is dropped and counted", True))
-    return DriveConfig(executor, rate, catch_up, timeout, hold, brake, sync, *delays, validity, rt_cap)
+    period = 1.0 / rate
+    timing = DriveParams(step_s=period, publish_period_s=period, command_timeout_s=timeout, max_command_hold_s=hold,
+                         max_catch_up_s=catch_up, sync=sync, actuation_delay_s=delays[0], actuation_jitter_s=delays[1],
+                         sensor_delay_s=delays[2], command_validity_s=validity, realtime_max_catch_up_s=rt_cap)
+    return DriveConfig(executor, brake, timing)
 
 
 class DriveTopics:

@@ -526,18 +526,26 @@ def test_a_controller_stall_brakes_instead_of_violating_the_bound():
     assert drive.counts.braked_on_expiry_s == pytest.approx(0.030, abs=2 * PERIOD)
 
 
+def answer_with_validity(drive: Drive, clock: Clock, valid_for_s: float, ticks: int = 5) -> JointSample:
+    """``ticks`` ticks, each published state answered at once by a command that carries its
+    validity ``valid_for_s``; the last state answered."""
+    last = None
+    for _ in range(ticks):
+        clock.t += PERIOD
+        s = drive.tick()
+        if s is not None:
+            last = s
+            drive.command((1.0, 2.0, 3.0), s.tag, valid_for_s)
+    assert last is not None
+    return last
+
+
 @pytest.mark.parametrize("valid_for", [0.003, 0.007])
 def test_realtime_a_command_carrying_its_validity_expires_that_long_past_its_state_sample(valid_for):
     """The controller's own validity (valid_for_us in the command) wins over command_validity_s:
     the command stops acting ``valid_for`` after the sample time of the state it was built from."""
     drive, plant, clock, events = make(sync="realtime", command_validity_s=0.02)
-    last = None
-    for _ in range(5):
-        clock.t += PERIOD
-        s = drive.tick()
-        if s is not None:
-            last = s
-            drive.command((1.0, 2.0, 3.0), s.tag, valid_for)
+    last = answer_with_validity(drive, clock, valid_for)
     run(drive, clock, 30)  # the controller falls silent
     released_until = max(t + n * H for t, tau, n, braked in segments(plant) if not braked)
     assert released_until == pytest.approx(last.t + valid_for, abs=H + 1e-9)
@@ -563,13 +571,7 @@ def test_realtime_a_carried_validity_never_outlasts_the_drives_own_rule():
     valid: it still expires ``command_validity_s`` past its state's publication."""
     validity = 0.005
     drive, plant, clock, events = make(sync="realtime", command_validity_s=validity)
-    last = None
-    for _ in range(5):
-        clock.t += PERIOD
-        s = drive.tick()
-        if s is not None:
-            last = s
-            drive.command((1.0, 2.0, 3.0), s.tag, 10.0)  # "valid for 10 s"
+    last = answer_with_validity(drive, clock, 10.0)  # "valid for 10 s"
     run(drive, clock, 30)
     released_until = max(t + n * H for t, tau, n, braked in segments(plant) if not braked)
     assert released_until == pytest.approx(last.t + validity, abs=H + 1e-9)
