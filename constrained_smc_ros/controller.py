@@ -97,7 +97,7 @@ class ConstrainedController:
         self.peak_torque = [0.0] * n  # max |tau_j| commanded so far, N m (before saturation)
         self._last: List[tuple] = [(0.0, 0, 0.0, 0.0, 0.0)] * n
         self.last_eta: List[float] = [0.0] * (2 * n)  # eta upper, eta lower per joint
-        self._nu = [0.0] * n
+        self.last_nu: List[float] = [0.0] * n  # the virtual inputs nu of the last step, rad/s^2
         self._joints = range(n)
 
     @property
@@ -135,7 +135,7 @@ class ConstrainedController:
         ``upper_dot``/``lower_dot`` their time derivatives (rad/s^2).
         """
         margin, floor, params = self.margin, self.eta_floor, self.params
-        last, eta, nu = self._last, self.last_eta, self._nu
+        last, eta, nu = self._last, self.last_eta, self.last_nu
         law = law_step
         clamped = False
         for j in self._joints:

@@ -48,6 +48,7 @@ from geometry_msgs.msg import Wrench
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from .bounds import BoundArbiter
+from .command_validity import command_hold_s
 from .controller import ConstrainedController
 from .delay_compensation import DEFAULT_MAX_HORIZON_S, StatePredictor
 from .models import RobotModel
@@ -218,7 +219,8 @@ class ConstrainedSmcController(LifecycleNode):
         d["command_validity_margin"] = declare(
             self, "command_validity_margin", 0.001,
             "each command carries its validity (layout.dim[0].label valid_for_us=): the age of its state "
-            "+ actuation_delay + one period + this margin (s); a drive that reads it brakes after that", True)
+            "+ actuation_delay + how long it may act before a joint could reach its bound, at most one "
+            "period + this margin (s); a drive that reads it brakes after that", True)
         d["max_prediction_horizon"] = declare(
             self, "max_prediction_horizon", DEFAULT_MAX_HORIZON_S,
             "bound on the prediction horizon (s); a joint state older than this predicts over "
@@ -331,7 +333,7 @@ class ConstrainedSmcController(LifecycleNode):
                     armature=armature, payload_link=payload_link, description=str(v["robot_description"]),
                     compensate=bool(v["compensate_urdf_friction"]), required=tuple(required),
                     delay_compensation=bool(v["delay_compensation"]), actuation_delay=actuation_delay,
-                    max_horizon=horizon, valid_for_base=actuation_delay + 1.0 / rate + validity_margin)
+                    max_horizon=horizon, validity_cap=1.0 / rate + validity_margin)
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         changes = {p.name: p.value for p in params}
@@ -360,6 +362,7 @@ class ConstrainedSmcController(LifecycleNode):
         a.fallback = cfg["fallback"]
         a.eta_dot_max = min(p.eta_dot_max for p in cfg["smc"])
         a.rise_rate = a.eta_dot_max
+        self._psi = tuple(p.psi_max for p in cfg["smc"])  # the commands' validity (command_validity.py)
         self.cfg = cfg
 
     def _fail(self, text: str) -> TransitionCallbackReturn:
@@ -422,7 +425,6 @@ class ConstrainedSmcController(LifecycleNode):
         self._predictor = (StatePredictor(model, cfg["actuation_delay"], cfg["max_horizon"], step_s=1.0 / cfg["rate"])
                            if cfg["delay_compensation"] else None)
         self._stale_ages_logged = 0
-        self._valid_for_base = cfg["valid_for_base"]
         self._apply_runtime(cfg)
         self._locks_pending = bool(getattr(model, "locked_joint_names", ()))
         if self._pending_payload is not None and cfg["payload_link"]:
@@ -759,8 +761,15 @@ class ConstrainedSmcController(LifecycleNode):
             return
         self._cmd.data = tau
         self._cmd.layout.data_offset = self._state_tag
+        # its validity, from its state's sample time: the instant the law's state is for (age +
+        # actuation_delay) plus how long it may act before a bound could be reached (at most one
+        # period + command_validity_margin); then the drive brakes (docs/timing.md)
         age = t_wall - self._stamp_state
-        self._valid_dim.label = f"{VALID_FOR_PREFIX}{int(((age if age > 0.0 else 0.0) + self._valid_for_base) * 1e6)}"
+        cfg = self.cfg
+        horizon = pred.last_horizon_s if pred is not None else 0.0
+        hold = command_hold_s(qd, ctrl.last_nu, up, lo, upd, lod, self._psi, horizon, cfg["validity_cap"])
+        self._valid_dim.label = (f"{VALID_FOR_PREFIX}"
+                                 f"{int(((age if age > 0.0 else 0.0) + cfg['actuation_delay'] + hold) * 1e6)}")
         self._cmd_pub.publish(self._cmd)
         if pred is not None:
             pred.record(t_wall, tau)

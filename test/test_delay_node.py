@@ -9,9 +9,16 @@ import time
 import pytest
 from std_msgs.msg import Float64MultiArray
 
+from constrained_smc_ros.command_validity import command_hold_s
+from constrained_smc_ros.controller import ConstrainedController
+from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.node_common import VALID_FOR_PREFIX
+from constrained_smc_ros.smc import DEFAULT_EPS, SmcParams
+from constrained_smc_ros.waypoints import PAPER_MARGIN_RAD_S
 
-from test_faults import WARN, Robot, assert_close, close_all, expected_tau, running, start_controller, wait_diag
+from rosutil import wait_for
+from test_faults import (MODEL, WARN, Robot, assert_close, close_all, expected_tau, running, start_controller,
+                         wait_diag)
 
 pytestmark = pytest.mark.ros
 
@@ -43,11 +50,42 @@ def test_stamp_age_and_horizon_are_measured_and_the_law_runs_on_the_predicted_st
         raw = expected_tau()
         cmds = robot.cmds(since=t0)
         assert cmds and all(max(abs(a - b) for a, b in zip(c, raw)) > 1e-9 for c in cmds[-20:])
-        # every command carries its validity: its state's age + actuation_delay + one period (4 ms at
-        # 250 Hz) + command_validity_margin, in us past the state's sample time
+        # every command carries its validity: its state's age + actuation_delay + how long it may act
+        # before a bound could be reached, here the cap, one period (4 ms at 250 Hz) +
+        # command_validity_margin, as the state is far from its bounds (pi rad/s); us past the sample time
         with robot.probe.lock:
             valid = [int(dims[0][len(VALID_FOR_PREFIX):]) * 1e-6 for dims in labels[-20:]]
         assert valid and all(0.004 + 0.002 + 0.004 + 0.001 <= x < 0.05 for x in valid), valid
+    finally:
+        close_all(robot, ctrl)
+
+
+def test_a_command_near_its_bound_is_valid_only_as_long_as_no_joint_can_reach_it(node_env, domain_id, tmp_path):
+    """Joint 1 at 0.2 rad/s under a 0.3 rad/s override, its set-point 1 rad ahead: the tracking
+    law accelerates it at about 40 rad/s^2, so its command may act about 2.5 ms before joint 1
+    could reach 0.3 rad/s (command_validity.py), less than the 5 ms cap; the label says that."""
+    robot = ctrl = None
+    try:
+        q, qd, w = (0.3, -0.5), (0.2, 0.0), (1.3, -0.5)
+        robot = Robot(domain_id, q=q, qd=qd, w=w)
+        labels = robot.probe.collect(Float64MultiArray, "effort_controller/commands", 100,
+                                     lambda m: (time.monotonic(), m.layout.dim[0].label))
+        # the lock-step file (no prediction: the law runs on the sampled state), a step per state
+        ctrl = start_controller(node_env, tmp_path, "trigger:=state")
+        running(robot, ctrl)
+        robot.override_pub.publish(Float64MultiArray(data=[0.3, 0.3]))
+        wait_for(lambda: any(s[4] == 0.3 for s in robot.ctrl_states()), 10, "override 0.3 in effect", procs=[ctrl])
+        t0 = time.monotonic()
+        law = ConstrainedController(SmcParams(**DEFAULT_EPS), TwoLinkModel(MODEL), PAPER_MARGIN_RAD_S)
+        law.step(q, qd, w, [0.3, 0.3], [0.3, 0.3], [0.0, 0.0], [0.0, 0.0])
+        hold = command_hold_s(qd, law.last_nu, [0.3] * 2, [0.3] * 2, [0.0] * 2, [0.0] * 2, [1.0] * 2, 0.0, 0.005)
+        assert 0.0015 < hold < 0.003
+        wait_for(lambda: len([1 for t, _ in labels if t > t0]) >= 50, 10, "commands under the override", procs=[ctrl])
+        with robot.probe.lock:
+            valid = [int(lb[len(VALID_FOR_PREFIX):]) * 1e-6 for t, lb in labels if t > t0]
+        # the state's age (its transport, up to a few ms on a loaded machine) + that hold
+        assert all(hold <= x < hold + 0.02 for x in valid), (hold, valid)
+        assert min(valid) < 0.005, valid  # below the cap: the hold, not one period + margin
     finally:
         close_all(robot, ctrl)
 
