@@ -216,11 +216,14 @@ class ConstrainedSmcController(LifecycleNode):
         d["actuation_delay"] = declare(self, "actuation_delay", 0.0,
                                        "from sending a command to its effect on the robot (s), an upper "
                                        "estimate (fieldbus, drive); with delay_compensation", True)
+        d["actuation_delay_min"] = declare(self, "actuation_delay_min", 0.0,
+                                           "the least time from sending a command to its effect (s, <= "
+                                           "actuation_delay): a command's validity counts from there", True)
         d["command_validity_margin"] = declare(
             self, "command_validity_margin", 0.001,
             "each command carries its validity (layout.dim[0].label valid_for_us=): the age of its state "
-            "+ actuation_delay + how long it may act before a joint could reach its bound, at most one "
-            "period + this margin (s); a drive that reads it brakes after that", True)
+            "+ actuation_delay_min + how long it may act before a joint could reach its bound, at most "
+            "actuation_delay + one period + this margin (s); a drive that reads it brakes after that", True)
         d["max_prediction_horizon"] = declare(
             self, "max_prediction_horizon", DEFAULT_MAX_HORIZON_S,
             "bound on the prediction horizon (s); a joint state older than this predicts over "
@@ -323,6 +326,10 @@ class ConstrainedSmcController(LifecycleNode):
         actuation_delay = check_non_negative("actuation_delay", v["actuation_delay"])
         horizon = check_positive("max_prediction_horizon", v["max_prediction_horizon"])
         validity_margin = check_non_negative("command_validity_margin", v["command_validity_margin"])
+        delay_min = check_non_negative("actuation_delay_min", v["actuation_delay_min"])
+        if delay_min > actuation_delay:
+            raise ParameterError(f"parameter 'actuation_delay_min' ({delay_min} s) must not exceed "
+                                 f"'actuation_delay' ({actuation_delay} s)")
         if actuation_delay > horizon:
             raise ParameterError(f"parameter 'actuation_delay' ({actuation_delay} s) must not exceed "
                                  f"'max_prediction_horizon' ({horizon} s)")
@@ -333,7 +340,8 @@ class ConstrainedSmcController(LifecycleNode):
                     armature=armature, payload_link=payload_link, description=str(v["robot_description"]),
                     compensate=bool(v["compensate_urdf_friction"]), required=tuple(required),
                     delay_compensation=bool(v["delay_compensation"]), actuation_delay=actuation_delay,
-                    max_horizon=horizon, validity_cap=1.0 / rate + validity_margin)
+                    max_horizon=horizon, actuation_delay_min=delay_min,
+                    validity_cap=actuation_delay - delay_min + 1.0 / rate + validity_margin)
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         changes = {p.name: p.value for p in params}
@@ -761,15 +769,23 @@ class ConstrainedSmcController(LifecycleNode):
             return
         self._cmd.data = tau
         self._cmd.layout.data_offset = self._state_tag
-        # its validity, from its state's sample time: the instant the law's state is for (age +
-        # actuation_delay) plus how long it may act before a bound could be reached (at most one
-        # period + command_validity_margin); then the drive brakes (docs/timing.md)
+        # its validity, from its state's sample time: the earliest it can act (age +
+        # actuation_delay_min) plus how long it may act from there before a joint could reach its
+        # bound, from the sampled or the predicted velocity, whichever is nearer (at most to the
+        # instant the law's state is for + one period + command_validity_margin); then the drive
+        # brakes (command_validity.py, docs/timing.md)
         age = t_wall - self._stamp_state
         cfg = self.cfg
-        horizon = pred.last_horizon_s if pred is not None else 0.0
-        hold = command_hold_s(qd, ctrl.last_nu, up, lo, upd, lod, self._psi, horizon, cfg["validity_cap"])
+        nu, psi, cap = ctrl.last_nu, self._psi, cfg["validity_cap"]
+        if pred is None:
+            hold = command_hold_s(qd, nu, up, lo, upd, lod, psi, 0.0, cap)
+        else:
+            horizon = pred.last_horizon_s
+            hold = command_hold_s(qd, nu, up, lo, upd, lod, psi, horizon, cap)
+            if qd is not self._qd:
+                hold = min(hold, command_hold_s(self._qd, nu, up, lo, upd, lod, psi, horizon, cap))
         self._valid_dim.label = (f"{VALID_FOR_PREFIX}"
-                                 f"{int(((age if age > 0.0 else 0.0) + cfg['actuation_delay'] + hold) * 1e6)}")
+                                 f"{int(((age if age > 0.0 else 0.0) + cfg['actuation_delay_min'] + hold) * 1e6)}")
         self._cmd_pub.publish(self._cmd)
         if pred is not None:
             pred.record(t_wall, tau)

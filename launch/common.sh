@@ -81,7 +81,9 @@ csmc_bus_args() {  # the simulator's sync mode and fieldbus, the controller's ho
   # (max_prediction_horizon, default 20 ms) that covers it plus the sensor delay and 10 ms of
   # lateness.  In lockstep the world waits for each command and the stamps are simulated time:
   # nothing to compensate; in realtime compensate (the parameter files say false: lock-step).
-  ctrl_bus_args=(-p "actuation_delay:=$horizon")
+  # actuation_delay_min: the bus's fixed delay, the earliest a command can act (its validity
+  # counts from there: command_validity.py)
+  ctrl_bus_args=(-p "actuation_delay:=$horizon" -p "actuation_delay_min:=$act")
   max_horizon="$(awk -v h="$horizon" -v s="$sensor" 'BEGIN { m = h + s + 0.01; if (m > 0.02) printf "%.6f", m }')"
   [ -n "$max_horizon" ] && ctrl_bus_args+=(-p "max_prediction_horizon:=$max_horizon")
   [ "$sync" = lockstep ] && compensation=off

@@ -124,7 +124,8 @@ def test_an_unusable_stamp_age_predicts_over_the_actuation_delay_only(node_env, 
 def test_bad_delay_parameters_are_refused_by_name(node_env, tmp_path):
     for params, name in ((("actuation_delay:=-0.001",), "actuation_delay"),
                          (("max_prediction_horizon:=0.0",), "max_prediction_horizon"),
-                         (("actuation_delay:=0.05", "max_prediction_horizon:=0.02"), "actuation_delay")):
+                         (("actuation_delay:=0.05", "max_prediction_horizon:=0.02"), "actuation_delay"),
+                         (("actuation_delay:=0.001", "actuation_delay_min:=0.002"), "actuation_delay_min")):
         proc = _compensating(node_env, tmp_path, *params, name=f"bad_{name}")
         try:
             assert proc.wait(timeout=30) != 0
