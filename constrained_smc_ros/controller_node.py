@@ -51,6 +51,8 @@ from .bounds import BoundArbiter
 from .command_validity import command_hold_s
 from .controller import ConstrainedController
 from .delay_compensation import DEFAULT_MAX_HORIZON_S, StatePredictor
+from .cdr import JointState as CdrJointState
+from .cdr import JointStateReader, MalformedMessage
 from .models import RobotModel
 from .models.two_link import TwoLinkModel
 from .node_common import (
@@ -117,6 +119,8 @@ class ConstrainedSmcController(LifecycleNode):
         self._w: Optional[List[float]] = None
         self._stamp_ref = -math.inf
         self._name_cache: Dict[Tuple[str, ...], Optional[Tuple[int, ...]]] = {}
+        self._state_reader = JointStateReader(derive=self._index)  # joint_states from its bytes
+        self._nu_sent: List[float] = []
         self.rejected = {"joint_states": 0, "joint_reference": 0, "velocity_bounds": 0,
                          "velocity_bounds_override": 0, "robot_description": 0, "payload": 0}
         self._reject_logged: Dict[str, float] = {}
@@ -218,12 +222,13 @@ class ConstrainedSmcController(LifecycleNode):
                                        "estimate (fieldbus, drive); with delay_compensation", True)
         d["actuation_delay_min"] = declare(self, "actuation_delay_min", 0.0,
                                            "the least time from sending a command to its effect (s, <= "
-                                           "actuation_delay): a command's validity counts from there", True)
+                                           "actuation_delay): a command's validity allows for it to act "
+                                           "that much earlier than actuation_delay", True)
         d["command_validity_margin"] = declare(
             self, "command_validity_margin", 0.001,
             "each command carries its validity (layout.dim[0].label valid_for_us=): the age of its state "
-            "+ actuation_delay_min + how long it may act before a joint could reach its bound, at most "
-            "actuation_delay + one period + this margin (s); a drive that reads it brakes after that", True)
+            "+ actuation_delay + how long it may act before a joint could reach its bound, at most one "
+            "period + this margin (s); a drive that reads it brakes after that", True)
         d["max_prediction_horizon"] = declare(
             self, "max_prediction_horizon", DEFAULT_MAX_HORIZON_S,
             "bound on the prediction horizon (s); a joint state older than this predicts over "
@@ -322,7 +327,10 @@ class ConstrainedSmcController(LifecycleNode):
         if samples < 1:
             raise ParameterError(f"parameter 'uncertainty.samples' must be >= 1, got {samples}")
         overridden = {(j, name) for j in joints for name in PER_JOINT if f"gains.{j}.{name}" in v}
-        stale_steps = max(1, int(math.ceil(state_timeout * rate)))
+        # the timer: every control step (trigger timer), or only the watchdog (trigger state), which
+        # needs no 1 kHz: every 5 ms or a fifth of state_timeout (a 1 kHz timer costs ~4 % of a core)
+        watchdog = 1.0 / rate if not self._trigger_state else max(1.0 / rate, min(0.005, state_timeout / 5.0))
+        stale_steps = max(1, int(math.ceil(state_timeout / watchdog - 1e-9)))
         actuation_delay = check_non_negative("actuation_delay", v["actuation_delay"])
         horizon = check_positive("max_prediction_horizon", v["max_prediction_horizon"])
         validity_margin = check_non_negative("command_validity_margin", v["command_validity_margin"])
@@ -334,14 +342,15 @@ class ConstrainedSmcController(LifecycleNode):
             raise ParameterError(f"parameter 'actuation_delay' ({actuation_delay} s) must not exceed "
                                  f"'max_prediction_horizon' ({horizon} s)")
         return dict(kind=kind, check=check, unc=unc, derive=bool(v["uncertainty.derive"]), samples=samples,
-                    overridden=overridden, joints=joints, rate=rate, stale_steps=stale_steps, smc=smc, margin=margin,
+                    overridden=overridden, joints=joints, rate=rate, timer_period=watchdog, stale_steps=stale_steps,
+                    smc=smc, margin=margin,
                     maxv=maxv, fallback=fallback, t_funnel=t_funnel, t_override=t_override,
                     state_timeout=state_timeout, limits=limits, divider=divider, two_link=two_link,
                     armature=armature, payload_link=payload_link, description=str(v["robot_description"]),
                     compensate=bool(v["compensate_urdf_friction"]), required=tuple(required),
                     delay_compensation=bool(v["delay_compensation"]), actuation_delay=actuation_delay,
-                    max_horizon=horizon, actuation_delay_min=delay_min,
-                    validity_cap=actuation_delay - delay_min + 1.0 / rate + validity_margin)
+                    max_horizon=horizon, actuation_delay_min=delay_min, validity_early=actuation_delay - delay_min,
+                    validity_cap=1.0 / rate + validity_margin)
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         changes = {p.name: p.value for p in params}
@@ -371,6 +380,8 @@ class ConstrainedSmcController(LifecycleNode):
         a.eta_dot_max = min(p.eta_dot_max for p in cfg["smc"])
         a.rise_rate = a.eta_dot_max
         self._psi = tuple(p.psi_max for p in cfg["smc"])  # the commands' validity (command_validity.py)
+        if len(self._nu_sent) != len(self._psi):
+            self._nu_sent = [0.0] * len(self._psi)  # nu of the last command sent
         self.cfg = cfg
 
     def _fail(self, text: str) -> TransitionCallbackReturn:
@@ -474,7 +485,9 @@ class ConstrainedSmcController(LifecycleNode):
         # inputs take publishers of any usual QoS (docs/topics.md); a latched one reaches us late too
         inc = self.incidents
         self._inputs = {
-            "joint_states": InputTopic(self, JointState, "joint_states", self._on_state, incidents=inc),
+            # the 1 kHz stream read from its bytes (cdr.py: a third of its cost is the
+            # message objects rclpy would build)
+            "joint_states": InputTopic(self, JointState, "joint_states", self._on_state, raw=True, incidents=inc),
             "joint_reference": InputTopic(self, JointState, "joint_reference", self._on_reference,
                                           latched=True, reliable=True, incidents=inc),
             # (a lost message of the manager's send-on-delta stream is replaced by its next
@@ -518,7 +531,7 @@ class ConstrainedSmcController(LifecycleNode):
         self._first_pending = True
         if self._predictor is not None:  # the drive braked meanwhile: no command is in flight
             self._predictor.reset()
-        self._timer = self.create_timer(1.0 / self.cfg["rate"], self._tick)
+        self._timer = self.create_timer(self.cfg["timer_period"], self._tick)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
         self._graph_timer = self.create_timer(GRAPH_PERIOD_S, self._poll_graph)
         self.get_logger().info("active: commanding torques")
@@ -572,6 +585,7 @@ class ConstrainedSmcController(LifecycleNode):
         self._cmd.data = tau
         self._cmd.layout.data_offset = 0  # not built from a state
         self._cmd_pub.publish(self._cmd)
+        self._nu_sent[:] = [0.0] * len(self._nu_sent)  # gravity compensation: nu = 0 (about)
         if self._predictor is not None:  # it acts like any other command
             self._predictor.record(time.time(), tau)
 
@@ -603,8 +617,12 @@ class ConstrainedSmcController(LifecycleNode):
             self._reject_logged[topic] = now
             self.get_logger().warn(f"rejected {topic}: {why} ({self.rejected[topic]} so far)")
 
-    def _on_state(self, msg: JointState) -> None:
-        idx = self._index(msg.name)
+    def _on_state(self, raw: bytes) -> None:
+        try:
+            msg = self._state_reader.read(raw)
+        except MalformedMessage as exc:
+            return self._reject("joint_states", str(exc))
+        idx = msg.derived  # self._index(msg.name), cached per name list
         if idx is None:
             return self._reject("joint_states", self._names_problem(msg.name))
         n = len(msg.name)
@@ -615,7 +633,8 @@ class ConstrainedSmcController(LifecycleNode):
         qd = [vel[i] for i in idx]
         if not math.isfinite(math.fsum(q) + math.fsum(qd)):  # NaN or inf anywhere in a controlled joint
             return self._reject("joint_states", "non-finite position or velocity")
-        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        sec, nanosec = msg.sec, msg.nanosec
+        stamp = sec + 1e-9 * nanosec
         if stamp < self._stamp_state:
             return self._reject("joint_states", f"stamp {stamp:.6f} older than the last accepted one")
         if self._locks_pending:
@@ -624,7 +643,7 @@ class ConstrainedSmcController(LifecycleNode):
         # tag of the state a command is built from (low 32 bits of its stamp in us), sent in the
         # command's layout.data_offset: lets a simulator pair each command with its state
         # (ros2_control's forward controllers read only `data`)
-        self._state_tag = ((msg.header.stamp.sec * 1_000_000 + msg.header.stamp.nanosec // 1000) & 0xFFFFFFFF) or 1
+        self._state_tag = ((sec * 1_000_000 + nanosec // 1000) & 0xFFFFFFFF) or 1
         self._q = q
         self._qd = qd
         self._t_state = time.monotonic()
@@ -635,7 +654,7 @@ class ConstrainedSmcController(LifecycleNode):
                 self.get_logger().info("joint states are back: control resumed")
             self._control(self._t_state)
 
-    def _lock_joints(self, msg: JointState) -> None:
+    def _lock_joints(self, msg: CdrJointState) -> None:
         """Once: lock the joints the model does not control at their measured positions."""
         self._locks_pending = False
         names = self.model.locked_joint_names
@@ -708,7 +727,8 @@ class ConstrainedSmcController(LifecycleNode):
 
     # -- control loop (hot path) --------------------------------------------------------------
     def _tick(self) -> None:
-        """Timer at rate_hz: the control step (trigger 'timer'), or only the watchdog ('state')."""
+        """Timer at rate_hz: the control step (trigger 'timer'); or only the watchdog ('state'),
+        every 5 ms (or a fifth of state_timeout)."""
         if not self._active:  # a tick queued before deactivate destroyed the timer
             return
         now = time.monotonic()
@@ -717,7 +737,7 @@ class ConstrainedSmcController(LifecycleNode):
             self._pending_params = None
         if self._q is None or self._w is None or self.ctrl is None:
             return
-        # Staleness counts control steps, so a pause of the whole machine (which also pauses the
+        # Staleness counts timer ticks, so a pause of the whole machine (which also pauses the
         # publisher) is not mistaken for lost feedback.
         self._steps_without_state += 1
         if self._steps_without_state > self.cfg["stale_steps"]:
@@ -769,23 +789,25 @@ class ConstrainedSmcController(LifecycleNode):
             return
         self._cmd.data = tau
         self._cmd.layout.data_offset = self._state_tag
-        # its validity, from its state's sample time: the earliest it can act (age +
-        # actuation_delay_min) plus how long it may act from there before a joint could reach its
-        # bound, from the sampled or the predicted velocity, whichever is nearer (at most to the
-        # instant the law's state is for + one period + command_validity_margin); then the drive
-        # brakes (command_validity.py, docs/timing.md)
+        # its validity, from its state's sample time, the later of two safe expiries (then the
+        # drive brakes; command_validity.py, docs/timing.md): the instant the law's state is for
+        # (age + actuation_delay) plus how long it may act from there before a joint could reach
+        # its bound, allowing for it to act up to actuation_delay - actuation_delay_min earlier
+        # in place of the command before; or the earliest it can act (age + actuation_delay_min)
+        # plus the hold from the nearer of the sampled and the predicted velocity; at most age +
+        # actuation_delay + one period + command_validity_margin
         age = t_wall - self._stamp_state
         cfg = self.cfg
-        nu, psi, cap = ctrl.last_nu, self._psi, cfg["validity_cap"]
-        if pred is None:
-            hold = command_hold_s(qd, nu, up, lo, upd, lod, psi, 0.0, cap)
-        else:
-            horizon = pred.last_horizon_s
-            hold = command_hold_s(qd, nu, up, lo, upd, lod, psi, horizon, cap)
-            if qd is not self._qd:
-                hold = min(hold, command_hold_s(self._qd, nu, up, lo, upd, lod, psi, horizon, cap))
+        nu, sent, psi, cap, early = ctrl.last_nu, self._nu_sent, self._psi, cfg["validity_cap"], cfg["validity_early"]
+        horizon = pred.last_horizon_s if pred is not None else 0.0
+        end = early + command_hold_s(qd, nu, up, lo, upd, lod, psi, horizon, cap, sent, early)
+        if end < early + cap:
+            other = command_hold_s(qd, nu, up, lo, upd, lod, psi, horizon, early + cap, velocity_alt=self._qd)
+            if other > end:
+                end = other
+        sent[:] = nu
         self._valid_dim.label = (f"{VALID_FOR_PREFIX}"
-                                 f"{int(((age if age > 0.0 else 0.0) + cfg['actuation_delay_min'] + hold) * 1e6)}")
+                                 f"{int(((age if age > 0.0 else 0.0) + cfg['actuation_delay_min'] + end) * 1e6)}")
         self._cmd_pub.publish(self._cmd)
         if pred is not None:
             pred.record(t_wall, tau)

@@ -50,7 +50,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from typing import Dict, List, Optional, Sequence, Tuple, Union
+from typing import Dict, List, Optional, Sequence, Tuple
 
 from geometry_msgs.msg import Wrench
 from rcl_interfaces.msg import ParameterDescriptor
@@ -76,6 +76,8 @@ from .node_common import (
     run_node,
 )
 from .bound_sender import FunnelStream, SendOnDeltaParams
+from .cdr import JointState as CdrJointState
+from .cdr import JointStateReader, MalformedMessage
 from .params import MODEL_DEFAULTS, model_from_values
 from .waypoints import (
     PAPER_FUNNEL_A_C,
@@ -139,7 +141,9 @@ class WaypointManager(Node):
         self._payload_pub = self.create_publisher(Wrench, "payload", QOS_LATCHED)
         self._status_pub = self.create_publisher(String, "manager_status", QOS_LATCHED)
         incidents = QosIncidents(self.get_logger())  # inputs take publishers of any usual QoS
-        InputTopic(self, JointState, "joint_states", self._on_state, incidents=incidents)
+        # the 1 kHz stream read from its bytes (cdr.py)
+        self._state_reader = JointStateReader(derive=self._indices)
+        InputTopic(self, JointState, "joint_states", self._on_state, raw=True, incidents=incidents)
         InputTopic(self, Bool, "brake", self._on_brake, latched=True, reliable=True, incidents=incidents)
         InputTopic(self, String, "sim_status", self._on_sim_status, latched=True, reliable=True, incidents=incidents)
         self._sim_status: Optional[Dict[str, object]] = None
@@ -152,10 +156,9 @@ class WaypointManager(Node):
         self._distance = math.nan
         self._bounds = Float64MultiArray()
         self._funnel = self._funnel_stream()
-        self._last_state: Optional[Tuple[JointState, List[float], List[float]]] = None  # msg, q, qdot
+        self._last_state: Optional[Tuple[Tuple[int, int], List[float], List[float]]] = None  # stamp, q, qdot
         self._sent_at_start = 0  # bound messages sent before the scenario's time started
         self._wall_t0 = math.nan  # monotonic wall time (s) at which it started
-        self._index_cache: Dict[Tuple[str, ...], Union[Tuple[int, ...], str]] = {}  # indices or why not
         self.rejected_states = 0
         self._reject_logged = -math.inf
         self._last_status_t = -math.inf
@@ -351,18 +354,18 @@ class WaypointManager(Node):
             self._reject_logged = now
             self.get_logger().warn(f"rejected joint_states: {why} ({self.rejected_states} so far)")
 
-    def _select(self, msg: JointState) -> Optional[Tuple[List[float], List[float], Optional[List[float]]]]:
+    def _indices(self, names: Tuple[str, ...]) -> "Tuple[int, ...] | str":
+        """Where each controlled joint is in a message's names, or why it cannot be used."""
+        try:
+            return joint_indices(names, self.joints)
+        except ValueError as exc:
+            return f"{exc} (joints {list(self.joints)}, message names {list(names)})"
+
+    def _select(self, msg: CdrJointState) -> Optional[Tuple[List[float], List[float], Optional[List[float]]]]:
         """The controlled joints' positions, velocities and efforts (None if the message has
         none for every joint) in ``joints`` order; None (and counted) if the message is rejected."""
-        key = tuple(msg.name)
-        idx = self._index_cache.get(key)
-        if idx is None:
-            try:
-                idx = joint_indices(key, self.joints)
-            except ValueError as exc:
-                idx = f"{exc} (joints {list(self.joints)}, message names {list(key)})"
-            if len(self._index_cache) < 16:
-                self._index_cache[key] = idx
+        key = msg.name
+        idx = msg.derived  # self._indices(msg.name), cached per name list
         if isinstance(idx, str):
             self._reject(idx)
             return None
@@ -378,15 +381,20 @@ class WaypointManager(Node):
         eff = [float(msg.effort[i]) for i in idx] if len(msg.effort) == n else None
         return q, qd, eff
 
-    def _on_state(self, msg: JointState) -> None:
+    def _on_state(self, raw: bytes) -> None:
         if self.seq.done:
             return
+        try:
+            msg = self._state_reader.read(raw)
+        except MalformedMessage as exc:
+            return self._reject(str(exc))
         sel = self._select(msg)
         if sel is None:
             return
         q, qd, eff = sel
         self._state_seen = True
-        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        sec, nanosec = msg.sec, msg.nanosec
+        stamp = sec + 1e-9 * nanosec
         # the simulator reports effort 0 while braked: the first state with a torque is the start
         # (same stream, so no race with the separate brake topic)
         if self._t0 is None and (not self.wait_for_brake or self._braked is False
@@ -413,17 +421,18 @@ class WaypointManager(Node):
                 self.get_logger().info(
                     f"t = {t:6.2f} s  -> {doc['active']}  distance {self.seq.distance_text(self._distance)}  "
                     f"max |qdot|/l = {self._ratios_text()}")
-        self._last_state = (msg, q, qd)
-        self._publish_bounds(msg, q, qd)
+        self._last_state = ((sec, nanosec), q, qd)
+        self._publish_bounds((sec, nanosec), q, qd)
 
-    def _publish_bounds(self, msg: JointState, q: List[float], qd: List[float], force: Optional[str] = None) -> None:
-        """The funnel of eq. (61) for this joint state on ``velocity_bounds``, if the controller's
-        view needs it (or ``force``), tagged with the state."""
-        st = msg.header.stamp
-        data = self._funnel.on_state(st.sec + 1e-9 * st.nanosec, time.monotonic(), q, qd, force)
+    def _publish_bounds(self, stamp: Tuple[int, int], q: List[float], qd: List[float],
+                        force: Optional[str] = None) -> None:
+        """The funnel of eq. (61) for this joint state (its stamp: sec, nanosec) on
+        ``velocity_bounds``, if the controller's view needs it (or ``force``), tagged with the state."""
+        sec, nanosec = stamp
+        data = self._funnel.on_state(sec + 1e-9 * nanosec, time.monotonic(), q, qd, force)
         if data is not None:
             self._bounds.data = data
-            self._bounds.layout.data_offset = ((st.sec * 1_000_000 + st.nanosec // 1000) & 0xFFFFFFFF) or 1
+            self._bounds.layout.data_offset = ((sec * 1_000_000 + nanosec // 1000) & 0xFFFFFFFF) or 1
             self._bounds_pub.publish(self._bounds)
 
     def _monitor(self, q: Sequence[float], qd: Sequence[float], eff: Optional[Sequence[float]]) -> None:

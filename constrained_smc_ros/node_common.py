@@ -94,7 +94,8 @@ def _ignore_event(_event) -> None:
 
 
 class InputTopic:
-    """The subscriptions of one input topic; ``callback(msg)`` once per message.
+    """The subscriptions of one input topic; ``callback(msg)`` once per message (``raw``: the
+    message's serialized bytes, a stream's single reader only).
 
     ``latched``: the topic carries a state (a set-point, a bound, the brake): add a
     transient-local reader so that a latched publisher's last message reaches a node started
@@ -111,7 +112,7 @@ class InputTopic:
     """
 
     def __init__(self, node: Node, msg_type, topic: str, callback: Callable[[Any], None], *,
-                 latched: bool = False, reliable: bool = False,
+                 latched: bool = False, reliable: bool = False, raw: bool = False,
                  incidents: Optional[QosIncidents] = None, dedup_window_s: float = 10.0) -> None:
         self.topic = topic
         self.msg_type = msg_type
@@ -126,8 +127,10 @@ class InputTopic:
         if len(profiles) == 1:
             events = SubscriptionEventCallbacks(incompatible_qos=on_qos) if on_qos else None
             self.subscriptions.append(node.create_subscription(msg_type, topic, callback, profiles[0],
-                                                               event_callbacks=events))
+                                                               event_callbacks=events, raw=raw))
             return
+        if raw:
+            raise ValueError(f"{topic}: a raw (serialized) input has one reader: not latched or reliable")
         # messages passed on: [message, monotonic time, readers that delivered it, its CDR bytes]
         recent: deque = deque(maxlen=16)
         window = float(dedup_window_s)

@@ -21,6 +21,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, String
 
+from constrained_smc_ros.cdr import MalformedMessage, read_float64_multi_array
 from constrained_smc_ros.node_common import (
     QOS_LATCHED,
     QOS_STREAM,
@@ -130,23 +131,29 @@ class DriveTopics:
         self._js.name = list(joint_names)
         # inputs take publishers of any usual QoS (docs/topics.md)
         self.incidents = incidents if incidents is not None else QosIncidents(self._log)
-        InputTopic(node, Float64MultiArray, "effort_controller/commands", self._on_command, incidents=self.incidents)
+        # the 1 kHz stream read from its bytes (constrained_smc_ros/cdr.py)
+        InputTopic(node, Float64MultiArray, "effort_controller/commands", self._on_command, raw=True,
+                   incidents=self.incidents)
         self._publish_brake()
         node.create_timer(1.0 / config.publish_rate_hz, self._tick)
         node.create_timer(STATUS_PERIOD_S, self.publish_status)
         self._log.info(config.describe())
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
+    def _on_command(self, raw: bytes) -> None:
+        try:
+            data, tag, label = read_float64_multi_array(raw)
+        except MalformedMessage as exc:
+            self._log.warn(f"ignored command: {exc}", throttle_duration_sec=1.0)
+            return
         # a command may carry its validity: layout.dim[0].label "valid_for_us=<N>" (docs/topics.md)
-        dims = msg.layout.dim
         valid_for = None
-        if dims and dims[0].label.startswith(VALID_FOR_PREFIX):
+        if label is not None and label.startswith(VALID_FOR_PREFIX):
             try:
-                valid_for = int(dims[0].label[len(VALID_FOR_PREFIX):]) * 1e-6
+                valid_for = int(label[len(VALID_FOR_PREFIX):]) * 1e-6
             except ValueError:
                 valid_for = None
-        if not self.drive.command(msg.data, msg.layout.data_offset, valid_for):
-            self._log.warn(f"ignored command {list(msg.data)}: need {self.drive.n_commands} finite torques",
+        if not self.drive.command(data, tag, valid_for):
+            self._log.warn(f"ignored command {list(data)}: need {self.drive.n_commands} finite torques",
                            throttle_duration_sec=1.0)
 
     def _on_brake(self, engaged: bool) -> None:
