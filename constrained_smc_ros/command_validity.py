@@ -9,35 +9,31 @@ the margin (the paper's ``k_r`` of about 47 rad/s^2 gives 0.094 rad/s over 2 ms,
 rad/s margin).  So each command carries a validity (``docs/timing.md``), and the drive brakes
 when it is over.  This module computes the part of that validity the bound itself allows.
 
-Model over the hold, per joint ``j``, from the instant ``t_p`` the command was computed for (the
-predicted state's instant: the state's sample time + its age + the upper estimate of the
-actuation delay; velocity ``v_j``):
+Model over the hold, per joint ``j``.  The hold counts from the earliest instant the command can
+act (its send + the least actuation delay), and starts from the nearer of two velocities to each
+bound: the sampled one and the predicted one (the state at the instant the law's prediction is
+for), so that the old command's (or the brake's) action until the new one takes effect is
+covered whichever way it goes:
 
 * under computed torque (eq. 62) the joint accelerates at ``nu_j + d_j`` with ``|d_j| <= Psi_j``
   (the channel's disturbance bound ``psi_max``, which covers the model error of a held torque
   over a few milliseconds too);
-* the state the law saw is itself off by up to ``Psi_j H`` (the prediction's drift over the
+* the predicted state is itself off by up to ``Psi_j H`` (the prediction's drift over the
   horizon ``H``, ``docs/theory.md``);
-* the command may act up to ``early_s`` before ``t_p`` (the actuation delay's spread: the upper
-  estimate minus the least delay) in place of the command before it (``nu_before``), which the
-  prediction assumed until ``t_p``: that adds up to ``max(0, nu_j - nu_before_j) early_s`` toward
-  the upper bound by ``t_p`` (``max(0, nu_before_j - nu_j) early_s`` toward the lower one); before
-  ``t_p`` the velocity is between its value when the command took effect (below the bound: the
-  command before was valid then) and its value at ``t_p``;
 * the bounds move at their rates: ``l_c1(t) = l_c1 + ldot_c1 t``, ``l_c2(t) = l_c2 + ldot_c2 t``.
 
-(A second, simpler bound counts the hold from the earliest instant the command can act instead,
-from the nearer of two velocities, the sampled and the predicted one (``velocity_alt``): no
-allowance for acting early is then needed.  The controller takes the later of the two expiries;
-either is safe, and which is longer depends on how much ``nu`` changed.)
+Then ``v_j(t) < l_c1(t)`` for ``t < (l_c1 - v_j - Psi_j H) / (nu_j + Psi_j - ldot_c1)`` when that
+closing rate is positive (never reached otherwise), and likewise ``-v_j(t) < l_c2(t)`` with the
+rate ``-nu_j + Psi_j - ldot_c2``.  The hold is the smallest of these times over the joints and
+both bounds, at most ``cap_s``, at least 0.  While the law tracks below its manifold the
+headroom is at least the margin, so the hold is at least ``margin / (k_r + Psi + eta_dot_max)``:
+1.3 ms at the paper's gains, more than one 1 ms period, and a command that arrives on time is
+not cut.
 
-Then ``v_j(t_p + t) < l_c1(t)`` for ``t < h_1 / (nu_j + Psi_j - ldot_c1)`` with the headroom
-``h_1 = l_c1 - v_j - Psi_j H - max(0, nu_j - nu_before_j) early_s`` when that closing rate is
-positive (never reached otherwise), and likewise ``-v_j < l_c2`` with the rate
-``-nu_j + Psi_j - ldot_c2``.  The hold is the smallest of these times over the joints and both
-bounds, at most ``cap_s``, at least 0.  While the law tracks below its manifold the headroom is
-at least the margin, so without a spread the hold is at least ``margin / (k + Psi)``: 1.3 ms at
-the paper's gains, more than one 1 ms period, and a command that arrives on time is never cut.
+Measured against a second rule (the hold from the prediction's instant, allowing for an early
+action in place of the command before; it lengthened the validity where ``nu`` changed little):
+that one let states over the bound through in the free-running runs with a 2 ms + 0..1 ms bus
+(docs/timing.md), this one did not; it was dropped.
 
 No ROS and no I/O in this module.  Units: rad/s, rad/s^2, s.
 """
@@ -57,8 +53,6 @@ def command_hold_s(
     psi: Sequence[float],
     horizon_s: float,
     cap_s: float,
-    nu_before: Sequence[float] = (),
-    early_s: float = 0.0,
     velocity_alt: Optional[Sequence[float]] = None,
 ) -> float:
     """The longest time (s, in ``[0, cap_s]``) a command may act past the instant it was computed
@@ -72,30 +66,21 @@ def command_hold_s(
         psi: the disturbance bound ``Psi_M`` per joint, rad/s^2 (>= 0).
         horizon_s: the prediction horizon behind ``velocity``, s (0: the sampled state).
         cap_s: the longest hold allowed whatever the headroom, s.
-        nu_before: the virtual inputs of the command before, rad/s^2 (with ``early_s``).
-        early_s: how long before the instant of ``velocity`` the command may take effect, s.
         velocity_alt: another velocity the joints may have at the hold's start (rad/s): each
             bound's headroom is then taken from the nearer of the two.
     """
     hold = cap_s
-    if early_s > 0.0:
-        if len(nu_before) != len(nu):
-            raise ValueError(f"nu_before must hold {len(nu)} values with early_s > 0, got {len(nu_before)}")
-        before = nu_before
-    else:
-        before = nu
     alt = velocity if velocity_alt is None else velocity_alt
-    for v, w, a, lu, ll, du, dl, p, b in zip(velocity, alt, nu, upper, lower, upper_dot, lower_dot, psi, before):
+    for v, w, a, lu, ll, du, dl, p in zip(velocity, alt, nu, upper, lower, upper_dot, lower_dot, psi):
         slack = p * horizon_s
-        jump = (a - b) * early_s  # acting early in place of the command before
         rate = a + p - du  # how fast v closes on +l_c1
         if rate > 0.0:
-            t = (lu - (v if v > w else w) - slack - (jump if jump > 0.0 else 0.0)) / rate
+            t = (lu - (v if v > w else w) - slack) / rate
             if t < hold:
                 hold = t
         rate = p - a - dl  # how fast -v closes on l_c2
         if rate > 0.0:
-            t = (ll + (v if v < w else w) - slack + (jump if jump < 0.0 else 0.0)) / rate
+            t = (ll + (v if v < w else w) - slack) / rate
             if t < hold:
                 hold = t
     return hold if hold > 0.0 else 0.0

@@ -120,7 +120,6 @@ class ConstrainedSmcController(LifecycleNode):
         self._stamp_ref = -math.inf
         self._name_cache: Dict[Tuple[str, ...], Optional[Tuple[int, ...]]] = {}
         self._state_reader = JointStateReader(derive=self._index)  # joint_states from its bytes
-        self._nu_sent: List[float] = []
         self.rejected = {"joint_states": 0, "joint_reference": 0, "velocity_bounds": 0,
                          "velocity_bounds_override": 0, "robot_description": 0, "payload": 0}
         self._reject_logged: Dict[str, float] = {}
@@ -222,13 +221,12 @@ class ConstrainedSmcController(LifecycleNode):
                                        "estimate (fieldbus, drive); with delay_compensation", True)
         d["actuation_delay_min"] = declare(self, "actuation_delay_min", 0.0,
                                            "the least time from sending a command to its effect (s, <= "
-                                           "actuation_delay): a command's validity allows for it to act "
-                                           "that much earlier than actuation_delay", True)
+                                           "actuation_delay): a command's validity counts from there", True)
         d["command_validity_margin"] = declare(
             self, "command_validity_margin", 0.001,
             "each command carries its validity (layout.dim[0].label valid_for_us=): the age of its state "
-            "+ actuation_delay + how long it may act before a joint could reach its bound, at most one "
-            "period + this margin (s); a drive that reads it brakes after that", True)
+            "+ actuation_delay_min + how long it may act before a joint could reach its bound, at most "
+            "actuation_delay + one period + this margin (s); a drive that reads it brakes after that", True)
         d["max_prediction_horizon"] = declare(
             self, "max_prediction_horizon", DEFAULT_MAX_HORIZON_S,
             "bound on the prediction horizon (s); a joint state older than this predicts over "
@@ -334,6 +332,7 @@ class ConstrainedSmcController(LifecycleNode):
         actuation_delay = check_non_negative("actuation_delay", v["actuation_delay"])
         horizon = check_positive("max_prediction_horizon", v["max_prediction_horizon"])
         validity_margin = check_non_negative("command_validity_margin", v["command_validity_margin"])
+
         delay_min = check_non_negative("actuation_delay_min", v["actuation_delay_min"])
         if delay_min > actuation_delay:
             raise ParameterError(f"parameter 'actuation_delay_min' ({delay_min} s) must not exceed "
@@ -349,8 +348,8 @@ class ConstrainedSmcController(LifecycleNode):
                     armature=armature, payload_link=payload_link, description=str(v["robot_description"]),
                     compensate=bool(v["compensate_urdf_friction"]), required=tuple(required),
                     delay_compensation=bool(v["delay_compensation"]), actuation_delay=actuation_delay,
-                    max_horizon=horizon, actuation_delay_min=delay_min, validity_early=actuation_delay - delay_min,
-                    validity_cap=1.0 / rate + validity_margin)
+                    max_horizon=horizon, actuation_delay_min=delay_min,
+                    validity_cap=actuation_delay - delay_min + 1.0 / rate + validity_margin)
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         changes = {p.name: p.value for p in params}
@@ -380,8 +379,6 @@ class ConstrainedSmcController(LifecycleNode):
         a.eta_dot_max = min(p.eta_dot_max for p in cfg["smc"])
         a.rise_rate = a.eta_dot_max
         self._psi = tuple(p.psi_max for p in cfg["smc"])  # the commands' validity (command_validity.py)
-        if len(self._nu_sent) != len(self._psi):
-            self._nu_sent = [0.0] * len(self._psi)  # nu of the last command sent
         self.cfg = cfg
 
     def _fail(self, text: str) -> TransitionCallbackReturn:
@@ -585,7 +582,6 @@ class ConstrainedSmcController(LifecycleNode):
         self._cmd.data = tau
         self._cmd.layout.data_offset = 0  # not built from a state
         self._cmd_pub.publish(self._cmd)
-        self._nu_sent[:] = [0.0] * len(self._nu_sent)  # gravity compensation: nu = 0 (about)
         if self._predictor is not None:  # it acts like any other command
             self._predictor.record(time.time(), tau)
 
@@ -789,25 +785,18 @@ class ConstrainedSmcController(LifecycleNode):
             return
         self._cmd.data = tau
         self._cmd.layout.data_offset = self._state_tag
-        # its validity, from its state's sample time, the later of two safe expiries (then the
-        # drive brakes; command_validity.py, docs/timing.md): the instant the law's state is for
-        # (age + actuation_delay) plus how long it may act from there before a joint could reach
-        # its bound, allowing for it to act up to actuation_delay - actuation_delay_min earlier
-        # in place of the command before; or the earliest it can act (age + actuation_delay_min)
-        # plus the hold from the nearer of the sampled and the predicted velocity; at most age +
-        # actuation_delay + one period + command_validity_margin
+        # its validity, from its state's sample time: the earliest it can act (age +
+        # actuation_delay_min) plus how long it may act from there before a joint could reach its
+        # bound, from the nearer of the sampled and the predicted velocity (at most to the instant
+        # the law's state is for + one period + command_validity_margin); then the drive brakes
+        # (command_validity.py, docs/timing.md)
         age = t_wall - self._stamp_state
         cfg = self.cfg
-        nu, sent, psi, cap, early = ctrl.last_nu, self._nu_sent, self._psi, cfg["validity_cap"], cfg["validity_early"]
-        horizon = pred.last_horizon_s if pred is not None else 0.0
-        end = early + command_hold_s(qd, nu, up, lo, upd, lod, psi, horizon, cap, sent, early)
-        if end < early + cap:
-            other = command_hold_s(qd, nu, up, lo, upd, lod, psi, horizon, early + cap, velocity_alt=self._qd)
-            if other > end:
-                end = other
-        sent[:] = nu
-        self._valid_dim.label = (f"{VALID_FOR_PREFIX}"
-                                 f"{int(((age if age > 0.0 else 0.0) + cfg['actuation_delay_min'] + end) * 1e6)}")
+        end = command_hold_s(qd, ctrl.last_nu, up, lo, upd, lod, self._psi,
+                             pred.last_horizon_s if pred is not None else 0.0, cfg["validity_cap"],
+                             self._qd if qd is not self._qd else None)
+        valid_us = int(((age if age > 0.0 else 0.0) + cfg["actuation_delay_min"] + end) * 1e6)
+        self._valid_dim.label = f"{VALID_FOR_PREFIX}{valid_us}"
         self._cmd_pub.publish(self._cmd)
         if pred is not None:
             pred.record(t_wall, tau)

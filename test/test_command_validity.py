@@ -24,38 +24,36 @@ joint = st.tuples(
 )
 
 
-def _worst_excess(j, t: float, horizon: float, before: float = 0.0, early: float = 0.0) -> float:
+def _worst_excess(j, t: float, horizon: float, alt: float) -> float:
     """Largest of v(t) - l_c1(t) and -v(t) - l_c2(t) over every disturbance |d| <= psi, every
-    error of the law's state up to psi * horizon, and the command taking effect up to ``early``
-    before the state's instant in place of one with nu = ``before`` (rad/s; < 0: inside both bounds)."""
+    error of the law's state up to psi * horizon, and a start from either velocity (v or alt)
+    (rad/s; < 0: inside both bounds)."""
     v, a, lu, ll, du, dl, p = j
     slack = p * horizon
-    jump = (a - before) * early
-    return max(v + slack + max(jump, 0.0) + (a + p) * t - (lu + du * t),
-               -v + slack + max(-jump, 0.0) + (-a + p) * t - (ll + dl * t))
+    return max(max(v, alt) + slack + (a + p) * t - (lu + du * t), -min(v, alt) + slack + (-a + p) * t - (ll + dl * t))
 
 
-def _hold(joints, horizon: float, cap: float, before=(), early: float = 0.0) -> float:
+def _hold(joints, horizon: float, cap: float, alt=None) -> float:
     cols = list(zip(*joints))
-    return command_hold_s(*cols, horizon_s=horizon, cap_s=cap, nu_before=before, early_s=early)
+    return command_hold_s(*cols, horizon_s=horizon, cap_s=cap, velocity_alt=alt)
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.lists(st.tuples(joint, st.floats(-200.0, 200.0, **finite)), min_size=1, max_size=7),
-       st.floats(0.0, 0.02, **finite), st.floats(1e-4, 0.1, **finite), st.sampled_from([0.0, 0.0005, 0.003]))
-def test_no_joint_can_reach_its_bound_within_the_hold_and_a_shorter_cap_would_not_bind(pairs, horizon, cap, early):
-    """Inside the hold every joint stays within both bounds for every admissible disturbance
-    and a command acting up to ``early`` too soon; when the hold is below the cap, a slightly
-    longer one lets the worst case reach a bound."""
+@given(st.lists(st.tuples(joint, st.floats(-3.0, 3.0, **finite)), min_size=1, max_size=7),
+       st.floats(0.0, 0.02, **finite), st.floats(1e-4, 0.1, **finite), st.booleans())
+def test_no_joint_can_reach_its_bound_within_the_hold_and_a_shorter_cap_would_not_bind(pairs, horizon, cap, two):
+    """Inside the hold every joint stays within both bounds for every admissible disturbance,
+    from either velocity; when the hold is below the cap, a slightly longer one lets the worst
+    case reach a bound."""
     joints = [j for j, _ in pairs]
-    before = [b for _, b in pairs]
-    hold = _hold(joints, horizon, cap, before, early)
+    alt = [w for _, w in pairs] if two else [j[0] for j in joints]
+    hold = _hold(joints, horizon, cap, alt if two else None)
     assert 0.0 <= hold <= cap
-    for j, b in pairs:
-        if _worst_excess(j, 0.0, horizon, b, early) < 0.0:  # admissible at the start: admissible throughout
-            assert _worst_excess(j, hold, horizon, b, early) <= 1e-9 * (1.0 + abs(j[1]) + abs(b) + j[6])
+    for j, w in zip(joints, alt):
+        if _worst_excess(j, 0.0, horizon, w) < 0.0:  # admissible at the start: admissible throughout
+            assert _worst_excess(j, hold, horizon, w) <= 1e-9 * (1.0 + abs(j[1]) + j[6])
     if 0.0 < hold < cap:  # tight: some joint reaches a bound at the hold
-        assert max(_worst_excess(j, hold * (1 + 1e-6) + 1e-12, horizon, b, early) for j, b in pairs) > 0.0
+        assert max(_worst_excess(j, hold * (1 + 1e-6) + 1e-12, horizon, w) for j, w in zip(joints, alt)) > 0.0
 
 
 def test_a_joint_far_from_its_bounds_or_moving_away_from_them_leaves_the_cap():
@@ -74,11 +72,8 @@ def test_the_hold_is_the_headroom_over_the_closing_rate():
     assert _hold([(0.43, 46.0, 0.5, 0.5, -3.0, 0.0, 1.0)], 0.0, 1.0) == pytest.approx(0.07 / 50.0, rel=1e-12)
     # the prediction's possible error (psi H = 1 * 0.01) comes off the headroom
     assert _hold([(0.43, 46.0, 0.5, 0.5, -3.0, 0.0, 1.0)], 0.01, 1.0) == pytest.approx(0.06 / 50.0, rel=1e-12)
-    # acting up to 1 ms early in place of a command with nu = 6 (a jump of 40 rad/s^2): 0.04 rad/s less
-    assert _hold([(0.43, 46.0, 0.5, 0.5, -3.0, 0.0, 1.0)], 0.0, 1.0, [6.0], 0.001) == pytest.approx(0.03 / 50.0,
-                                                                                                 rel=1e-9)
-    # a command that accelerates less than the one before loses nothing by acting early
-    assert _hold([(0.43, 46.0, 0.5, 0.5, -3.0, 0.0, 1.0)], 0.0, 1.0, [60.0], 0.001) == pytest.approx(0.0014)
+    # from the nearer of two velocities: the sampled one 0.45 is nearer the upper bound than 0.43
+    assert _hold([(0.43, 46.0, 0.5, 0.5, -3.0, 0.0, 1.0)], 0.0, 1.0, [0.45]) == pytest.approx(0.05 / 50.0, rel=1e-12)
     # the lower bound likewise, for a joint moving in -q
     assert _hold([(-0.43, -46.0, 0.5, 0.5, 0.0, -3.0, 1.0)], 0.0, 1.0) == pytest.approx(0.07 / 50.0, rel=1e-12)
     # the smallest over joints
@@ -102,7 +97,3 @@ def test_at_the_paper_gains_a_law_tracking_below_its_manifold_may_be_held_longer
     assert worst > 0.001
     assert worst >= PAPER_MARGIN_RAD_S / (p.k_r + p.psi_max + p.eta_dot_max) * (1 - 1e-6)
 
-
-def test_acting_early_needs_the_command_before():
-    with pytest.raises(ValueError, match="nu_before"):
-        _hold([(0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0)], 0.0, 0.002, (), 0.001)
