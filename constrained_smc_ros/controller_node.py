@@ -48,11 +48,11 @@ from geometry_msgs.msg import Wrench
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from .bounds import BoundArbiter
+from .cdr import JointState as CdrJointState
+from .cdr import JointStateReader, MalformedMessage
 from .command_validity import command_hold_s
 from .controller import ConstrainedController
 from .delay_compensation import DEFAULT_MAX_HORIZON_S, StatePredictor
-from .cdr import JointState as CdrJointState
-from .cdr import JointStateReader, MalformedMessage
 from .models import RobotModel
 from .models.two_link import TwoLinkModel
 from .node_common import (
@@ -332,7 +332,6 @@ class ConstrainedSmcController(LifecycleNode):
         actuation_delay = check_non_negative("actuation_delay", v["actuation_delay"])
         horizon = check_positive("max_prediction_horizon", v["max_prediction_horizon"])
         validity_margin = check_non_negative("command_validity_margin", v["command_validity_margin"])
-
         delay_min = check_non_negative("actuation_delay_min", v["actuation_delay_min"])
         if delay_min > actuation_delay:
             raise ParameterError(f"parameter 'actuation_delay_min' ({delay_min} s) must not exceed "

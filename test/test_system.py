@@ -116,12 +116,12 @@ def _check_simulator_summary(summary, out: str, sync: str) -> dict:
 
 def test_launch_script_realtime_with_a_fieldbus_completes_and_reports_the_real_time_factor(node_env, tmp_path):
     """Issue 11: ``--sync realtime`` (the world never waits) through the emulated fieldbus (2 ms
-    actuation delay, 1 ms jitter) completes the scenario, and the summary reports the real-time
-    factor and the time paused.  The bound is not asserted: in a free-running world on this
-    host the nodes are late by 2 to 5 ms at times under load, beyond what the sampled law
-    tolerates even with the controller's delay compensation (which the script turns on); the
-    commands' carried validity then brakes the robot (docs/timing.md; benchmark section 11 counts
-    the states over the bound).  The ratio is printed."""
+    actuation delay, 1 ms jitter) completes the scenario with the controller's delay
+    compensation (which the script turns on) and every joint state under its bound, and the
+    summary reports the real-time factor and the time paused.  When the nodes are late (2 to 5
+    ms at times on this host under load) the commands' carried validity brakes the robot before
+    a joint could reach its bound (command_validity.py, docs/timing.md): late costs time, not
+    the bound."""
     rc, out = _run_launch(node_env, tmp_path, "--sync", "realtime", "--actuation-delay-ms", "2", "--jitter-ms", "1",
                           timeout=120)
     assert "stopped: manager finished" in out and "C: reached at" in out, out[-4000:]
@@ -130,7 +130,8 @@ def test_launch_script_realtime_with_a_fieldbus_completes_and_reports_the_real_t
     assert "controller actuation_delay 0.003500 s, delay compensation on" in out
     summary = read_summary(tmp_path / "run" / "summary.json")
     assert summary["reached"].keys() == {"B", "C"}
-    assert rc == (0 if summary["completed"] else 1), out[-4000:]
+    assert summary["completed"] and max(summary["max_velocity_ratio"]) < 1.0, summary
+    assert rc == 0, out[-4000:]
     sim = _check_simulator_summary(summary, out, "realtime")
     assert sim["actuation_delay_s"] == 0.002 and sim["actuation_jitter_s"] == 0.001 and sim["sensor_delay_s"] == 0.0
     # realtime never waits for a command; a gap beyond the 1 s cap is the only pause

@@ -50,9 +50,9 @@ def test_paper_scenario_across_two_hosts_in_realtime(domain_id, tmp_path):
             procs.append(NodeProcess.module("sim", "sim_node.two_link_sim_node", robot_env, tmp_path,
                                             ["-p", "sync:=realtime"], prefix=robot.exec_prefix()))
             procs.append(NodeProcess.module("controller", "constrained_smc_ros.controller_node", pc_env, tmp_path,
-                                            # across the link ~1 ms of transport; a wider validity
-                                            # margin than the default keeps a loaded host from
-                                            # braking the run to a crawl (the bound is reported)
+                                            # across the link ~1 ms of transport; the validity's
+                                            # cap 2 ms above the default: fewer expiries on a loaded
+                                            # host (the hold itself keeps the bound)
                                             ["-p", "delay_compensation:=true", "-p", "actuation_delay:=0.001",
                                              "-p", "command_validity_margin:=0.003"], prefix=pc.exec_prefix()))
             manager = NodeProcess.module("manager", "constrained_smc_ros.manager_node", pc_env, tmp_path,
@@ -66,9 +66,9 @@ def test_paper_scenario_across_two_hosts_in_realtime(domain_id, tmp_path):
                 p.stop()
                 p.close()
     s = read_summary(summary)
-    # every waypoint reached across the link; the bound is reported, not asserted: a free-running
-    # world on this loaded 2-core host sees the nodes late by 2-5 ms at times (README, Limits)
+    # every waypoint reached across the link, every joint state under its bound
     assert set(s["reached"]) == {"B", "C"} and s["state"] == "done", s
+    assert s["completed"] and max(s["max_velocity_ratio"]) < 1.0, s
     assert s["simulator"]["sync"] == "realtime", s["simulator"]
     diags = [v for _, v in diagnostic_values(bag) if v.get("delay_compensation") == "true"]
     medians = [float(v["state_stamp_age_median_ms"]) for v in diags if v.get("state_stamp_age_median_ms") != "nan"]
