@@ -88,6 +88,7 @@ def _spin_until(executor, predicate, timeout_s: float) -> bool:
 def run_controller(args: argparse.Namespace) -> Dict[str, Any]:
     import rclpy
 
+    from constrained_smc_ros.cdr import header_stamp
     from constrained_smc_ros.controller_node import ConstrainedSmcController
 
     cap = int(args.duration * 1000 * 1.5) + 20000
@@ -139,8 +140,9 @@ def run_controller(args: argparse.Namespace) -> Dict[str, Any]:
             self._pub_pending = time.time_ns()
             self._tau_pending = tuple(msg.data)
 
-        def _on_state(self, msg) -> None:
-            stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        def _on_state(self, msg) -> None:  # msg: the serialized JointState (a raw subscription)
+            sec, nanosec = header_stamp(msg)
+            stamp_ns = sec * 1_000_000_000 + nanosec
             if self.recording:
                 self.cb_wall.append(time.time_ns())
                 self.cb_stamp.append(stamp_ns)

@@ -91,6 +91,13 @@ def read_float64_multi_array(buf: bytes) -> Tuple[Tuple[float, ...], int, Option
     return data, data_offset, label
 
 
+def header_stamp(buf: bytes) -> Tuple[int, int]:
+    """``(sec, nanosec)`` of a serialized message that starts with a ``std_msgs/Header`` (a
+    JointState), without parsing the rest (raises :class:`MalformedMessage`)."""
+    little = _encoding(buf, 12)
+    return _STAMP[little].unpack_from(buf, 4)
+
+
 class JointState:
     """What :meth:`JointStateReader.read` found (plain attributes; arrays are tuples of float).
 

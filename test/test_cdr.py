@@ -11,7 +11,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from constrained_smc_ros.cdr import JointStateReader, MalformedMessage, read_float64_multi_array
+from constrained_smc_ros.cdr import JointStateReader, MalformedMessage, header_stamp, read_float64_multi_array
 
 names = st.lists(st.text(st.characters(codec="utf-8", exclude_characters="\x00"), max_size=12), max_size=9)
 doubles = st.floats(allow_nan=True, allow_infinity=True, width=64)
@@ -41,6 +41,7 @@ def test_every_field_read_from_the_bytes_equals_the_message(name, pos, vel, eff,
     reader = JointStateReader(derive=lambda n: ("derived", n))
     out = reader.read(serialize_message(_msg(name, pos, vel, eff, frame, sec, nanosec)))
     assert (out.sec, out.nanosec) == (sec, nanosec)
+    assert header_stamp(serialize_message(_msg(name, pos, vel, eff, frame, sec, nanosec))) == (sec, nanosec)
     assert out.name == tuple(name) and out.derived == ("derived", tuple(name))
     assert _same(out.position, pos) and _same(out.velocity, vel) and _same(out.effort, eff)
 
