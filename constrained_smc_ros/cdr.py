@@ -65,6 +65,16 @@ def _doubles(buf: bytes, off: int, little: bool) -> Tuple[Tuple[float, ...], int
 _STRUCTS: Dict[Tuple[bool, int], struct.Struct] = {}
 
 
+def _string(buf: bytes, off: int, little: bool) -> Tuple[str, int]:
+    """A string at ``off``: its text and the offset after it."""
+    off += -(off - _ORIGIN) % 4
+    (n,) = _U32[little].unpack_from(buf, off)
+    end = off + 4 + n
+    if n < 1 or end > len(buf) or buf[end - 1] != 0:
+        raise MalformedMessage("a string without its terminating NUL")
+    return bytes(buf[off + 4:end - 1]).decode("utf-8", errors="replace"), end
+
+
 def read_float64_multi_array(buf: bytes) -> Tuple[Tuple[float, ...], int, Optional[str]]:
     """``(data, layout.data_offset, layout.dim[0].label or None)`` of a serialized
     ``std_msgs/Float64MultiArray`` (raises :class:`MalformedMessage`)."""
@@ -75,13 +85,9 @@ def read_float64_multi_array(buf: bytes) -> Tuple[Tuple[float, ...], int, Option
         off = 8
         label = None
         for k in range(count):
-            off += -(off - _ORIGIN) % 4
-            (n,) = u32.unpack_from(buf, off)
+            text, off = _string(buf, off, little)
             if k == 0:
-                if n < 1 or off + 4 + n > len(buf) or buf[off + 4 + n - 1] != 0:
-                    raise MalformedMessage("a label without its terminating NUL")
-                label = bytes(buf[off + 4:off + 3 + n]).decode("utf-8", errors="replace")
-            off += 4 + n
+                label = text
             off += -(off - _ORIGIN) % 4 + 8  # size, stride
         off += -(off - _ORIGIN) % 4
         (data_offset,) = u32.unpack_from(buf, off)
@@ -161,17 +167,13 @@ class JointStateReader:
         return out
 
     def _names(self, buf: bytes, start: int, count: int, little: bool) -> Tuple[Tuple[str, ...], Any]:
-        u32 = _U32[little]
         off = start + 4
         names = []
         for _ in range(count):
-            off += -(off - _ORIGIN) % 4
-            (n,) = u32.unpack_from(buf, off)
-            if n < 1 or buf[off + 4 + n - 1] != 0:
-                raise MalformedMessage("a name without its terminating NUL")
-            names.append(bytes(buf[off + 4:off + 4 + n - 1]).decode("utf-8", errors="replace"))
-            off += 4 + n
-        hit = (tuple(names), self._derive(tuple(names)) if self._derive is not None else None)
+            name, off = _string(buf, off, little)
+            names.append(name)
+        key = tuple(names)
+        hit = (key, self._derive(key) if self._derive is not None else None)
         if len(self._cache) >= self._max_cached:
             self._cache.clear()
         self._cache[bytes(buf[start:off])] = hit
