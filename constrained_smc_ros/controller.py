@@ -85,6 +85,7 @@ class ConstrainedController:
                     raise ValueError(
                         f"eta_floor_rad_s must be > eta_min={p.eta_min} (eq. 10), got {eta_floor_rad_s!r}")
             self.eta_floor = (float(eta_floor_rad_s),) * n
+        self._update_channels()
         if effort_limits_nm is not None:
             limits = tuple(float(v) for v in effort_limits_nm)
             if len(limits) != n or not all(v > 0.0 for v in limits):
@@ -114,10 +115,18 @@ class ConstrainedController:
             raise ValueError(f"params must be one SmcParams or {n}")
         self.params = seq
         self.eta_floor = tuple(1.02 * p.eta_min for p in seq)
+        self._update_channels()
 
     def set_margin(self, margin_rad_s: "float | Sequence[float]") -> None:
         """Set ``l - eta`` of eq. (66), rad/s (one value or one per joint)."""
         self.margin = _positive("margin_rad_s", per_joint("margin_rad_s", margin_rad_s, self.n_joints))
+        self._update_channels()
+
+    def _update_channels(self) -> None:
+        """(margin, eta floor, params) per joint, as the hot loop of :meth:`step` reads them."""
+        margin = getattr(self, "margin", None)  # None while __init__ has not set it yet
+        if margin is not None:
+            self._channels = tuple(zip(margin, self.eta_floor, self.params))
 
     def step(
         self,
@@ -134,13 +143,13 @@ class ConstrainedController:
         ``upper``/``lower`` are the bound magnitudes ``l_c1``, ``l_c2`` per joint (rad/s),
         ``upper_dot``/``lower_dot`` their time derivatives (rad/s^2).
         """
-        margin, floor, params = self.margin, self.eta_floor, self.params
         last, eta, nu = self._last, self.last_eta, self.last_nu
         law = law_step
         clamped = False
-        for j in self._joints:
+        j = 0
+        for qj, vj, wj, lu, ll, lud, lld, (m, f, p) in zip(q, q_dot, w, upper, lower, upper_dot, lower_dot,
+                                                            self._channels):
             # eq. (66), manifold_offset() written out (the hot loop): eta = l - margin above the floor
-            m, f, lu, ll = margin[j], floor[j], upper[j], lower[j]
             eu = lu - m
             if eu <= f:
                 eu = f if lu > f else 0.5 * lu
@@ -150,11 +159,14 @@ class ConstrainedController:
                 el = f if ll > f else 0.5 * ll
                 clamped = True
             # eq. (66): eta_dot = l_dot (the margin is constant).
-            r = law(q[j], q_dot[j], w[j], eu, el, upper_dot[j], lower_dot[j], params[j])
+            r = law(qj, vj, wj, eu, el, lud, lld, p)
             last[j] = r
             eta[2 * j] = eu
             eta[2 * j + 1] = el
             nu[j] = r[0]
+            j += 1
+        if j != self.n_joints:
+            raise ValueError(f"step needs {self.n_joints} values per argument, got fewer")
         if clamped:
             self.clamp_count += 1
         tau = self.model.computed_torque(q, q_dot, nu)  # eq. (62)

@@ -97,6 +97,7 @@ class SmcParams:
     # Derived constants, filled in __post_init__.
     k_r: float = field(init=False, repr=False, compare=False, default=0.0)
     k_c0: float = field(init=False, repr=False, compare=False, default=0.0)
+    law_coefficients: Tuple[float, ...] = field(init=False, repr=False, compare=False, default=())
 
     def __post_init__(self) -> None:
         for name in ("mu_r", "mu_c", "gamma_min", "gamma_max", "eta_dot_max", "eta_min", "mu_a"):
@@ -122,6 +123,9 @@ class SmcParams:
         object.__setattr__(self, "k_r", k_r)
         # first term of p_c, eqs. (31), (36): (mu_c + Psi_M sqrt2) / (Gamma_m sqrt2)
         object.__setattr__(self, "k_c0", (self.mu_c + self.psi_max * _SQRT2) / (self.gamma_min * _SQRT2))
+        # what law_step reads, in its order (one tuple: the hot path unpacks it once per call)
+        object.__setattr__(self, "law_coefficients", (self.a0, self.gamma_min, self.gamma_max, self.eps_b,
+                                                      self.eps_r, k_r, self.eps_c, self.k_c0, self.eps_q))
 
     def replace(self, **changes: float) -> "SmcParams":
         """A copy with some fields changed (``a0`` is recomputed unless given)."""
@@ -166,20 +170,27 @@ def law_step(
         eta_upper_dot, eta_lower_dot: their time derivatives (rad/s^2).
         params: the validated parameters.
     """
-    a0 = params.a0
+    # The hot path of every controller step: one tuple unpack instead of nine attribute reads, and
+    # |x| written as a comparison (no call); every operation and its order are the same as written
+    # per equation below, so the result is bit for bit that of the formulas.
+    a0, gamma_m, gamma_M, eps_b, eps_r, k_r, eps_c, k_c0, eps_q = params.law_coefficients
     sigma_r = y_dot - a0 * w + a0 * y  # eq. (13)
     sigma_c1 = y_dot - eta_upper  # eq. (9), s_c1 = +1
     sigma_c2 = -y_dot - eta_lower  # eq. (9), s_c2 = -1
 
     # u_s,r, eq. (32) with typo (a) resolved: Gamma_M in the b < 0 branch (eqs. 18-19).
     prod = y_dot * sigma_r
-    gamma_b = params.gamma_min if prod >= 0.0 else params.gamma_max  # b = sgn(y_dot sigma_r) >= 0
-    den = abs(prod) + params.eps_b
+    if prod >= 0.0:  # b = sgn(y_dot sigma_r) >= 0: Gamma_m
+        gamma_b = gamma_m
+        den = prod + eps_b
+    else:
+        gamma_b = gamma_M
+        den = eps_b - prod
     # sat_b = prod / den first: den * gamma_b can underflow to 0 for subnormal prod (eps_b = 0)
-    b_term = a0 * (prod / den) * abs(y_dot) / gamma_b if den > 0.0 else 0.0
-    den = abs(sigma_r) + params.eps_r
+    b_term = a0 * (prod / den) * (y_dot if y_dot >= 0.0 else -y_dot) / gamma_b if den > 0.0 else 0.0
+    den = (sigma_r if sigma_r >= 0.0 else -sigma_r) + eps_r
     sat_r = sigma_r / den if den > 0.0 else 0.0
-    u_sr = -sat_r * (params.k_r + b_term)
+    u_sr = -sat_r * (k_r + b_term)
 
     # At most one constraint can be active: sigma_c1 > 0 means y_dot > eta_c1 > 0, sigma_c2 > 0
     # means y_dot < -eta_c2 < 0.
@@ -196,16 +207,21 @@ def law_step(
     else:
         return u_sr, MODE_TRACKING, sigma_r, sigma_c1, sigma_c2
 
-    sat_c = sigma_c / (sigma_c + params.eps_c)  # sigma_c > 0, so |sigma_c| = sigma_c
+    sat_c = sigma_c / (sigma_c + eps_c)  # sigma_c > 0, so |sigma_c| = sigma_c
     # eq. (36), typo (c) resolved: u_s,r in place of u_r.
-    p_s = params.k_c0 + sat_c * s * u_sr
+    p_s = k_c0 + sat_c * s * u_sr
     # eq. (30): q = -eta_dot sgn(sigma_c) = -eta_dot, branch test with the exact sign.
-    gamma_q = params.gamma_min if -eta_dot >= 0.0 else params.gamma_max
+    if eta_dot <= 0.0:  # q >= 0: Gamma_m
+        gamma_q = gamma_m
+        abs_eta_dot = -eta_dot
+    else:
+        gamma_q = gamma_M
+        abs_eta_dot = eta_dot
     prod = eta_dot * sigma_c
-    den = abs(prod) + params.eps_q
+    den = (prod if prod >= 0.0 else -prod) + eps_q
     q_s = prod / den if den > 0.0 else 0.0  # eq. (35)
     # eq. (34), typo (b) resolved: minus sign and Gamma_M in the q < 0 branch.
-    k_s = p_s - q_s * abs(eta_dot) / gamma_q
+    k_s = p_s - q_s * abs_eta_dot / gamma_q
     u = u_sr - s * k_s * sat_c  # eq. (33)
     return u, mode, sigma_r, sigma_c1, sigma_c2
 

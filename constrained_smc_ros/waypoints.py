@@ -504,8 +504,12 @@ class JointSpaceSequencer(_FunnelSequencer):
 
     def distance(self, q: Sequence[float]) -> float:
         """Largest joint error to the active goal, ``max_j |w_j - q_j|``, rad."""
-        target = self.target.q
-        return max(abs(target[j] - q[j]) for j in range(len(target)))
+        d = 0.0
+        for w, x in zip(self.target.q, q):  # once per state: a loop, not a generator
+            e = w - x if w >= x else x - w
+            if e > d or e != e:  # a NaN stays (never "reached")
+                d = e
+        return d
 
     def describe(self) -> str:
         """The joints and waypoints for a log line."""

@@ -284,6 +284,7 @@ class MujocoPlant:
         self._qvel = d.qvel
         self._qfrc = d.qfrc_applied
         self._cmd_dofs = _as_slice(self._cmd_v)
+        self._cmd_qs = _as_slice(self._cmd_q)
         self._all_qs = _as_slice(self._all_q)
         self._all_vs = _as_slice(self._all_v)
         self._n_joints = m.njnt
@@ -324,12 +325,16 @@ class MujocoPlant:
     @property
     def q(self) -> np.ndarray:
         """Positions of the command joints, in ``command_joints`` order (a copy; rad or m)."""
-        return self._qpos[self._cmd_q]
+        return self._qpos[self._cmd_qs].copy()
 
     @property
     def qd(self) -> np.ndarray:
         """Velocities of the command joints, in ``command_joints`` order (a copy; rad/s or m/s)."""
-        return self._qvel[self._cmd_v]
+        return self._qvel[self._cmd_dofs].copy()
+
+    def command_state(self) -> Tuple[List[float], List[float]]:
+        """:attr:`q` and :attr:`qd` as lists (the closed loop's per-step read; rad, rad/s or m, m/s)."""
+        return self._qpos[self._cmd_qs].tolist(), self._qvel[self._cmd_dofs].tolist()
 
     def positions(self) -> List[float]:
         """Positions of every joint, :attr:`joint_names` order."""

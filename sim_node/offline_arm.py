@@ -148,9 +148,9 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
     violations = 0
     t_payload = None
     k = 0
-    q = plant.q.tolist()
-    qd = plant.qd.tolist()
+    q, qd = plant.command_state()
     zeros = [0.0] * n
+    advance = plant.advance_steps  # h is the plant's timestep (n_sub checked above)
     wall0 = time.perf_counter()
     while True:
         t = k * period
@@ -190,16 +190,15 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
             if actuation is not None:
                 plant.brake_engaged = applied is None
             for _ in range(n_steps):
-                plant.advance(applied if applied is not None else zeros, h)
+                advance(applied if applied is not None else zeros, h, 1)
                 # monitor every step: |qdot_j| < min(l_j, URDF limit_j), l_j of the active waypoint (eq. 61)
                 bad = False
-                q = plant.q.tolist()  # the state of the next control step too
-                qd = plant.qd.tolist()
-                for j, (x, v) in enumerate(zip(q, qd)):
-                    e = w[j] - x
+                q, qd = plant.command_state()  # the state of the next control step too
+                for j, (x, v, wj, lj) in enumerate(zip(q, qd, w, limits)):
+                    e = wj - x
                     lim = (a_c * e * e + b_c) * DEG
-                    if lim > limits[j]:
-                        lim = limits[j]
+                    if lim > lj:
+                        lim = lj
                     if v < 0.0:
                         v = -v
                     if v > ratio[j] * lim:

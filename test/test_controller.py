@@ -139,3 +139,9 @@ def test_the_step_places_each_manifold_as_manifold_offset_does() -> None:
         ctrl.step((0.2, -0.6), (0.0, 0.0), (0.5, -0.9), (lu, ll), (ll, lu), (0.0, 0.0), (0.0, 0.0))
         expected = [manifold_offset(b, PAPER_MARGIN_RAD_S, floor)[0] for b in (lu, ll, ll, lu)]
         assert ctrl.last_eta == expected
+
+
+def test_step_refuses_fewer_values_than_joints() -> None:
+    ctrl = ConstrainedController(SmcParams(), TwoLinkModel(TwoLinkParams()))
+    with pytest.raises(ValueError, match="2 values"):
+        ctrl.step((0.1,), (0.0, 0.0), (0.0, 0.0), (1.0, 1.0), (1.0, 1.0), (0.0, 0.0), (0.0, 0.0))

@@ -124,6 +124,8 @@ def test_command_joints_in_any_order_are_indexed_by_name():
     q0 = [0.5, -0.3, 0.2, -1.0, 0.1, 0.4]
     plant = MujocoPlant.from_urdf(UR5, order, q0)
     assert list(plant.q) == q0
+    q, qd = plant.command_state()
+    assert q == q0 and qd == plant.qd.tolist() and len(qd) == len(order)
     byname = dict(zip(plant.joint_names, plant.positions()))
     assert [byname[j] for j in order] == q0
     plant.brake_engaged = False

@@ -333,6 +333,9 @@ def test_joint_sequencer_reach_tolerance_funnel_payload() -> None:
     # one joint 0.0101 rad away: not reached (max over joints), even though the others are exact
     assert seq.distance((0.5, 0.0, 0.0101)) == pytest.approx(0.0101)
     assert seq.update(1.0, (0.5, 0.0, 0.0101)) is None
+    # a NaN position is never "reached", wherever it stands
+    for bad in ((math.nan, 0.0, 0.0), (0.5, 0.0, math.nan)):
+        assert math.isnan(seq.distance(bad)) and seq.update(1.05, bad) is None
     # C's proximity does not count while B is the goal
     assert seq.update(1.1, (0.0, -0.5, 0.5)) is None
     q = (0.2, -0.3, 0.1)
