@@ -72,8 +72,9 @@ def test_panda_from_the_robot_description_topic_with_finger_joints(node_env, dom
         out = ctrl.output()
         assert "uncontrolled joints locked in the model at" in out and "panda_finger_joint1" in out
         # the URDF's velocity limits (2.175, 2.61 rad/s) are below max_velocity (3 rad/s): ceilings
-        _, _, values = wait_diag(robot, lambda lv, m, v: "peak_torque.panda_joint7" in v, 10, "diagnostics",
-                                 procs=[ctrl])
+        # (a status from after the first control step: one from before it has no bounds yet)
+        _, _, values = wait_diag(robot, lambda lv, m, v: "bound.limiting" in v and "peak_torque.panda_joint7" in v,
+                                 10, "diagnostics of a controlling node", procs=[ctrl])
         assert values["bound.panda_joint1.upper"] == "2.175" and values["bound.panda_joint7.lower"] == "2.61"
         assert set(values["bound.limiting"].split(",")) == {"urdf_limit"}
         assert values["effort_limit.panda_joint1"] == "87" and values["effort_limit.panda_joint5"] == "12"

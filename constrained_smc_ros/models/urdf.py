@@ -139,6 +139,7 @@ class UrdfModel(RobotModel):
         compensated = self.compensate_friction and (any(self.damping) or any(self.friction))
         self._comp = tuple(zip(self.damping, self.friction)) if compensated else ()
         self._coulomb = compensated and any(self.friction)
+        self._damping_v, self._friction_v = np.array(self.damping), np.array(self.friction)
         # The controlled joints are the reduced model's only joints; their order there is the
         # URDF tree's.  The simple, fast case (revolute/prismatic, same order) copies vectors.
         self._identity = (model.nq == model.nv == self.nv and self._iq == tuple(range(self.nv)))
@@ -196,24 +197,30 @@ class UrdfModel(RobotModel):
 
     def computed_torque(self, q: Sequence[float], qd: Sequence[float], nu: Sequence[float]) -> List[float]:
         """Eq. (62), general form: ``rnea(q, qdot, nu)`` (with armature) + known friction - ``J^T F``, N m."""
-        if self._identity:  # revolute/prismatic joints in tree order: plain copies (the hot path)
-            qp = self._q
+        if self._identity:  # revolute/prismatic joints in tree order: plain copies, numpy to the end (the hot path)
+            qp, v = self._q, self._v
             self._qva[:] = [*q, *qd, *nu]
-            tau = pin.rnea(self.model, self.data, qp, self._v, self._a).tolist()
-        else:
-            qp = self._load_q(q)
-            tau = self._to_joint_order(pin.rnea(self.model, self.data, qp, self._load_v(self._v, qd),
-                                                self._load_v(self._a, nu)))
+            tau_v = pin.rnea(self.model, self.data, qp, v, self._a)
+            if self._frame is not None:  # the announced payload: -J^T F
+                jac = pin.computeFrameJacobian(self.model, self.data, qp, self._frame, pin.LOCAL_WORLD_ALIGNED)
+                tau_v -= self._force @ jac[:3]
+            if self._comp:  # the known friction, in the order of the list form below
+                tau_v += self._damping_v * v
+                if self._coulomb:
+                    tau_v += self._friction_v * v / (np.abs(v) + self.friction_eps)
+            return tau_v.tolist()
+        qp = self._load_q(q)
+        tau = self._to_joint_order(pin.rnea(self.model, self.data, qp, self._load_v(self._v, qd),
+                                            self._load_v(self._a, nu)))
         if self._frame is not None:  # the announced payload: -J^T F
             jac = pin.computeFrameJacobian(self.model, self.data, qp, self._frame, pin.LOCAL_WORLD_ALIGNED)
             load = self._to_joint_order(self._force @ jac[:3])
             tau = [t - x for t, x in zip(tau, load)]
         if self._comp:
             eps = self.friction_eps
+            tau = [t + d * v for t, d, v in zip(tau, self.damping, qd)]
             if self._coulomb:
-                tau = [t + d * v + f * v / (abs(v) + eps) for t, v, (d, f) in zip(tau, qd, self._comp)]
-            else:  # viscous only (the Panda's URDF)
-                tau = [t + d * v for t, d, v in zip(tau, self.damping, qd)]
+                tau = [t + f * v / (abs(v) + eps) for t, f, v in zip(tau, self.friction, qd)]
         return tau
 
     def forward_dynamics(self, q: Sequence[float], qd: Sequence[float], tau: Sequence[float]) -> List[float]:
