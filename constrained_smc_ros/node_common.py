@@ -28,6 +28,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.executors import ExternalShutdownException
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -313,13 +314,18 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
             return 2
         executor = make_executor(getattr(node, "executor_kind", "events"))
         executor.add_node(node)
-        while stop["signal"] is None and not getattr(node, "stop_requested", False) and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
+        # rclpy's own signal handlers are off, so only this function shuts the context down: no
+        # rclpy.ok() per event (a lock and a lookup, 4 us, on every message); spin_once raises
+        # if the context goes away all the same
+        spin = executor.spin_once
+        has_stop = hasattr(node, "stop_requested")
+        while stop["signal"] is None and not (has_stop and node.stop_requested):
+            spin(timeout_sec=0.05)
         code = int(getattr(node, "exit_code", 0))
         on_exit = getattr(node, "on_exit", None)
         if on_exit is not None:
             on_exit()
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if executor is not None:
