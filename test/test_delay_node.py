@@ -94,12 +94,15 @@ def test_a_command_near_its_bound_is_valid_only_as_long_as_no_joint_can_reach_it
 def test_an_unusable_stamp_age_predicts_over_the_actuation_delay_only(node_env, domain_id, tmp_path, offset_s):
     """A stamp 1 s old (a lock-step simulator's simulated time, unsynchronised clocks) is beyond
     max_prediction_horizon: counted, warned about, and with actuation_delay 0 nothing is
-    predicted, so the command is the sampled state's own, to the last bit.  A stamp ahead of
-    the clock counts as age 0, the same here."""
+    predicted, so the command is the sampled state's own, to the last bit; it is sent expired
+    (valid_for_us=0: the drive brakes rather than act on a state that old).  A stamp ahead of
+    the clock counts as age 0, the same torques, and its commands are valid."""
     robot = ctrl = None
     try:
         robot = Robot(domain_id)
         robot.offset_s = offset_s
+        labels = robot.probe.collect(Float64MultiArray, "effort_controller/commands", 100,
+                                     lambda m: m.layout.dim[0].label)
         ctrl = _compensating(node_env, tmp_path, "actuation_delay:=0.0")
         running(robot, ctrl)
         raw = expected_tau()
@@ -117,6 +120,9 @@ def test_an_unusable_stamp_age_predicts_over_the_actuation_delay_only(node_env, 
             assert "delay_compensation false" in ctrl.output()
         else:
             assert int(v["stale_stamp_count"]) == 0
+        with robot.probe.lock:
+            valid = [int(lb[len(VALID_FOR_PREFIX):]) for lb in labels[-20:]]
+        assert valid and (all(x == 0 for x in valid) if offset_s < 0 else all(x > 0 for x in valid)), valid
     finally:
         close_all(robot, ctrl)
 
