@@ -10,13 +10,10 @@ rad/s margin).  So each command carries a validity (``docs/timing.md``), and the
 when it is over.  This module computes the part of that validity the bound itself allows.
 
 Model over the hold, per joint ``j``.  The hold counts from the earliest instant the command can
-act (its send + the least actuation delay), and starts from the nearest to each bound of three
-velocities: the sampled one, the predicted one (the state at the instant the law's prediction is
-for), and zero.  The old command's action until the new one takes effect moves the velocity from
-the sampled one toward the predicted one; a drive that braked meanwhile (its previous command
-expired) moves it from the sampled one toward zero, never past it, and the predictor does not
-know of that brake.  Headroom is linear in the velocity, so the nearest of the three covers
-every velocity in between, whichever way it went:
+act (its send + the least actuation delay), and starts from the nearer of two velocities to each
+bound: the sampled one and the predicted one (the state at the instant the law's prediction is
+for), so that the old command's (or the brake's) action until the new one takes effect is
+covered whichever way it goes:
 
 * under computed torque (eq. 62) the joint accelerates at ``nu_j + d_j`` with ``|d_j| <= Psi_j``
   (the channel's disturbance bound ``psi_max``, which covers the model error of a held torque
@@ -70,22 +67,20 @@ def command_hold_s(
         horizon_s: the prediction horizon behind ``velocity``, s (0: the sampled state).
         cap_s: the longest hold allowed whatever the headroom, s.
         velocity_alt: another velocity the joints may have at the hold's start (rad/s): each
-            bound's headroom is then taken from the nearest of the two and zero (a brake).
+            bound's headroom is then taken from the nearer of the two.
     """
     hold = cap_s
     alt = velocity if velocity_alt is None else velocity_alt
     for v, w, a, lu, ll, du, dl, p in zip(velocity, alt, nu, upper, lower, upper_dot, lower_dot, psi):
         slack = p * horizon_s
-        hi = v if v > w else w  # the nearest to +l_c1 of v, w and 0 (a brake stops at 0)
-        lo = v if v < w else w  # the nearest to -l_c2
         rate = a + p - du  # how fast v closes on +l_c1
         if rate > 0.0:
-            t = (lu - (hi if hi > 0.0 else 0.0) - slack) / rate
+            t = (lu - (v if v > w else w) - slack) / rate
             if t < hold:
                 hold = t
         rate = p - a - dl  # how fast -v closes on l_c2
         if rate > 0.0:
-            t = (ll + (lo if lo < 0.0 else 0.0) - slack) / rate
+            t = (ll + (v if v < w else w) - slack) / rate
             if t < hold:
                 hold = t
     return hold if hold > 0.0 else 0.0

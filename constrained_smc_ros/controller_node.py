@@ -786,7 +786,7 @@ class ConstrainedSmcController(LifecycleNode):
         self._cmd.layout.data_offset = self._state_tag
         # its validity, from its state's sample time: the earliest it can act (age +
         # actuation_delay_min) plus how long it may act from there before a joint could reach its
-        # bound, from the nearest of the sampled and the predicted velocity and 0 (at most to the instant
+        # bound, from the nearer of the sampled and the predicted velocity (at most to the instant
         # the law's state is for + one period + command_validity_margin); then the drive brakes
         # (command_validity.py, docs/timing.md)
         age = t_wall - self._stamp_state

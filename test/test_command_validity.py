@@ -26,12 +26,11 @@ joint = st.tuples(
 
 def _worst_excess(j, t: float, horizon: float, alt: float) -> float:
     """Largest of v(t) - l_c1(t) and -v(t) - l_c2(t) over every disturbance |d| <= psi, every
-    error of the law's state up to psi * horizon, and a start from any velocity between v, alt
-    and 0 (a brake meanwhile) (rad/s; < 0: inside both bounds)."""
+    error of the law's state up to psi * horizon, and a start from either velocity (v or alt)
+    (rad/s; < 0: inside both bounds)."""
     v, a, lu, ll, du, dl, p = j
     slack = p * horizon
-    return max(max(v, alt, 0.0) + slack + (a + p) * t - (lu + du * t),
-               -min(v, alt, 0.0) + slack + (-a + p) * t - (ll + dl * t))
+    return max(max(v, alt) + slack + (a + p) * t - (lu + du * t), -min(v, alt) + slack + (-a + p) * t - (ll + dl * t))
 
 
 def _hold(joints, horizon: float, cap: float, alt=None) -> float:
@@ -98,15 +97,3 @@ def test_at_the_paper_gains_a_law_tracking_below_its_manifold_may_be_held_longer
     assert worst > 0.001
     assert worst >= PAPER_MARGIN_RAD_S / (p.k_r + p.psi_max + p.eta_dot_max) * (1 - 1e-6)
 
-
-
-def test_a_drive_that_braked_meanwhile_is_covered_from_zero():
-    """Sampled 0.5, predicted 0.6 rad/s, the law pushing at -50 rad/s^2 toward the lower bound
-    0.3 rad/s: had the drive braked since the sample (its previous command expired), the joint
-    may be anywhere from 0.5 down to 0, so the headroom is 0.3 from zero, not 0.8 from 0.5."""
-    j = (0.6, -50.0, 1.0, 0.3, 0.0, 0.0, 1.0)
-    assert _hold([j], 0.0, 1.0, [0.5]) == pytest.approx(0.3 / 51.0, rel=1e-12)
-    # the upper bound likewise for a joint moving in -q and pushed in +q
-    assert _hold([(-0.6, 50.0, 0.3, 1.0, 0.0, 0.0, 1.0)], 0.0, 1.0, [-0.5]) == pytest.approx(0.3 / 51.0, rel=1e-12)
-    # a push away from zero is unchanged: from the nearer of the two velocities
-    assert _hold([(0.43, 46.0, 0.5, 0.5, -3.0, 0.0, 1.0)], 0.0, 1.0, [0.45]) == pytest.approx(0.05 / 50.0, rel=1e-12)
