@@ -12,8 +12,11 @@ when it is over.  This module computes the part of that validity the bound itsel
 Model over the hold, per joint ``j``.  The hold counts from the earliest instant the command can
 act (its send + the least actuation delay), and starts from the nearer of two velocities to each
 bound: the sampled one and the predicted one (the state at the instant the law's prediction is
-for), so that the old command's (or the brake's) action until the new one takes effect is
-covered whichever way it goes:
+for), so that the old command's action until the new one takes effect is covered whichever way
+it goes.  Not covered: a drive that braked meanwhile (its previous command expired) takes the
+velocity from the sampled one toward zero, which the predictor does not know of; starting from
+zero as a third velocity covers it but made loaded realtime runs brake for most of their time
+(docs/timing.md "Open"):
 
 * under computed torque (eq. 62) the joint accelerates at ``nu_j + d_j`` with ``|d_j| <= Psi_j``
   (the channel's disturbance bound ``psi_max``, which covers the model error of a held torque
