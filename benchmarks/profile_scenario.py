@@ -440,8 +440,10 @@ def micro_child(argv: List[str]) -> int:
     return 0
 
 
-def _executor_experiments(duration: float) -> Dict[str, Any]:
-    """The ``micro`` executor experiments: CPU (% of a core) of a sender and a receiver process."""
+def _run_children(prefix: str, children: List[Tuple[str, List[str]]], timeout_s: float) -> Dict[str, Any]:
+    """Start ``children`` (key, arguments of this script; each gets ``--out FILE`` appended)
+    together in one fresh ROS domain, wait for them, and return each one's JSON by key (or
+    ``{"error": the end of its stderr}``)."""
     import tempfile
     from pathlib import Path
 
@@ -449,6 +451,33 @@ def _executor_experiments(duration: float) -> Dict[str, Any]:
 
     ru = load_rosutil()
     me = os.path.abspath(__file__)
+    lease = ru.DomainLease()
+    tmp = tempfile.mkdtemp(prefix=prefix)
+    env = ru.ros_env(lease.domain_id, Path(tmp))
+    env.pop("COVERAGE_PROCESS_START", None)
+    procs = []
+    try:
+        for k, (key, argv) in enumerate(children):
+            path = os.path.join(tmp, f"{k}.json")
+            procs.append((key, path, subprocess.Popen([sys.executable, me, *argv, "--out", path], env=env,
+                                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)))
+        row: Dict[str, Any] = {}
+        for key, path, p in procs:
+            p.wait(timeout=timeout_s)
+            try:
+                row[key] = json.load(open(path))
+            except (OSError, ValueError):
+                row[key] = {"error": (p.stderr.read() if p.stderr else b"").decode(errors="replace")[-300:]}
+        return row
+    finally:
+        for _, _, p in procs:
+            if p.poll() is None:
+                p.kill()
+        lease.release()
+
+
+def _executor_experiments(duration: float) -> Dict[str, Any]:
+    """The ``micro`` executor experiments: CPU (% of a core) of a sender and a receiver process."""
     out: Dict[str, Any] = {}
     cases = [
         ("spin loop only, no timer, no traffic", [["idle"]]),
@@ -466,33 +495,13 @@ def _executor_experiments(duration: float) -> Dict[str, Any]:
          [["recv", "--type", "js"], ["send", "--type", "js", "--raw", "1", "--wait-sub", "1"]]),
     ]
     for name, sides in cases:
-        lease = ru.DomainLease()
-        tmp = tempfile.mkdtemp(prefix="csmc_micro_")
-        env = ru.ros_env(lease.domain_id, Path(tmp))
-        env.pop("COVERAGE_PROCESS_START", None)
-        procs = []
-        try:
-            for k, side in enumerate(sides):
-                procs.append((side[0], os.path.join(tmp, f"{k}.json"), subprocess.Popen(
-                    [sys.executable, me, "micro-child"] + side + ["--duration", str(duration), "--out",
-                                                                 os.path.join(tmp, f"{k}.json")],
-                    env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)))
-            row: Dict[str, Any] = {}
-            for role, path, p in procs:
-                p.wait(timeout=duration + 60)
-                try:
-                    row[role] = json.load(open(path))
-                except (OSError, ValueError):
-                    row[role] = {"error": (p.stderr.read() if p.stderr else b"").decode(errors="replace")[-300:]}
-            out[name] = row
-            print(f"| {name} | " + " | ".join(f"{r}: {v.get('cpu_pct', float('nan')):.1f} % at "
-                                              f"{v.get('events_per_s', float('nan')):.0f}/s" for r, v in row.items())
-                  + " |", flush=True)
-        finally:
-            for _, _, p in procs:
-                if p.poll() is None:
-                    p.kill()
-            lease.release()
+        # a role may appear once per case (send, recv): the row is keyed by role
+        row = _run_children("csmc_micro_", [(side[0], ["micro-child", *side, "--duration", str(duration)])
+                                            for side in sides], duration + 60)
+        out[name] = row
+        print(f"| {name} | " + " | ".join(f"{r}: {v.get('cpu_pct', float('nan')):.1f} % at "
+                                          f"{v.get('events_per_s', float('nan')):.0f}/s" for r, v in row.items())
+              + " |", flush=True)
     return out
 
 
@@ -577,44 +586,17 @@ def cmd_floor(args: argparse.Namespace) -> int:
     """The CPU of the scenario's message flow alone: four processes as ``FLOOR_ROLES``, run
     ``--runs`` times; the per-process and total CPU (% of a core), medians."""
     import statistics
-    import tempfile
-    from pathlib import Path
 
-    from benchmarks.common import load_rosutil
-
-    ru = load_rosutil()
-    me = os.path.abspath(__file__)
     runs: List[Dict[str, Any]] = []
     for _ in range(args.runs):
-        lease = ru.DomainLease()
-        tmp = tempfile.mkdtemp(prefix="csmc_floor_")
-        env = ru.ros_env(lease.domain_id, Path(tmp))
-        env.pop("COVERAGE_PROCESS_START", None)
-        procs = []
-        try:
-            for role in FLOOR_ROLES:
-                path = os.path.join(tmp, role + ".json")
-                procs.append((role, path, subprocess.Popen(
-                    [sys.executable, me, "floor-child", role, "--duration", str(args.duration),
-                     "--states-only", str(int(args.states_only)), "--out", path],
-                    env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)))
-            row: Dict[str, Any] = {}
-            for role, path, p in procs:
-                p.wait(timeout=args.duration + 90)
-                try:
-                    row[role] = json.load(open(path))
-                except (OSError, ValueError):
-                    row[role] = {"error": (p.stderr.read() if p.stderr else b"").decode(errors="replace")[-300:]}
-            row["total_pct"] = sum(r.get("cpu_pct", math.nan) for r in row.values())
-            row["load_avg_1min"] = os.getloadavg()[0]
-            runs.append(row)
-            print(" | ".join(f"{role} {row[role].get('cpu_pct', math.nan):.1f} %" for role in FLOOR_ROLES)
-                  + f" | total {row['total_pct']:.1f} % | load {row['load_avg_1min']:.2f}", flush=True)
-        finally:
-            for _, _, p in procs:
-                if p.poll() is None:
-                    p.kill()
-            lease.release()
+        row = _run_children("csmc_floor_", [(role, ["floor-child", role, "--duration", str(args.duration),
+                                                    "--states-only", str(int(args.states_only))])
+                                            for role in FLOOR_ROLES], args.duration + 90)
+        row["total_pct"] = sum(r.get("cpu_pct", math.nan) for r in row.values())
+        row["load_avg_1min"] = os.getloadavg()[0]
+        runs.append(row)
+        print(" | ".join(f"{role} {row[role].get('cpu_pct', math.nan):.1f} %" for role in FLOOR_ROLES)
+              + f" | total {row['total_pct']:.1f} % | load {row['load_avg_1min']:.2f}", flush=True)
     med = {role: statistics.median(r[role]["cpu_pct"] for r in runs) for role in FLOOR_ROLES}
     med["total"] = statistics.median(r["total_pct"] for r in runs)
     print("medians: " + ", ".join(f"{k} {v:.1f} %" for k, v in med.items()))

@@ -791,14 +791,14 @@ class ConstrainedSmcController(LifecycleNode):
         # (command_validity.py, docs/timing.md)
         age = t_wall - self._stamp_state
         cfg = self.cfg
-        end = command_hold_s(qd, ctrl.last_nu, up, lo, upd, lod, self._psi,
-                             pred.last_horizon_s if pred is not None else 0.0, cfg["validity_cap"],
-                             self._qd if qd is not self._qd else None)
         if pred is not None and age > pred.max_horizon_s:
             # a state older than the prediction horizon says nothing about the arm now (a starved
             # host, unsynchronised clocks): its command is sent expired, the drive keeps braking
             valid_us = 0
         else:
+            end = command_hold_s(qd, ctrl.last_nu, up, lo, upd, lod, self._psi,
+                                 pred.last_horizon_s if pred is not None else 0.0, cfg["validity_cap"],
+                                 self._qd if qd is not self._qd else None)
             valid_us = int(((age if age > 0.0 else 0.0) + cfg["actuation_delay_min"] + end) * 1e6)
         self._valid_dim.label = f"{VALID_FOR_PREFIX}{valid_us}"
         self._cmd_pub.publish(self._cmd)
