@@ -2,7 +2,7 @@
 
 from glob import glob
 
-from setuptools import setup
+from setuptools import Extension, setup
 
 package_name = "constrained_smc_ros"
 
@@ -16,8 +16,12 @@ setup(
         ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.urdf")),
         ("share/" + package_name + "/launch", glob("launch/*.sh")),
     ],
+    # Algorithm 1's hot loop in C (constrained_smc_ros/compiled.py): optional, the package falls
+    # back to its Python reference without a compiler.  No contraction: bit for bit that reference.
+    ext_modules=[Extension(package_name + "._algorithm1", [package_name + "/_algorithm1.c"],
+                           extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"], optional=True)],
     install_requires=["setuptools", "numpy", "matplotlib", "rosbags", "PyYAML"],
-    zip_safe=True,
+    zip_safe=False,
     maintainer="constrained_smc_ros maintainers",
     maintainer_email="maintainers@constrained-smc-ros.invalid",
     description="Robust sliding-mode joint control with time-varying velocity constraints for ROS 2",

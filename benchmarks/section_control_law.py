@@ -23,6 +23,7 @@ from constrained_smc_ros.two_link import TwoLinkParams
 
 NUMBER = 1
 KEY = "control_law"
+PY = "Python loop, "  # row prefix: the steps run with use_compiled=False
 TITLE = "Cost of the control law"
 
 
@@ -67,6 +68,8 @@ def run(opts: RunOptions) -> Section:
 
     two = ConstrainedController(p, TwoLinkModel(TwoLinkParams()))
     seven = ConstrainedController(p, panda_model())
+    seven_py = ConstrainedController(p, panda_model(), use_compiled=False)
+    two_py = ConstrainedController(p, TwoLinkModel(TwoLinkParams()), use_compiled=False)
     q7 = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
     half = [0.5] * 7
     zero = [0.0] * 7
@@ -81,6 +84,10 @@ def run(opts: RunOptions) -> Section:
                                                             [v + 1.0 for v in q7], half, half, [-0.3] * 7,
                                                             [0.2] * 7)),
     }
+    # The same steps with the Python reference loop (what runs where the C loop was not built).
+    steps[PY + "both joints constrained"] = (two_py, steps["both joints constrained"][1])
+    steps[PY + "7 joints (Panda, RNEA), all constrained"] = (seven_py,
+                                                            steps["7 joints (Panda, RNEA), all constrained"][1])
     for name, (ctrl, args) in steps.items():
         def calls2(n: int, args: Tuple[Any, ...] = args, ctrl: ConstrainedController = ctrl) -> None:
             f = ctrl.step
@@ -92,7 +99,7 @@ def run(opts: RunOptions) -> Section:
         rows["controller step, " + name] = {"median_us": statistics.median(ns) / 1e3,
                                             "p99_us": percentile(ns, 0.99) / 1e3}
     worst_law = max(v["median_us"] for k, v in rows.items() if k.startswith("control_law"))
-    worst_7 = max(v["median_us"] for k, v in rows.items() if "7 joints" in k)
+    worst_7 = max(v["median_us"] for k, v in rows.items() if "7 joints" in k and PY not in k)
     s = Section(NUMBER, KEY, TITLE)
     s.data = {"batch": batch, "repeats": repeats, "loop_overhead_us": overhead / 1e3, "rows": rows,
               "target_us": 5.0, "target_met": worst_law <= 5.0, "target_7_joint_step_us": 20.0,
@@ -111,5 +118,8 @@ def run(opts: RunOptions) -> Section:
                 f"torque (62). Target <= 20 us per 7-joint step: "
                 f"**{'met' if s.data['target_7_joint_met'] else 'not met'}** ({worst_7:.3f} us, "
                 f"{worst_7 / rows['controller step, both joints constrained']['median_us']:.2f} times the two-link "
-                "step of this run)."]
+                "step of this run). The steps run the compiled loop (`constrained_smc_ros/compiled.py`); the rows "
+                "\"Python loop\" run its Python reference (bit for bit the same torques): "
+                f"{rows['controller step, ' + PY + '7 joints (Panda, RNEA), all constrained']['median_us'] / worst_7:.2f}"
+                " times the compiled 7-joint step."]
     return s

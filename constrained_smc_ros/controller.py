@@ -11,8 +11,10 @@ Units: rad, rad/s, rad/s^2, N m.  No ROS and no I/O in this module.
 from __future__ import annotations
 
 import math
+from array import array
 from typing import List, Optional, Sequence, Tuple
 
+from . import compiled
 from .models import RobotModel
 from .smc import LawOutput, SmcParams, law_step
 from .waypoints import PAPER_MARGIN_RAD_S
@@ -61,6 +63,11 @@ class ConstrainedController:
         eta_floor_rad_s: lowest ``eta`` used; default ``1.02 * eta_min`` (eq. 10 needs ``eta > eta_m``).
         effort_limits_nm: optional per-joint torque saturation; the guarantee then holds only while
             the law's demand stays inside the limits.
+        use_compiled: run the channels' loop in C (:mod:`constrained_smc_ros.compiled`, bit for bit
+            the Python loop); ``None`` (default) uses it where it was built, ``False`` never.
+
+    After a :meth:`step`, ``last_eta`` holds (eta upper, eta lower) per joint and ``last_nu`` the
+    virtual inputs (rad/s, rad/s^2), as arrays of doubles that each step overwrites.
     """
 
     def __init__(
@@ -70,11 +77,16 @@ class ConstrainedController:
         margin_rad_s: "float | Sequence[float]" = PAPER_MARGIN_RAD_S,
         eta_floor_rad_s: Optional[float] = None,
         effort_limits_nm: Optional[Sequence[float]] = None,
+        use_compiled: Optional[bool] = None,
     ) -> None:
         if not isinstance(model, RobotModel):
             raise ValueError(f"model must be a RobotModel, got {type(model).__name__}")
         self.model = model
         self.n_joints = n = model.nv
+        if use_compiled and compiled.ALGORITHM1 is None:
+            raise ValueError("use_compiled=True but constrained_smc_ros._algorithm1 is not built "
+                             "(see constrained_smc_ros.compiled)")
+        self._compiled = compiled.ALGORITHM1.channels_step if use_compiled is not False and compiled.ALGORITHM1 else None
         self.set_params(params)
         self.margin = _positive("margin_rad_s", per_joint("margin_rad_s", margin_rad_s, n))
         if eta_floor_rad_s is not None:
@@ -96,15 +108,21 @@ class ConstrainedController:
         self.saturation_count = 0
         self.clamp_count = 0
         self.peak_torque = [0.0] * n  # max |tau_j| commanded so far, N m (before saturation)
-        self._last: List[tuple] = [(0.0, 0, 0.0, 0.0, 0.0)] * n
-        self.last_eta: List[float] = [0.0] * (2 * n)  # eta upper, eta lower per joint
-        self.last_nu: List[float] = [0.0] * n  # the virtual inputs nu of the last step, rad/s^2
+        self._out = array("d", bytes(8 * 5 * n))  # (u, mode, sigma_r, sigma_c1, sigma_c2) per joint
+        self.last_eta = array("d", bytes(8 * 2 * n))  # eta upper, eta lower per joint, rad/s
+        self.last_nu = array("d", bytes(8 * n))  # the virtual inputs nu of the last step, rad/s^2
         self._joints = range(n)
+
+    @property
+    def uses_compiled(self) -> bool:
+        """Whether :meth:`step` runs the compiled loop."""
+        return self._compiled is not None
 
     @property
     def last(self) -> List[LawOutput]:
         """Algorithm 1's output of the last step per joint (input, mode, sliding variables)."""
-        return [LawOutput(*r) for r in self._last]
+        o = self._out
+        return [LawOutput(o[k], int(o[k + 1]), o[k + 2], o[k + 3], o[k + 4]) for k in range(0, len(o), 5)]
 
     def set_params(self, params: "SmcParams | Sequence[SmcParams]") -> None:
         """Swap gains and boundary layers (and the eta floor ``1.02 eta_min``); they take effect
@@ -127,6 +145,8 @@ class ConstrainedController:
         margin = getattr(self, "margin", None)  # None while __init__ has not set it yet
         if margin is not None:
             self._channels = tuple(zip(margin, self.eta_floor, self.params))
+            # the same per joint for the compiled loop: margin, floor, law_coefficients (11 doubles)
+            self._table = array("d", [v for m, f, p in self._channels for v in (m, f, *p.law_coefficients)])
 
     def step(
         self,
@@ -143,30 +163,12 @@ class ConstrainedController:
         ``upper``/``lower`` are the bound magnitudes ``l_c1``, ``l_c2`` per joint (rad/s),
         ``upper_dot``/``lower_dot`` their time derivatives (rad/s^2).
         """
-        last, eta, nu = self._last, self.last_eta, self.last_nu
-        law = law_step
-        clamped = False
-        j = 0
-        for qj, vj, wj, lu, ll, lud, lld, (m, f, p) in zip(q, q_dot, w, upper, lower, upper_dot, lower_dot,
-                                                            self._channels):
-            # eq. (66), manifold_offset() written out (the hot loop): eta = l - margin above the floor
-            eu = lu - m
-            if eu <= f:
-                eu = f if lu > f else 0.5 * lu
-                clamped = True
-            el = ll - m
-            if el <= f:
-                el = f if ll > f else 0.5 * ll
-                clamped = True
-            # eq. (66): eta_dot = l_dot (the margin is constant).
-            r = law(qj, vj, wj, eu, el, lud, lld, p)
-            last[j] = r
-            eta[2 * j] = eu
-            eta[2 * j + 1] = el
-            nu[j] = r[0]
-            j += 1
-        if j != self.n_joints:
-            raise ValueError(f"step needs {self.n_joints} values per argument, got fewer")
+        nu = self.last_nu
+        if self._compiled is not None:  # _step_channels in C (constrained_smc_ros.compiled)
+            clamped = self._compiled(q, q_dot, w, upper, lower, upper_dot, lower_dot, self._table, self._out,
+                                     self.last_eta, nu)
+        else:
+            clamped = self._step_channels(q, q_dot, w, upper, lower, upper_dot, lower_dot)
         if clamped:
             self.clamp_count += 1
         tau = self.model.computed_torque(q, q_dot, nu)  # eq. (62)
@@ -184,3 +186,35 @@ class ConstrainedController:
         if saturated:
             self.saturation_count += 1
         return tau
+
+    def _step_channels(self, q: Sequence[float], q_dot: Sequence[float], w: Sequence[float],
+                       upper: Sequence[float], lower: Sequence[float], upper_dot: Sequence[float],
+                       lower_dot: Sequence[float]) -> bool:
+        """Eq. (66) and Algorithm 1 per joint into ``_out``, ``last_eta``, ``last_nu`` (the Python
+        reference of ``_algorithm1.channels_step``); returns whether an eta was clamped."""
+        out, eta, nu = self._out, self.last_eta, self.last_nu
+        law = law_step
+        clamped = False
+        j = 0
+        for qj, vj, wj, lu, ll, lud, lld, (m, f, p) in zip(q, q_dot, w, upper, lower, upper_dot, lower_dot,
+                                                            self._channels):
+            # eq. (66), manifold_offset() written out (the hot loop): eta = l - margin above the floor
+            eu = lu - m
+            if eu <= f:
+                eu = f if lu > f else 0.5 * lu
+                clamped = True
+            el = ll - m
+            if el <= f:
+                el = f if ll > f else 0.5 * ll
+                clamped = True
+            # eq. (66): eta_dot = l_dot (the margin is constant).
+            u, mode, sr, s1, s2 = law(qj, vj, wj, eu, el, lud, lld, p)
+            k = 5 * j
+            out[k], out[k + 1], out[k + 2], out[k + 3], out[k + 4] = u, mode, sr, s1, s2
+            eta[2 * j] = eu
+            eta[2 * j + 1] = el
+            nu[j] = u
+            j += 1
+        if j != self.n_joints:
+            raise ValueError(f"step needs {self.n_joints} values per argument, got fewer")
+        return clamped

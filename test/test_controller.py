@@ -138,7 +138,7 @@ def test_the_step_places_each_manifold_as_manifold_offset_does() -> None:
     for lu, ll in ((1.0, 0.5), (floor + 0.01, 0.3), (0.5 * floor, 2.0), (floor, floor)):
         ctrl.step((0.2, -0.6), (0.0, 0.0), (0.5, -0.9), (lu, ll), (ll, lu), (0.0, 0.0), (0.0, 0.0))
         expected = [manifold_offset(b, PAPER_MARGIN_RAD_S, floor)[0] for b in (lu, ll, ll, lu)]
-        assert ctrl.last_eta == expected
+        assert list(ctrl.last_eta) == expected
 
 
 def test_step_refuses_fewer_values_than_joints() -> None:

@@ -23,7 +23,7 @@ def _copy_source(dst: Path) -> Path:
     src = dst / "src" / "constrained_smc_ros"
     shutil.copytree(REPO, src, ignore=shutil.ignore_patterns(
         ".venv", ".git", "build", "install", "log", "runs", "__pycache__", "*.egg-info", ".pytest_cache",
-        ".hypothesis"))
+        ".hypothesis", "*.so"))  # the build compiles its own _algorithm1
     return src
 
 
@@ -50,6 +50,8 @@ def test_colcon_build_gives_ros2_run_layout_and_nodes_join_the_graph(tmp_path, n
     assert (share / "package.xml").is_file()
     assert (share / "config" / "two_link.yaml").is_file()
     assert os.access(share / "launch" / "paper_scenario.sh", os.X_OK)
+    site = next((install / "constrained_smc_ros" / "lib").glob("python3*/site-packages"))
+    assert list((site / "constrained_smc_ros").glob("_algorithm1.*.so")), "the compiled loop was not built"
     probe = Probe(domain_id)
     procs = []
     try:
@@ -57,7 +59,7 @@ def test_colcon_build_gives_ros2_run_layout_and_nodes_join_the_graph(tmp_path, n
             path = _ros2_run_path(str(install / "constrained_smc_ros"), "constrained_smc_ros", exe, env)
             assert path.is_file() and os.access(path, os.X_OK), path
             run_env = {**env, "AMENT_PREFIX_PATH": str(install / "constrained_smc_ros"),
-                       "PYTHONPATH": str(next((install / "constrained_smc_ros" / "lib").glob("python3*/site-packages")))}
+                       "PYTHONPATH": str(site)}
             procs.append(NodeProcess(exe, [str(path), "--ros-args", "--params-file", str(share / "config" / "two_link.yaml"),
                                            "-p", "keep_running:=true"] if exe == "manager_node" else
                                      [str(path), "--ros-args", "--params-file", str(share / "config" / "two_link.yaml")],
@@ -83,3 +85,5 @@ def test_pip_install_puts_index_marker_package_xml_config_and_scripts(tmp_path):
     assert (share / "constrained_smc_ros" / "config" / "two_link.yaml").is_file()
     for exe in list(EXECUTABLES) + ["recorder_node", "plot_run", "offline_scenario", "mujoco_sim", "offline_arm"]:
         assert (prefix / "bin" / exe).is_file(), f"console script {exe} missing"
+    assert list(prefix.glob("lib/python3*/site-packages/constrained_smc_ros/_algorithm1.*.so")), \
+        "the compiled loop was not built"

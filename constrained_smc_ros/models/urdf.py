@@ -21,9 +21,12 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 import pinocchio as pin
 
+from .. import compiled
 from .base import RobotModel, check_vector
 
 INF = math.inf
+#: writes q, qdot, nu into the one buffer rnea reads (a plain copy; None: numpy's slice assignment)
+_PACK = compiled.ALGORITHM1.pack_doubles if compiled.ALGORITHM1 is not None else None
 
 
 def _kind(joint) -> str:
@@ -199,7 +202,10 @@ class UrdfModel(RobotModel):
         """Eq. (62), general form: ``rnea(q, qdot, nu)`` (with armature) + known friction - ``J^T F``, N m."""
         if self._identity:  # revolute/prismatic joints in tree order: plain copies, numpy to the end (the hot path)
             qp, v = self._q, self._v
-            self._qva[:] = [*q, *qd, *nu]
+            if _PACK is not None:
+                _PACK(self._qva, q, qd, nu)
+            else:
+                self._qva[:] = [*q, *qd, *nu]
             tau_v = pin.rnea(self.model, self.data, qp, v, self._a)
             if self._frame is not None:  # the announced payload: -J^T F
                 jac = pin.computeFrameJacobian(self.model, self.data, qp, self._frame, pin.LOCAL_WORLD_ALIGNED)
