@@ -146,8 +146,8 @@ class BoundArbiter:
         self._out: Optional[List[float]] = None
         self._t_out = 0.0
         self.rejected = {name: 0 for name in sources}
-        #: name of the source that sets each of the 2N effective bounds ("max_velocity" for the ceiling)
-        self.limiting: List[str] = ["max_velocity"] * (2 * n_joints)
+        self._who: List[str] = ["max_velocity"] * (2 * n_joints)  # who sets each bound (see limiting)
+        self._rising = 0  # bit i: bound i was limited by the rise rate
 
     def update(self, name: str, t_s: float, data: Sequence[float], data_time: Optional[float] = None) -> None:
         """Take a message of source ``name`` received at ``t_s``; bad messages raise ``ValueError``
@@ -207,6 +207,14 @@ class BoundArbiter:
         src = self.sources[name]
         return src.bounds is not None and src.timeout_s > 0.0 and t_s - src.t_last > src.timeout_s
 
+    @property
+    def limiting(self) -> List[str]:
+        """Name of what sets each of the 2N effective bounds of the last :meth:`effective`:
+        ``max_velocity`` (or a ceiling name), a source's name, ``"<source> (waiting)"`` or
+        ``"<source> (timed out)"``, with ``" (rising)"`` where the rise limit held it back."""
+        r = self._rising
+        return [w + " (rising)" if r >> i & 1 else w for i, w in enumerate(self._who)]
+
     def effective(self, t_s: float, data_time: Optional[float] = None
                   ) -> Tuple[List[float], List[float], List[float], List[float]]:
         """The bounds to obey at ``t_s``: ``(upper, lower, upper_dot, lower_dot)`` per joint.
@@ -248,6 +256,7 @@ class BoundArbiter:
                     rate[i] = 0.0 if hold else src.rates[i]
                     limiting[i] = src.name
         out = self._out
+        rising = 0
         if out is not None:
             dt = max(0.0, t_s - self._t_out)
             step = self.rise_rate * dt
@@ -255,9 +264,10 @@ class BoundArbiter:
                 if target[i] > out[i] + step:  # limit the rise (eq. 11)
                     target[i] = out[i] + step
                     rate[i] = self.rise_rate
-                    limiting[i] += " (rising)"
+                    rising |= 1 << i
         self._out = target
         self._t_out = t_s
-        self.limiting = limiting
+        self._who = limiting  # names only; `limiting` adds " (rising)" when read
+        self._rising = rising
         n = self.n
         return target[:n], target[n:], rate[:n], rate[n:]

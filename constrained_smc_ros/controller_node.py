@@ -47,6 +47,7 @@ from sensor_msgs.msg import JointState
 from geometry_msgs.msg import Wrench
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
+from . import compiled
 from .bounds import BoundArbiter
 from .cdr import JointState as CdrJointState
 from .cdr import JointStateReader, MalformedMessage
@@ -517,7 +518,9 @@ class ConstrainedSmcController(LifecycleNode):
         self.get_logger().info(
             f"configured: joints {self.joints}, {cfg['rate']:g} Hz, a0 = "
             f"{', '.join(f'{p.a0:.4g}' for p in cfg['smc'][:1])} 1/s, margin "
-            f"{', '.join(f'{m:.4f}' for m in sorted(set(cfg['margin'])))} rad/s"
+            f"{', '.join(f'{m:.4f}' for m in sorted(set(cfg['margin'])))} rad/s; Algorithm 1 "
+            + ("compiled" if compiled.ALGORITHM1 is not None else
+               "in its Python reference (constrained_smc_ros/_algorithm1.c not built: see compiled.py)")
             + ("" if self.model is not None else "; waiting for robot_description"))
         return TransitionCallbackReturn.SUCCESS
 

@@ -15,6 +15,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from rosutil import REPO, NodeProcess, Probe, wait_for
+from constrained_smc_ros import compiled
 from sim_node.offline import ScenarioConfig, run_scenario
 from system_util import all_finite, funnel_ratios, joint_state_row, read_summary, script_error_lines, start_system
 
@@ -59,6 +60,8 @@ def test_launch_script_completes_the_paper_scenario(node_env, domain_id, tmp_pat
         rc, out = _run_launch(node_env, tmp_path, bag=True)
         assert rc == 0, out[-4000:]
         assert "C: reached at" in out and "completed without bound violation" in out
+        # the node runs the compiled loop where this process has it (the same checkout)
+        assert ("Algorithm 1 compiled" if compiled.ALGORITHM1 is not None else "Algorithm 1 in its Python") in out
         summary = read_summary(tmp_path / "run" / "summary.json")
         assert summary["reached"].keys() == {"B", "C"}
         with probe.lock:
