@@ -100,6 +100,7 @@ def run(opts: RunOptions) -> Section:
                                             "p99_us": percentile(ns, 0.99) / 1e3}
     worst_law = max(v["median_us"] for k, v in rows.items() if k.startswith("control_law"))
     worst_7 = max(v["median_us"] for k, v in rows.items() if "7 joints" in k and PY not in k)
+    py_7 = rows["controller step, " + PY + "7 joints (Panda, RNEA), all constrained"]["median_us"]
     s = Section(NUMBER, KEY, TITLE)
     s.data = {"batch": batch, "repeats": repeats, "loop_overhead_us": overhead / 1e3, "rows": rows,
               "target_us": 5.0, "target_met": worst_law <= 5.0, "target_7_joint_step_us": 20.0,
@@ -120,6 +121,5 @@ def run(opts: RunOptions) -> Section:
                 f"{worst_7 / rows['controller step, both joints constrained']['median_us']:.2f} times the two-link "
                 "step of this run). The steps run the compiled loop (`constrained_smc_ros/compiled.py`); the rows "
                 "\"Python loop\" run its Python reference (bit for bit the same torques): "
-                f"{rows['controller step, ' + PY + '7 joints (Panda, RNEA), all constrained']['median_us'] / worst_7:.2f}"
-                " times the compiled 7-joint step."]
+                f"{py_7 / worst_7:.2f} times the compiled 7-joint step."]
     return s

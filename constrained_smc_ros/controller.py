@@ -86,7 +86,8 @@ class ConstrainedController:
         if use_compiled and compiled.ALGORITHM1 is None:
             raise ValueError("use_compiled=True but constrained_smc_ros._algorithm1 is not built "
                              "(see constrained_smc_ros.compiled)")
-        self._compiled = compiled.ALGORITHM1.channels_step if use_compiled is not False and compiled.ALGORITHM1 else None
+        fast = compiled.ALGORITHM1 if use_compiled is not False else None
+        self._compiled = fast.channels_step if fast is not None else None
         self.set_params(params)
         self.margin = _positive("margin_rad_s", per_joint("margin_rad_s", margin_rad_s, n))
         if eta_floor_rad_s is not None:
