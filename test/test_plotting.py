@@ -3,6 +3,7 @@ for the paper's two-link run, the joints figure for any N (a synthetic 7-joint t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 from constrained_smc_ros import plot_run, plotting
-from constrained_smc_ros.trace import Trace
+from constrained_smc_ros.trace import FIELDS, Trace
 from constrained_smc_ros.two_link import TwoLinkParams, forward_kinematics
 from sim_node.offline import ScenarioConfig, run_scenario
 from trace_util import synthetic_trace
@@ -24,6 +25,15 @@ def trace() -> Trace:
     metrics, tr = run_scenario(ScenarioConfig(record=True))
     assert tr is not None and metrics["reached"] == ["B", "C"]
     return tr
+
+
+@pytest.fixture(scope="module")
+def short_trace(trace: Trace) -> Trace:
+    """The paper run at every 20th sample (about 500, its events kept): the file tests check the
+    writing of each format, which a figure of the full 10,000 samples only makes slower."""
+    short = dataclasses.replace(trace, **{name: getattr(trace, name)[::20] for name in FIELDS})
+    assert short.is_paper_two_link and 400 < len(short) < len(trace) / 10
+    return short
 
 
 def col(values, j: int) -> np.ndarray:
@@ -135,28 +145,45 @@ def test_modes_data_and_drawing(trace: Trace) -> None:
             assert contains_line(sl, d["t_s"], d[f"{key}{j}_rad_s"])
 
 
-@pytest.mark.parametrize("ext,magic", [(".png", b"\x89PNG"), (".svg", b"<?xml"), (".pdf", b"%PDF")])
-def test_files_by_extension(trace: Trace, tmp_path, ext: str, magic: bytes) -> None:
-    for fn, name in ((plotting.plot_fig2, "fig2"), (plotting.plot_modes, "modes")):
-        path = tmp_path / "sub" / f"{name}{ext}"
-        assert fn(trace, path) == str(path)
+MAGIC = {".png": b"\x89PNG", ".svg": b"<?xml", ".pdf": b"%PDF"}
+
+
+@pytest.fixture(scope="module")
+def written(short_trace: Trace, tmp_path_factory):
+    """Fig. 2 and the modes figure, each written once in each format into a folder not yet there:
+    {(name, ext): (what the function returned, the path)}, and pyplot's figures after all six
+    (None: pyplot never imported)."""
+    folder = tmp_path_factory.mktemp("figures") / "sub"
+    out = {}
+    for ext in MAGIC:
+        for fn, name in ((plotting.plot_fig2, "fig2"), (plotting.plot_modes, "modes")):
+            path = folder / f"{name}{ext}"
+            out[name, ext] = (fn(short_trace, path), path)
+    plt = sys.modules.get("matplotlib.pyplot")
+    return out, None if plt is None else plt.get_fignums()
+
+
+@pytest.mark.parametrize("ext", list(MAGIC))
+def test_files_by_extension(written, ext: str) -> None:
+    files, _ = written
+    for name in ("fig2", "modes"):
+        returned, path = files[name, ext]
+        assert returned == str(path)
         data = path.read_bytes()
-        assert len(data) > 10_000 and data.startswith(magic)
+        assert len(data) > 10_000 and data.startswith(MAGIC[ext])
 
 
-def test_bad_extension_and_empty_trace(trace: Trace, tmp_path) -> None:
+def test_bad_extension_and_empty_trace(short_trace: Trace, tmp_path) -> None:
     with pytest.raises(ValueError, match="format"):
-        plotting.plot_fig2(trace, tmp_path / "fig.jpg2")
+        plotting.plot_fig2(short_trace, tmp_path / "fig.jpg2")
     assert not (tmp_path / "fig.jpg2").exists()
     with pytest.raises(ValueError, match="no samples"):
         plotting.fig2_data(Trace.empty(["A"], [(0.9, 0.1)]))
 
 
-def test_no_pyplot_global_state(trace: Trace, tmp_path) -> None:
-    plotting.plot_fig2(trace, tmp_path / "f.png")
-    plotting.plot_modes(trace, tmp_path / "m.png")
-    plt = sys.modules.get("matplotlib.pyplot")
-    assert plt is None or plt.get_fignums() == []
+def test_no_pyplot_global_state(written) -> None:
+    _, fignums = written  # plot_fig2 and plot_modes draw without pyplot's figure manager
+    assert fignums is None or fignums == []
 
 
 def test_plot_run_offline(tmp_path, capsys) -> None:
