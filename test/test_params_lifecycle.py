@@ -18,7 +18,7 @@ from sensor_msgs.msg import JointState
 
 from constrained_smc_ros.smc import DEFAULT_EPS, SmcParams
 from constrained_smc_ros.two_link import gravity
-from rosutil import NodeProcess, Probe, wait_for
+from rosutil import PYTHON, REPO, NodeProcess, Probe, wait_for
 from system_util import joint_state_row, start_system
 from test_faults import (CONTROLLER, MODEL, OK, Q, SIM, Robot, all_finite_commands, assert_close, close_all,
                          expected_tau, running, start_controller, wait_diag)
@@ -108,17 +108,31 @@ STARTUP_CASES: List[Tuple[str, str, str]] = [
 
 
 def test_invalid_parameters_stop_a_node_at_start_up_with_one_error_line(node_env, tmp_path):
+    """Every case in one helper process (test/startup_errors.py: each node's main in turn, its
+    output apart); the first case of each node also as its own ``python -m`` process, for the
+    exit status of the process itself."""
+    first = {}
+    for case in STARTUP_CASES:
+        first.setdefault(case[0], case)
+    cases_dir = tmp_path / "cases"
+    cases_dir.mkdir()
+    helper = NodeProcess("startup_errors", [PYTHON, str(REPO / "test" / "startup_errors.py"), str(cases_dir),
+                                            *[v for module, arg, _ in STARTUP_CASES for v in (module, arg)]],
+                         node_env, tmp_path)
+    procs = [(case, NodeProcess.module(f"bad{i}", case[0], node_env, tmp_path, ["-p", case[1]]))
+             for i, case in enumerate(first.values())]
     results = []
-    batch = 6  # processes at once on 2 cores
-    for k in range(0, len(STARTUP_CASES), batch):
-        procs = [(case, NodeProcess.module(f"bad{k + i}", case[0], node_env, tmp_path, ["-p", case[1]]))
-                 for i, case in enumerate(STARTUP_CASES[k:k + batch])]
-        for case, p in procs:
-            try:
-                rc = p.wait(timeout=30)
-            finally:
-                p.close()
+    for case, p in procs + [(None, helper)]:
+        try:
+            rc = p.wait(timeout=60)
+        finally:
+            p.close()
+        if case is not None:
             results.append((case, rc, p.output()))
+    assert rc == 0, helper.output()[-3000:]
+    for k, case in enumerate(STARTUP_CASES):
+        results.append((case, int((cases_dir / f"{k}.rc").read_text()), (cases_dir / f"{k}.out").read_text()))
+    assert len(results) == len(STARTUP_CASES) + 3
     for (module, arg, name), rc, out in results:
         errors = [ln for ln in out.splitlines() if ln.startswith("error:")]
         assert rc == 2, f"{module} {arg}: exit {rc}\n{out}"
