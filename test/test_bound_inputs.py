@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import List, Optional
 
 import pytest
+import yaml
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray, Float64MultiArray
@@ -121,56 +122,80 @@ def test_a_silent_bound_publisher_holds_the_arm_at_the_fallback_until_its_bounds
 
 
 # -- overrides from any usual profile ------------------------------------------------------------------------
-@pytest.mark.parametrize("profile", ["default", "sensor", "latched"])
-def test_an_override_of_each_profile_is_obeyed_within_0_5_s_held_and_released(node_env, domain_id, tmp_path,
-                                                                               profile):
+PROFILES = ("sensor", "default", "latched")  # the best-effort stream first: it repeats its newest data
+
+
+def long_move(tmp_path: Path) -> Path:
+    """Joint-space waypoints for the manager: one move of joint 1 by 4 rad from WP-A (the paper's
+    A to B is 2.5 rad), joint 2 held: joint 1 cruises again after each override."""
+    start = [float(v) for v in WAYPOINTS[0].q]
+    path = tmp_path / "long_move.yaml"
+    path.write_text(yaml.safe_dump({
+        "joints": ["joint1", "joint2"], "start": start, "tolerance_rad": 0.01, "funnel": {"a": 26.26, "b": 10.0},
+        "waypoints": [{"name": "far", "positions": [start[0] + 4.0, start[1]]}]}))
+    return path
+
+
+def test_an_override_of_each_profile_is_obeyed_within_0_5_s_held_and_released(node_env, domain_id, tmp_path):
+    """One system, the profiles one after another in one long move: each time joint 1 cruises, a
+    0.3 rad/s override from a publisher of that profile (its own process), obeyed within 0.5 s,
+    held 2 s, cleared (empty data) and released."""
     bound = 0.3
     probe = Probe(domain_id)
     procs = {}
-    extra: List[NodeProcess] = []
+    setters = {}
     try:
         rows = probe.collect(JointState, "joint_states", 100, joint_state_row)
         cstate = probe.collect(Float64MultiArray, "controller_state", 100, lambda m: (time.monotonic(), tuple(m.data)))
         # a monitor with nothing to limit yet says so (empty data) once it has matched the
         # controller: a bound topic with a silent publisher would count as the fallback bound
-        setter = bound_publisher("setter", node_env, tmp_path, "velocity_bounds_override", profile,
-                                 "-", f"{bound},{bound}", "-")
-        extra.append(setter)
+        for profile in PROFILES:
+            setters[profile] = bound_publisher(f"setter_{profile}", node_env, tmp_path, "velocity_bounds_override",
+                                               profile, "-", f"{bound},{bound}", "-")
 
         def ready(ps) -> None:
             probe.wait_matched("joint_states", procs=ps)
-            wait_output(setter, "ready", procs=ps)
-            publish_next(setter, 1, ps)
+            for setter in setters.values():
+                wait_output(setter, "ready", procs=ps)
+                publish_next(setter, 1, ps)
 
-        procs = start_system(node_env, tmp_path, before_manager=ready)
+        procs = start_system(node_env, tmp_path, before_manager=ready, manager_args=[
+            "-p", f"waypoints_file:={long_move(tmp_path)}", "-p", "keep_running:=true"])
         plist = list(procs.values())
-        # joint 1 cruises at about 1.5 rad/s towards B
-        wait_for(lambda: any(abs(r[3]) > 1.2 for r in rows_after(probe, rows, -1.0)), 60,
-                 "joint 1 faster than 1.2 rad/s", procs=plist)
-        t_set = newest_stamp(probe, rows)
-        publish_next(setter, 2, plist)
-        wait_for(lambda: newest_stamp(probe, rows) > t_set + 2.0, 30, "2 s under the override", procs=plist)
-        t_clear = newest_stamp(probe, rows)
-        during = rows_after(probe, rows, t_set, t_clear)
-        over = [r[0] for r in during if abs(r[3]) >= bound or abs(r[4]) >= bound]
-        transient = (max(over) - t_set) if over else 0.0
-        print(f"{profile}: override obeyed {transient * 1e3:.1f} ms after it was published "
-              f"(joint 1 at {abs(during[0][3]):.2f} rad/s then)")
-        assert abs(during[0][3]) > 1.0  # the arm was cruising when the override came
-        assert transient < 0.5
-        held = [r for r in during if r[0] > t_set + transient]
-        # not vacuous: states over most of the 2 s (a loaded probe may miss some of the 1 kHz stream)
-        assert len(held) > 200 and held[-1][0] - held[0][0] > 1.4
-        assert all(abs(r[3]) < bound and abs(r[4]) < bound for r in held)
-        publish_next(setter, 3, plist)  # empty data: clear
-        t_clear_wall = time.monotonic()
-        # released: the controller's bound rises above the override, and joint 1 speeds up again
-        wait_for(lambda: any(st[4] > bound + 0.05 for t, st in list(cstate) if t > t_clear_wall), 10,
-                 "bound above the override", procs=plist)
-        wait_for(lambda: any(abs(r[3]) > bound + 0.1 for r in rows_after(probe, rows, t_clear)), 20,
-                 "joint 1 faster than the override again", procs=plist)
+        t_clear = -1.0
+        for profile in PROFILES:
+            setter = setters[profile]
+            # joint 1 cruises at about 1.5 rad/s (again)
+            t_leg = t_clear
+            wait_for(lambda: any(abs(r[3]) > 1.2 for r in rows_after(probe, rows, t_leg)), 60,
+                     f"{profile}: joint 1 faster than 1.2 rad/s", procs=plist)
+            t_set = newest_stamp(probe, rows)
+            publish_next(setter, 2, plist)
+            wait_for(lambda: newest_stamp(probe, rows) > t_set + 2.0, 30, f"{profile}: 2 s under the override",
+                     procs=plist)
+            t_clear = newest_stamp(probe, rows)
+            during = rows_after(probe, rows, t_set, t_clear)
+            over = [r[0] for r in during if abs(r[3]) >= bound or abs(r[4]) >= bound]
+            transient = (max(over) - t_set) if over else 0.0
+            print(f"{profile}: override obeyed {transient * 1e3:.1f} ms after it was published "
+                  f"(joint 1 at {abs(during[0][3]):.2f} rad/s then)")
+            assert abs(during[0][3]) > 1.0, profile  # the arm was cruising when the override came
+            assert transient < 0.5, profile
+            held = [r for r in during if r[0] > t_set + transient]
+            # not vacuous: states over most of the 2 s (a loaded probe may miss some of the 1 kHz stream)
+            assert len(held) > 200 and held[-1][0] - held[0][0] > 1.4, profile
+            assert all(abs(r[3]) < bound and abs(r[4]) < bound for r in held), profile
+            publish_next(setter, 3, plist)  # empty data: clear
+            t_clear_wall = time.monotonic()
+            # released: the controller's bound rises above the override, and joint 1 speeds up again
+            wait_for(lambda: any(st[4] > bound + 0.05 for t, st in list(cstate) if t > t_clear_wall), 10,
+                     f"{profile}: bound above the override", procs=plist)
+            wait_for(lambda: any(abs(r[3]) > bound + 0.1 for r in rows_after(probe, rows, t_clear)), 20,
+                     f"{profile}: joint 1 faster than the override again", procs=plist)
+            if profile == "sensor":  # its stream of empty data would clear the next profile's override
+                setter.stop(signal.SIGINT)
     finally:
-        for p in extra + list(procs.values()):
+        for p in list(setters.values()) + list(procs.values()):
             p.stop(signal.SIGINT)
             p.close()
         probe.close()
