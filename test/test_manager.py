@@ -96,10 +96,12 @@ def test_manager_runs_a_joint_space_file(node_env, domain_id, tmp_path: Path) ->
     try:
         mgr = NodeProcess.module("manager", MANAGER, node_env, tmp_path, params_file=None, ros_args=[
             "-p", f"waypoints_file:={PANDA}", "-p", f"summary_path:={summary}",
-            "-p", "velocity_limits:=[" + ", ".join(f"{v:.3f}" for v in LIMITS) + "]"])
+            "-p", "velocity_limits:=[" + ", ".join(f"{v:.3f}" for v in LIMITS) + "]",
+            "-p", "start_timeout:=1.0"])
         procs = [mgr]
         b, c = TASK.goals[0].q, TASK.goals[1].q
-        # start gate: the probe subscribes both outputs, the manager publishes the first set-point
+        # start gate: the probe subscribes both outputs but sends no joint state yet, so the
+        # manager publishes the first set-point on its start_timeout (1 s here, 10 s by default)
         wait_for(lambda: robot.last(robot.refs) is not None, 20, "the first joint_reference", procs=procs)
         assert robot.last(robot.refs) == (JOINTS, list(b))
         wait_for(lambda: robot.last(robot.status) is not None, 20, "the latched status", procs=procs)
