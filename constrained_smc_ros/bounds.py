@@ -37,14 +37,16 @@ from typing import Dict, List, Optional, Sequence, Tuple
 BoundSet = Tuple[List[float], List[float], Optional[List[float]], Optional[List[float]]]
 
 
-def parse_bounds(data: Sequence[float], n_joints: int) -> Optional[BoundSet]:
-    """Decode a bound message; ``None`` means clear.  Raises ``ValueError`` with the reason."""
+def _parse_2n(data: Sequence[float], n_joints: int) -> Optional[Tuple[List[float], Optional[List[float]]]]:
+    """A bound message as ``(bounds, rates)``: the 2N magnitudes (upper then lower) and their 2N
+    rates, or ``None`` when it carries none; ``None`` for clear.  Raises ``ValueError``."""
     n = len(data)
     if n == 0:
         return None
-    if n not in (n_joints, 2 * n_joints, 4 * n_joints):
+    m = 2 * n_joints
+    if n not in (n_joints, m, 2 * m):
         raise ValueError(
-            f"bound message has {n} values; expected 0, {n_joints}, {2 * n_joints} or {4 * n_joints}"
+            f"bound message has {n} values; expected 0, {n_joints}, {m} or {2 * m}"
         )
     values = list(map(float, data))
     if not math.isfinite(sum(values)):  # one test on the fast path; find the culprit only if needed
@@ -53,18 +55,28 @@ def parse_bounds(data: Sequence[float], n_joints: int) -> Optional[BoundSet]:
                 raise ValueError(f"bound message value {i} is not finite ({v})")
         raise ValueError("bound message values are too large (their sum overflows)")
     if n == n_joints:
-        upper = values
-        lower = list(values)
+        bounds, rates = values + values, None
+    elif n == m:
+        bounds, rates = values, None
     else:
-        upper = values[:n_joints]
-        lower = values[n_joints:2 * n_joints]
-    if min(upper) <= 0.0 or min(lower) <= 0.0:
-        for i, v in enumerate(upper + lower):
+        bounds, rates = values[:m], values[m:]
+    if min(bounds) <= 0.0:
+        for i, v in enumerate(bounds):
             if v <= 0.0:
                 raise ValueError(f"bound magnitude {i} must be > 0 rad/s, got {v}")
-    if n == 4 * n_joints:
-        return upper, lower, values[2 * n_joints:3 * n_joints], values[3 * n_joints:]
-    return upper, lower, None, None
+    return bounds, rates
+
+
+def parse_bounds(data: Sequence[float], n_joints: int) -> Optional[BoundSet]:
+    """Decode a bound message; ``None`` means clear.  Raises ``ValueError`` with the reason."""
+    parsed = _parse_2n(data, n_joints)
+    if parsed is None:
+        return None
+    bounds, rates = parsed
+    upper, lower = bounds[:n_joints], bounds[n_joints:]
+    if rates is None:
+        return upper, lower, None, None
+    return upper, lower, rates[:n_joints], rates[n_joints:]
 
 
 def follow_bound(bound: float, rate: float, lag_s: float) -> float:
@@ -158,7 +170,7 @@ class BoundArbiter:
         pause of the whole machine (which stops the measurements too) does not lower it."""
         src = self.sources[name]
         try:
-            parsed = parse_bounds(data, self.n)
+            parsed = _parse_2n(data, self.n)
         except ValueError:
             self.rejected[name] += 1
             raise
@@ -169,10 +181,9 @@ class BoundArbiter:
             src.t_last = t_s
             src.t_prev = -math.inf
             return
-        upper, lower, upper_dot, lower_dot = parsed
-        new = upper + lower
-        if upper_dot is not None:
-            src.rates = upper_dot + lower_dot
+        new, rates = parsed
+        if rates is not None:
+            src.rates = rates
             src.estimated = False
         elif src.bounds is not None and t_s > src.t_last:
             dt = t_s - src.t_last
