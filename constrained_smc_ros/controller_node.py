@@ -212,6 +212,8 @@ class ConstrainedSmcController(LifecycleNode):
         d["velocity_bounds_override_timeout"] = declare(self, "velocity_bounds_override_timeout", 0.0,
                                                         "timeout of velocity_bounds_override (s); 0 = holds", True)
         d["state_timeout"] = declare(self, "state_timeout", 0.05, "no valid joint state for this long (s) -> safe hold", True)
+        d["diagnostics_period"] = declare(self, "diagnostics_period", 1.0,
+                                          "period of the /diagnostics status (s); its counts are per period", True)
         d["delay_compensation"] = declare(
             self, "delay_compensation", True,
             "predict the state to the instant the torque acts (age of the joint state by its stamp + "
@@ -287,6 +289,7 @@ class ConstrainedSmcController(LifecycleNode):
         t_funnel = check_non_negative("velocity_bounds_timeout", v["velocity_bounds_timeout"])
         t_override = check_non_negative("velocity_bounds_override_timeout", v["velocity_bounds_override_timeout"])
         state_timeout = check_positive("state_timeout", v["state_timeout"])
+        diag_period = check_positive("diagnostics_period", v["diagnostics_period"])
         required = [str(x) for x in (v["required_bound_sources"] or []) if str(x)]
         unknown = [x for x in required if x not in SOURCES]
         if unknown:
@@ -344,7 +347,7 @@ class ConstrainedSmcController(LifecycleNode):
                     overridden=overridden, joints=joints, rate=rate, timer_period=watchdog, stale_steps=stale_steps,
                     smc=smc, margin=margin,
                     maxv=maxv, fallback=fallback, t_funnel=t_funnel, t_override=t_override,
-                    state_timeout=state_timeout, limits=limits, divider=divider, two_link=two_link,
+                    state_timeout=state_timeout, diag_period=diag_period, limits=limits, divider=divider, two_link=two_link,
                     armature=armature, payload_link=payload_link, description=str(v["robot_description"]),
                     compensate=bool(v["compensate_urdf_friction"]), required=tuple(required),
                     delay_compensation=bool(v["delay_compensation"]), actuation_delay=actuation_delay,
@@ -531,7 +534,7 @@ class ConstrainedSmcController(LifecycleNode):
         if self._predictor is not None:  # the drive braked meanwhile: no command is in flight
             self._predictor.reset()
         self._timer = self.create_timer(self.cfg["timer_period"], self._tick)
-        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+        self._diag_timer = self.create_timer(self.cfg["diag_period"], self._publish_diagnostics)
         self._graph_timer = self.create_timer(GRAPH_PERIOD_S, self._poll_graph)
         self.get_logger().info("active: commanding torques")
         return TransitionCallbackReturn.SUCCESS

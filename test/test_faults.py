@@ -203,7 +203,7 @@ def running(robot: Robot, ctrl: NodeProcess, timeout: float = 30.0) -> None:
 # -- bounds ----------------------------------------------------------------------------------------
 def test_bad_bound_messages_are_rejected_counted_logged_and_the_last_valid_bound_kept(node_env, domain_id, tmp_path):
     robot = Robot(domain_id)
-    ctrl = start_controller(node_env, tmp_path)
+    ctrl = start_controller(node_env, tmp_path, "diagnostics_period:=0.25")  # a count is seen a period after its message
     try:
         running(robot, ctrl)
         robot.override_pub.publish(Float64MultiArray(data=[0.5, 0.5]))
@@ -367,7 +367,7 @@ def test_bound_step_recovery_is_within_tau_f():
 # -- joint states, references, commands -----------------------------------------------------------------
 def test_bad_states_and_references_are_rejected_counted_and_never_reach_the_law(node_env, domain_id, tmp_path):
     robot = Robot(domain_id)
-    ctrl = start_controller(node_env, tmp_path)
+    ctrl = start_controller(node_env, tmp_path, "diagnostics_period:=0.25")  # a count is seen a period after its message
     good = expected_tau()
     far = (1.0, 1.0)  # every bad message carries values that would change the torque
     bad_states = [
@@ -396,6 +396,10 @@ def test_bad_states_and_references_are_rejected_counted_and_never_reach_the_law(
         _, _, v = wait_diag(robot, lambda lv, m, v: v["rejected.joint_states"] == str(len(bad_states))
                             and v["rejected.joint_reference"] == str(len(bad_refs)), 10,
                             "rejection counts", procs=[ctrl], since=t0)
+        with robot.probe.lock:  # the statuses came every diagnostics_period (0.25 s), not every 1 s
+            times = [t for t, _ in robot.diags if t >= t0]
+        periods = sorted(b - a for a, b in zip(times, times[1:]))
+        assert len(periods) >= 3 and 0.15 <= periods[len(periods) // 2] <= 0.4, periods
         t_counted = time.monotonic()
         wait_for(lambda: len(robot.cmds(t_counted)) >= 3, 5, "commands after the last rejection", procs=[ctrl])
         cmds = robot.cmds()

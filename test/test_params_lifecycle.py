@@ -83,6 +83,7 @@ STARTUP_CASES: List[Tuple[str, str, str]] = [
     (CONTROLLER, "eps_c:=-0.1", "eps_c"),
     (CONTROLLER, "rate_hz:=0.0", "rate_hz"),
     (CONTROLLER, "state_timeout:=-0.5", "state_timeout"),
+    (CONTROLLER, "diagnostics_period:=0.0", "diagnostics_period"),
     (CONTROLLER, "velocity_bounds_timeout:=-1.0", "velocity_bounds_timeout"),
     (CONTROLLER, "fallback_velocity_bound:=0.0", "fallback_velocity_bound"),
     (CONTROLLER, "joints:=[joint1, joint1]", "joints"),
@@ -147,7 +148,8 @@ def test_invalid_runtime_values_are_rejected_with_the_reason(node_env, domain_id
     cases = [("mu_r", -1.0, "mu_r"), ("a0", 5.0, "a0"), ("eps_c", -0.1, "eps_c"), ("gamma_min", 5.0, "gamma_min"),
              ("fallback_velocity_bound", 0.0, "fallback_velocity_bound"), ("bound_margin", math.nan, "bound_margin"),
              ("max_velocity", [1.0], "max_velocity"), ("mu_c", "fast", "mu_c"),
-             ("rate_hz", 100.0, "rate_hz"), ("state_timeout", 0.0, "state_timeout")]
+             ("rate_hz", 100.0, "rate_hz"), ("state_timeout", 0.0, "state_timeout"),
+             ("diagnostics_period", 0.5, "diagnostics_period")]
     try:
         running(robot, ctrl)
         good = expected_tau()
