@@ -20,7 +20,7 @@ build_compiled() {  # Algorithm 1's hot loop in C, built in place; rebuilt when 
     echo "$csum" > "$cstamp"
   else
     echo "warning: could not compile constrained_smc_ros/_algorithm1.c (a C compiler is needed);" \
-         "the controller runs its Python reference, about 3x slower per step:" >&2
+         "the controller runs its Python reference, 3 to 4 times slower per step:" >&2
     tail -n 5 "$tmp/log" >&2
   fi
   rm -rf "$tmp"
