@@ -299,7 +299,7 @@ def test_a_bound_too_small_for_the_margin_clamps_eta_and_is_reported(node_env, d
 
 def test_rates_are_estimated_when_missing_and_rises_are_rate_limited(node_env, domain_id, tmp_path):
     robot = Robot(domain_id)
-    ctrl = start_controller(node_env, tmp_path, "velocity_bounds_timeout:=1.0")
+    ctrl = start_controller(node_env, tmp_path, "velocity_bounds_timeout:=1.0", "diagnostics_period:=0.1")
     node = robot.probe.node
     ramp = {"t0": None, "slope": -2.0, "on": False}
 
@@ -315,11 +315,17 @@ def test_rates_are_estimated_when_missing_and_rises_are_rate_limited(node_env, d
         running(robot, ctrl)
         t0 = time.monotonic()
         ramp["on"] = True
-        _, _, v = wait_diag(robot, lambda lv, m, v: "bound.joint1.upper_dot" in v
-                            and float(v["bound.joint1.upper"]) < 2.3, 10, "a ramp sample", procs=[ctrl], since=t0)
-        rate = float(v["bound.joint1.upper_dot"])
-        assert -4.0 < rate < -0.5, f"estimated rate {rate} rad/s^2 for a -2 rad/s^2 ramp"
-        assert v["bound.joint2.lower_dot"] == v["bound.joint1.upper_dot"]
+        wait_diag(robot, lambda lv, m, v: "bound.joint1.upper_dot" in v and float(v["bound.joint1.upper"]) < 0.6,
+                  10, "the ramp below 0.6 rad/s", procs=[ctrl], since=t0)
+        # a status's estimate is one finite difference of two messages as the controller received
+        # them (a burst or a late delivery moves it); over the ramp's statuses its median is the slope's
+        ramp_values = [v for _, _, v in robot.diag(t0)
+                       if "bound.joint1.upper_dot" in v and 0.6 < float(v["bound.joint1.upper"]) < 2.3]
+        assert len(ramp_values) >= 3, ramp_values
+        rates = sorted(float(v["bound.joint1.upper_dot"]) for v in ramp_values)
+        rate = rates[len(rates) // 2]
+        assert -4.0 < rate < -0.5, f"estimated rates {rates} rad/s^2 for a -2 rad/s^2 ramp"
+        assert all(v["bound.joint2.lower_dot"] == v["bound.joint1.upper_dot"] for v in ramp_values)
         # a steeper ramp than etadot_M = 6: the estimate is capped at -6
         ramp.update(t0=None, slope=-100.0)
         t1 = time.monotonic()
