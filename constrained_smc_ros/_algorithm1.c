@@ -123,6 +123,15 @@ static int get_doubles(PyObject *obj, Py_buffer *view, Py_ssize_t n, int writabl
 
 #define MAX_STACK 64
 
+/* 0 if a METH_FASTCALL function got exactly `want` arguments, else -1 with a TypeError. */
+static int check_nargs(Py_ssize_t nargs, Py_ssize_t want, const char *name)
+{
+    if (nargs == want)
+        return 0;
+    PyErr_Format(PyExc_TypeError, "%s takes %zd arguments, got %zd", name, want, nargs);
+    return -1;
+}
+
 PyDoc_STRVAR(channels_step_doc,
 "channels_step(q, q_dot, w, upper, lower, upper_dot, lower_dot, table, out, eta, nu) -> clamped\n\n"
 "The loop of ConstrainedController.step for len(table) / 11 channels: eta = l - margin above the\n"
@@ -133,38 +142,25 @@ PyDoc_STRVAR(channels_step_doc,
 static PyObject *channels_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     (void)self;
-    if (nargs != 11) {
-        PyErr_SetString(PyExc_TypeError, "channels_step takes 11 arguments");
+    if (check_nargs(nargs, 11, "channels_step") < 0)
         return NULL;
-    }
-    Py_buffer tv, ov, ev, nv;
+    /* buffers not taken have obj == NULL: `done` releases only those that were */
+    Py_buffer tv = {0}, ov = {0}, ev = {0}, nv = {0};
+    Py_buffer *const views[4] = {&tv, &ov, &ev, &nv};
+    PyObject *result = NULL;
     if (PyObject_GetBuffer(args[7], &tv, PyBUF_FORMAT | PyBUF_C_CONTIGUOUS) < 0)
         return NULL;
     Py_ssize_t n = tv.len / (Py_ssize_t)(T_SIZE * sizeof(double));
     if (tv.format == NULL || strcmp(tv.format, "d") != 0 || n * T_SIZE * (Py_ssize_t)sizeof(double) != tv.len ||
         n < 1 || n > MAX_STACK) {
-        PyBuffer_Release(&tv);
         PyErr_Format(PyExc_ValueError, "table must hold 11 doubles per channel, 1 to %d channels", MAX_STACK);
-        return NULL;
+        goto done;
     }
-    if (get_doubles(args[8], &ov, 5 * n, 1, "out") < 0) {
-        PyBuffer_Release(&tv);
-        return NULL;
-    }
-    if (get_doubles(args[9], &ev, 2 * n, 1, "eta") < 0) {
-        PyBuffer_Release(&tv);
-        PyBuffer_Release(&ov);
-        return NULL;
-    }
-    if (get_doubles(args[10], &nv, n, 1, "nu") < 0) {
-        PyBuffer_Release(&tv);
-        PyBuffer_Release(&ov);
-        PyBuffer_Release(&ev);
-        return NULL;
-    }
+    if (get_doubles(args[8], &ov, 5 * n, 1, "out") < 0 || get_doubles(args[9], &ev, 2 * n, 1, "eta") < 0 ||
+        get_doubles(args[10], &nv, n, 1, "nu") < 0)
+        goto done;
     static const char *names[7] = {"q", "q_dot", "w", "upper", "lower", "upper_dot", "lower_dot"};
     double in[7][MAX_STACK];
-    PyObject *result = NULL;
     for (int k = 0; k < 7; k++)
         if (read_doubles(args[k], names[k], n, in[k]) < 0)
             goto done;
@@ -193,10 +189,9 @@ static PyObject *channels_step(PyObject *self, PyObject *const *args, Py_ssize_t
         result = PyBool_FromLong(clamped);
     }
 done:
-    PyBuffer_Release(&tv);
-    PyBuffer_Release(&ov);
-    PyBuffer_Release(&ev);
-    PyBuffer_Release(&nv);
+    for (int k = 0; k < 4; k++)
+        if (views[k]->obj != NULL)
+            PyBuffer_Release(views[k]);
     return result;
 }
 
@@ -208,10 +203,8 @@ PyDoc_STRVAR(law_step_doc,
 static PyObject *law_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     (void)self;
-    if (nargs != 8) {
-        PyErr_SetString(PyExc_TypeError, "law_step takes 8 arguments");
+    if (check_nargs(nargs, 8, "law_step") < 0)
         return NULL;
-    }
     double x[7], c[T_SIZE] = {0.0}, out[5];
     for (int k = 0; k < 7; k++) {
         x[k] = PyFloat_AsDouble(args[k]);

@@ -203,7 +203,8 @@ def running(robot: Robot, ctrl: NodeProcess, timeout: float = 30.0) -> None:
 # -- bounds ----------------------------------------------------------------------------------------
 def test_bad_bound_messages_are_rejected_counted_logged_and_the_last_valid_bound_kept(node_env, domain_id, tmp_path):
     robot = Robot(domain_id)
-    ctrl = start_controller(node_env, tmp_path, "diagnostics_period:=0.25")  # a count is seen a period after its message
+    # a count is seen one diagnostics period after its message
+    ctrl = start_controller(node_env, tmp_path, "diagnostics_period:=0.25")
     try:
         running(robot, ctrl)
         robot.override_pub.publish(Float64MultiArray(data=[0.5, 0.5]))
@@ -373,7 +374,8 @@ def test_bound_step_recovery_is_within_tau_f():
 # -- joint states, references, commands -----------------------------------------------------------------
 def test_bad_states_and_references_are_rejected_counted_and_never_reach_the_law(node_env, domain_id, tmp_path):
     robot = Robot(domain_id)
-    ctrl = start_controller(node_env, tmp_path, "diagnostics_period:=0.25")  # a count is seen a period after its message
+    # a count is seen one diagnostics period after its message
+    ctrl = start_controller(node_env, tmp_path, "diagnostics_period:=0.25")
     good = expected_tau()
     far = (1.0, 1.0)  # every bad message carries values that would change the torque
     bad_states = [
