@@ -182,7 +182,10 @@ def _check_bag(bag, tmp_path):
     duration = stamps[-1] - stamps[0]
     n = counts["/joint_states"]
     print(f"bag: {n} joint states over {duration:.3f} s of stamps ({n / duration:.1f} Hz)")
-    assert abs(n - 1000.0 * duration) <= 0.05 * 1000.0 * duration, (n, duration)
+    # at most one state per ms of stamps (no duplicates); at least 85 %: the simulator publishes one
+    # state per tick, so a tick that is late under load integrates several ms and skips their slots
+    # (925 to 976 Hz measured with one core kept busy); a recorder that lost states would fall lower
+    assert 0.85 * 1000.0 * duration <= n <= 1.05 * 1000.0 * duration, (n, duration)
     png = tmp_path / "fig2.png"
     res = subprocess.run([sys.executable, "-m", "constrained_smc_ros.plot_run", str(bag), "--out", str(png)],
                          capture_output=True, text=True, timeout=120, env={**os.environ, "PYTHONPATH": str(REPO)})
