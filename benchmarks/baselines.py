@@ -2,8 +2,8 @@
 the same offline loop.
 
 Each class has the ``step(q, q_dot, w, upper, lower, upper_dot, lower_dot) -> (tau1, tau2)``
-interface of :class:`constrained_smc_ros.controller.ConstrainedController`, so that
-``sim_node.offline.run_scenario(cfg, controller_factory=...)`` runs it through the same plant,
+interface of :class:`constrained_smc_ros.core.controller.ConstrainedController`, so that
+``sim_node.loops.paper.run_scenario(cfg, controller_factory=...)`` runs it through the same plant,
 waypoint manager, bound arbiter and funnel monitor (eq. 61).  Units: rad, rad/s, rad/s^2, N m.
 """
 
@@ -12,11 +12,11 @@ from __future__ import annotations
 import math
 from typing import Callable, List, Optional, Sequence, Tuple
 
-from constrained_smc_ros.controller import ConstrainedController
+from constrained_smc_ros.core.controller import ConstrainedController
 from constrained_smc_ros.models.two_link import TwoLinkModel
-from constrained_smc_ros.smc import LawOutput
-from constrained_smc_ros.two_link import TwoLinkParams, computed_torque
-from sim_node.offline import ScenarioConfig
+from constrained_smc_ros.core.smc import LawOutput
+from constrained_smc_ros.models.two_link_equations import TwoLinkParams, computed_torque
+from sim_node.loops.paper import ScenarioConfig
 
 #: bound handed to the tracking-only baseline: so large that sigma_c = |y_dot| - eta is never > 0.
 UNBOUNDED_RAD_S = 1.0e6

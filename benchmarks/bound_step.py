@@ -1,6 +1,6 @@
 """Bound-step study: recovery after a downward step of the velocity bound (issue 4).
 
-ROS-free closed loop of the core classes the nodes run: :class:`sim_node.plant.TwoLinkPlant`
+ROS-free closed loop of the core classes the nodes run: :class:`sim_node.plants.two_link.TwoLinkPlant`
 (true plant with friction), :class:`ConstrainedController` (Algorithm 1 in computed
 torque, paper parameters), :class:`BoundArbiter` (the controller node's bound merging, with the
 bound published on ``velocity_bounds_override`` in the N layout, as a user would).
@@ -33,13 +33,13 @@ from typing import Dict, List, Optional, Sequence
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from constrained_smc_ros.bounds import BoundArbiter  # noqa: E402
-from constrained_smc_ros.controller import ConstrainedController
+from constrained_smc_ros.core.bounds import BoundArbiter  # noqa: E402
+from constrained_smc_ros.core.controller import ConstrainedController
 from constrained_smc_ros.models.two_link import TwoLinkModel  # noqa: E402
-from constrained_smc_ros.smc import DEFAULT_EPS, SmcParams  # noqa: E402
-from constrained_smc_ros.two_link import TwoLinkParams  # noqa: E402
-from constrained_smc_ros.waypoints import PAPER_MARGIN_RAD_S, PAPER_WAYPOINTS, make_waypoints  # noqa: E402
-from sim_node.plant import FrictionParams, TwoLinkPlant  # noqa: E402
+from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams  # noqa: E402
+from constrained_smc_ros.models.two_link_equations import TwoLinkParams  # noqa: E402
+from constrained_smc_ros.core.waypoints import PAPER_MARGIN_RAD_S, PAPER_WAYPOINTS, make_waypoints  # noqa: E402
+from sim_node.plants.two_link import FrictionParams, TwoLinkPlant  # noqa: E402
 
 #: bound before the step (rad/s).  With the paper gains and Gamma = 1 the tracking law alone
 #: cruises at about 2 (k_r - |Psi|) / a0 = 1.52 rad/s far from the set-point (the b-term of

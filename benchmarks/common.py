@@ -92,8 +92,8 @@ def cpu_steal_ticks() -> Optional[int]:
 
 
 def load_rosutil() -> ModuleType:
-    """test/rosutil.py (DomainLease, ros_env, NodeProcess), imported lazily: sections 1-2, 5-7 need no ROS."""
-    tdir = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "test")
+    """test/support/rosutil.py (DomainLease, ros_env, NodeProcess), imported lazily: sections 1-2, 5-7 need no ROS."""
+    tdir = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "test", "support")
     if tdir not in sys.path:
         sys.path.insert(0, tdir)
     import rosutil  # noqa: E402

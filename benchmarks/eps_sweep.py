@@ -1,6 +1,6 @@
 """Sweep of the boundary layers (eps_r, eps_b, eps_c, eps_q) of Algorithm 1 (eqs. 32-36).
 
-Runs the offline scenario of Section IV (``sim_node.offline.run_scenario``: A -> B -> C,
+Runs the offline scenario of Section IV (``sim_node.loops.paper.run_scenario``: A -> B -> C,
 friction, 80 kg payload at B, funnel bound eq. 61, eta = l - 4 deg/s eq. 66) for every point of
 a grid at 1 kHz and 500 Hz, prints a Markdown table and the chosen defaults, then runs the
 chosen defaults at 100 Hz.
@@ -28,8 +28,8 @@ from typing import Dict, List, Sequence, Tuple
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from constrained_smc_ros.smc import DEFAULT_EPS, SmcParams  # noqa: E402
-from sim_node.offline import ScenarioConfig, run_scenario  # noqa: E402
+from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams  # noqa: E402
+from sim_node.loops.paper import ScenarioConfig, run_scenario  # noqa: E402
 
 EPS_NAMES = ("eps_r", "eps_b", "eps_c", "eps_q")
 GRID: Dict[str, Sequence[float]] = {

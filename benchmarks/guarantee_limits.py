@@ -51,10 +51,10 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from constrained_smc_ros.robustness import (KT_ERROR_RATIO, KT_WARN_RATIO, Uncertainty,  # noqa: E402
+from constrained_smc_ros.core.robustness import (KT_ERROR_RATIO, KT_WARN_RATIO, Uncertainty,  # noqa: E402
                                             gains_for_model, nominal_terms, sample_configurations)
-from sim_node.offline_arm import ArmScenario, build_controller, build_parser, build_plant, run_arm  # noqa: E402
-from sim_node.offline_arm import scenario_from_args  # noqa: E402
+from sim_node.loops.arm import ArmScenario, build_controller, build_parser, build_plant, run_arm  # noqa: E402
+from sim_node.loops.arm import scenario_from_args  # noqa: E402
 
 ROBOTS = ("panda", "ur5")
 GRIDS = {"friction": (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0),  # N m

@@ -4,7 +4,7 @@ Not imported by run.py or its section modules (which stay free of rclpy so that 
 can fork safely): ``benchmarks.common.run_helpers`` starts this file as separate processes, in
 their own ROS domain, and reads the JSON each one writes.
 
-``controller``: the real :class:`constrained_smc_ros.controller_node.ConstrainedSmcController`,
+``controller``: the real :class:`constrained_smc_ros.ros.controller_node.ConstrainedSmcController`,
 subclassed only to timestamp (no change to what a tick computes or publishes):
 
 * ``_tick`` is wrapped: start time of each tick (``perf_counter_ns`` for the loop periods,
@@ -26,7 +26,7 @@ the ``--peer-pids`` (simulator, manager) over the same window.
 least N subscriptions in the graph (e.g. a recorder's) before it warms up and records; the JSON
 carries ``window_wall_ns`` = ``time_ns`` at the start and end of the recording window.
 
-``sim`` (section 3b): the real :class:`sim_node.two_link_sim_node.TwoLinkSimNode` under
+``sim`` (section 3b): the real :class:`sim_node.ros.two_link_sim_node.TwoLinkSimNode` under
 ``node_common.run_node``, subclassed only to log ``time_ns`` and the header stamp of every
 ``joint_states`` it publishes; runs until SIGINT/SIGTERM, then writes that log.
 
@@ -88,8 +88,8 @@ def _spin_until(executor, predicate, timeout_s: float) -> bool:
 def run_controller(args: argparse.Namespace) -> Dict[str, Any]:
     import rclpy
 
-    from constrained_smc_ros.cdr import header_stamp
-    from constrained_smc_ros.controller_node import ConstrainedSmcController
+    from constrained_smc_ros.formats.cdr import header_stamp
+    from constrained_smc_ros.ros.controller_node import ConstrainedSmcController
 
     cap = int(args.duration * 1000 * 1.5) + 20000
 
@@ -238,8 +238,8 @@ def run_controller(args: argparse.Namespace) -> Dict[str, Any]:
 
 
 def run_sim(args: argparse.Namespace) -> Dict[str, Any]:
-    from constrained_smc_ros.node_common import run_node
-    from sim_node.two_link_sim_node import TwoLinkSimNode
+    from constrained_smc_ros.ros.node_common import run_node
+    from sim_node.ros.two_link_sim_node import TwoLinkSimNode
 
     pub_wall = array("q")   # time_ns just before each joint_states publish
     pub_stamp = array("q")  # its header stamp (ns)
@@ -280,9 +280,9 @@ def run_probe(args: argparse.Namespace) -> Dict[str, Any]:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from constrained_smc_ros.node_common import QOS_COMMAND, QOS_LATCHED, QOS_STREAM
-    from constrained_smc_ros.two_link import TwoLinkParams
-    from constrained_smc_ros.waypoints import PAPER_WAYPOINTS, make_waypoints
+    from constrained_smc_ros.ros.node_common import QOS_COMMAND, QOS_LATCHED, QOS_STREAM
+    from constrained_smc_ros.models.two_link_equations import TwoLinkParams
+    from constrained_smc_ros.core.waypoints import PAPER_WAYPOINTS, make_waypoints
 
     wps = make_waypoints(PAPER_WAYPOINTS, TwoLinkParams())
     q_a, q_b = wps[0].q, wps[1].q

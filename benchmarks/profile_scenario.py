@@ -384,7 +384,7 @@ def micro_child(argv: List[str]) -> int:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from constrained_smc_ros.node_common import QOS_ANY, QOS_STREAM
+    from constrained_smc_ros.ros.node_common import QOS_ANY, QOS_STREAM
 
     rclpy.init()
     node = Node("micro_" + a.role)
@@ -533,7 +533,7 @@ def floor_child(argv: List[str]) -> int:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from constrained_smc_ros.node_common import QOS_COMMAND, QOS_STREAM
+    from constrained_smc_ros.ros.node_common import QOS_COMMAND, QOS_STREAM
 
     types = {"joint_states": JointState, "effort_controller/commands": Float64MultiArray}
     qos = {"joint_states": QOS_STREAM, "effort_controller/commands": QOS_COMMAND}
@@ -631,10 +631,8 @@ _RULES: List[Tuple[str, Any]] = [
     ("rclpy other (Python)", lambda f, n: "/rclpy/" in f),
     ("bag writing (rosbags, Python)", lambda f, n: "/rosbags/" in f or "/mcap" in f or "zstandard" in f),
     ("core computation", lambda f, n: re.search(
-        r"constrained_smc_ros/(smc|controller|bounds|waypoints|two_link|robustness)\.py$|constrained_smc_ros/models/"
-        r"|sim_node/(plant|drive)\.py$", f) is not None),
-    ("node callbacks (glue)", lambda f, n: re.search(r"constrained_smc_ros/\w+_node\.py$|node_common\.py$"
-                                                     r"|sim_node/(drive_ros|\w+_node)\.py$", f) is not None),
+        r"constrained_smc_ros/(core|models)/|sim_node/(plants|drive)/", f) is not None),
+    ("node callbacks (glue)", lambda f, n: re.search(r"constrained_smc_ros/ros/|sim_node/ros/", f) is not None),
 ]
 BUILTIN_OTHER = "C builtins (callers unknown)"
 

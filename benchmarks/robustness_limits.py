@@ -1,4 +1,4 @@
-"""Where the guarantee ends: the start-up check (``constrained_smc_ros.robustness``) on the preset arms.
+"""Where the guarantee ends: the start-up check (``constrained_smc_ros.core.robustness``) on the preset arms.
 
 For the Panda (7 arm joints, fingers locked) and the UR5 of example-robot-data, each with the
 drives' armature (0.1 kg m^2 per joint, as MuJoCo Menagerie's Panda and UR5e models) and with the
@@ -35,11 +35,11 @@ from typing import Callable, List, Optional, Tuple
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from constrained_smc_ros.models.urdf import UrdfModel  # noqa: E402
-from constrained_smc_ros.robustness import (GainCheck, NominalTerms, Uncertainty, check_gains,  # noqa: E402
+from constrained_smc_ros.core.robustness import (GainCheck, NominalTerms, Uncertainty, check_gains,  # noqa: E402
                                             derive_channel_bounds, nominal_terms, params_from_uncertainty,
                                             sample_configurations)
-from constrained_smc_ros.smc import SmcParams  # noqa: E402
-from constrained_smc_ros.waypoints import PAPER_MARGIN_RAD_S  # noqa: E402
+from constrained_smc_ros.core.smc import SmcParams  # noqa: E402
+from constrained_smc_ros.core.waypoints import PAPER_MARGIN_RAD_S  # noqa: E402
 
 ROBOT_DIR = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
 ROBOTS = {

@@ -41,7 +41,7 @@ runs the sections in order; each section is a module ``benchmarks/section_*.py``
 
 Sections 3, 3b, 4 and 8 start ROS processes (``benchmarks/node_timing.py`` helpers, the simulator and the
 manager), section 9 the launch script ``launch/paper_scenario.sh``, each run in its own ``ROS_DOMAIN_ID``
-(``test/rosutil.DomainLease``); this process never imports
+(``test/support/rosutil.DomainLease``); this process never imports
 rclpy, so the robustness grid's process pool forks a ROS-free process.  The sections, in order, are
 listed in :data:`SECTIONS`.
 
@@ -79,7 +79,7 @@ from benchmarks import (  # noqa: E402
     section_time_to_finish,
 )
 from benchmarks.common import RunOptions, Section, check_finite, load_avg, render  # noqa: E402
-from constrained_smc_ros.smc import DEFAULT_EPS  # noqa: E402
+from constrained_smc_ros.core.smc import DEFAULT_EPS  # noqa: E402
 
 #: The report, in order: (number, run(opts) -> Section).
 SECTIONS: List[Tuple[Union[int, str], Callable[[RunOptions], Section]]] = [

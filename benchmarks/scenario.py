@@ -11,10 +11,10 @@ from __future__ import annotations
 import math
 from typing import Any, Dict
 
-from constrained_smc_ros.smc import DEFAULT_EPS, SmcParams
-from constrained_smc_ros.two_link import TwoLinkParams, forward_kinematics
-from constrained_smc_ros.waypoints import DEG, make_waypoints
-from sim_node.offline import ScenarioConfig
+from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
+from constrained_smc_ros.models.two_link_equations import TwoLinkParams, forward_kinematics
+from constrained_smc_ros.core.waypoints import DEG, make_waypoints
+from sim_node.loops.paper import ScenarioConfig
 
 
 def paper_config(**overrides: Any) -> ScenarioConfig:
@@ -81,6 +81,6 @@ def panda_model(armature: float = 0.1):
     """The Panda's 7 arm joints as a :class:`~constrained_smc_ros.models.urdf.UrdfModel` (fingers
     locked), armature in kg m^2 per joint."""
     from constrained_smc_ros.models.urdf import UrdfModel
-    from constrained_smc_ros.robots import PRESET_JOINTS, preset_urdf
+    from constrained_smc_ros.models.presets import PRESET_JOINTS, preset_urdf
 
     return UrdfModel(preset_urdf("panda"), PRESET_JOINTS["panda"], armature=armature)

@@ -29,7 +29,7 @@ CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))
 
 
 def _offline(robot: str, repeats: int) -> Dict[str, Any]:
-    from sim_node.offline_arm import build_parser, run_arm, scenario_from_args
+    from sim_node.loops.arm import build_parser, run_arm, scenario_from_args
 
     runs = [run_arm(scenario_from_args(build_parser().parse_args(["--robot", robot])))[0] for _ in range(repeats)]
     m = runs[-1]
@@ -44,7 +44,7 @@ def _offline(robot: str, repeats: int) -> Dict[str, Any]:
 def _paper_rtf() -> float:
     """The two-link paper scenario's offline real-time factor, in the same run: the host's speed
     now (this shared machine's speed varies by 2 to 3x from day to day)."""
-    from sim_node.offline import ScenarioConfig, run_scenario
+    from sim_node.loops.paper import ScenarioConfig, run_scenario
 
     return float(run_scenario(ScenarioConfig())[0]["real_time_factor"])
 
@@ -53,7 +53,7 @@ def _description_file(robot: str) -> str:
     """A parameter file that gives the controller and mujoco_sim the preset's URDF."""
     import yaml
 
-    from constrained_smc_ros.robots import preset_urdf
+    from constrained_smc_ros.models.presets import preset_urdf
 
     xml = preset_urdf(robot)
     doc = {f"/**/{node}": {"ros__parameters": {"robot_description": xml}}
@@ -69,9 +69,9 @@ def _loop_run(robot: str, duration: float) -> Dict[str, Any]:
     waypoints = os.path.join(CONFIG, f"{robot}_waypoints.yaml")
     desc = _description_file(robot)
     try:
-        nodes = [("sim", "sim_node.mujoco_sim_node", ["--params-file", params, "--params-file", desc,
+        nodes = [("sim", "sim_node.ros.mujoco_sim_node", ["--params-file", params, "--params-file", desc,
                                                      "--disable-external-lib-logs"], None),
-                 ("manager", "constrained_smc_ros.manager_node",
+                 ("manager", "constrained_smc_ros.ros.manager_node",
                   ["--params-file", params, "-p", f"waypoints_file:={waypoints}", "-p", "keep_running:=true",
                    "--disable-external-lib-logs"], None)]
         spec = [("controller", ["controller", "--executor", "events", "--trigger", "state", "--duration",

@@ -15,7 +15,7 @@ from benchmarks.baselines import TrackingOnlyController, capture, pd_factory
 from benchmarks.common import RunOptions, Section
 from benchmarks.scenario import paper_config
 from benchmarks.tune import TUNED, config_of
-from sim_node.offline import run_scenario
+from sim_node.loops.paper import run_scenario
 
 NUMBER = 6
 KEY = "baselines"

@@ -1,6 +1,6 @@
 """Section 1, ``control_law``: cost of Algorithm 1 and of the controller step, 2 and 7 joints.
 
-Microseconds per :func:`constrained_smc_ros.smc.control_law` call (eqs. 32-36) in each mode (tracking,
+Microseconds per :func:`constrained_smc_ros.core.smc.control_law` call (eqs. 32-36) in each mode (tracking,
 upper constraint c1 active, lower c2 active), per ``ConstrainedController.step`` on the two-link
 model (two laws plus computed torque, eq. 62) and on the Panda's URDF model (seven laws plus
 Pinocchio's RNEA): batches of calls timed with ``time.perf_counter_ns``, median and p99 over the
@@ -16,10 +16,10 @@ from typing import Any, Callable, Dict, List, Tuple
 
 from benchmarks.common import RunOptions, Section, load_avg, percentile
 from benchmarks.scenario import panda_model
-from constrained_smc_ros.controller import ConstrainedController
+from constrained_smc_ros.core.controller import ConstrainedController
 from constrained_smc_ros.models.two_link import TwoLinkModel
-from constrained_smc_ros.smc import DEFAULT_EPS, SmcParams, control_law
-from constrained_smc_ros.two_link import TwoLinkParams
+from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams, control_law
+from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 
 NUMBER = 1
 KEY = "control_law"
@@ -119,7 +119,7 @@ def run(opts: RunOptions) -> Section:
                 f"torque (62). Target <= 20 us per 7-joint step: "
                 f"**{'met' if s.data['target_7_joint_met'] else 'not met'}** ({worst_7:.3f} us, "
                 f"{worst_7 / rows['controller step, both joints constrained']['median_us']:.2f} times the two-link "
-                "step of this run). The steps run the compiled loop (`constrained_smc_ros/compiled.py`); the rows "
+                "step of this run). The steps run the compiled loop (`constrained_smc_ros/core/compiled.py`); the rows "
                 "\"Python loop\" run its Python reference (bit for bit the same torques): "
                 f"{py_7 / worst_7:.2f} times the compiled 7-joint step."]
     return s

@@ -1,9 +1,9 @@
 """Section 10, ``delay``: the actuation delay of a real drive and its compensation (issue 11).
 
-The paper's scenario offline (``run_scenario`` with :class:`sim_node.offline_delay.DelaySettings`):
+The paper's scenario offline (``run_scenario`` with :class:`sim_node.loops.delay.DelaySettings`):
 every torque takes effect ``D`` ms plus a seeded uniform ``0..J`` ms after the state it was built
 from was sampled, on the 0.1 ms plant grid; without compensation, and with the controller running on
-the state predicted ``H = D + J`` ahead (:class:`constrained_smc_ros.delay_compensation.StatePredictor`);
+the state predicted ``H = D + J`` ahead (:class:`constrained_smc_ros.core.delay_compensation.StatePredictor`);
 with jitter also ``H = D + J/2`` (aimed at the middle of the delay's range).  Figures per cell:
 ``max_j max_t |qdot_j| / l_j`` (worst over the seeds), violation plant steps, the time to reach C
 ``T`` (s) and ``T / T_min`` (``T_min`` of the funnel to the 5 mm switch, section 5's
@@ -22,7 +22,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from benchmarks.common import RunOptions, Section, fmt, load_avg
 from benchmarks.scenario import funnel_t_min, panda_model, paper_config
-from sim_node.offline_delay import DelaySettings
+from sim_node.loops.delay import DelaySettings
 
 NUMBER = 10
 KEY = "delay"
@@ -40,7 +40,7 @@ Job = Tuple[float, float, str, int]
 
 
 def _run(job: Job) -> Dict[str, Any]:
-    from sim_node.offline import run_scenario
+    from sim_node.loops.paper import run_scenario
 
     d, j, comp, seed = job
     h = None if comp == "upper" else (d + 0.5 * j) * 1e-3
@@ -66,7 +66,7 @@ def _cell(runs: Sequence[Dict[str, Any]], t_min: float) -> Dict[str, Any]:
 
 def predict_cost_us(model: Any, horizon_s: float, calls: int) -> float:
     """Median over 5 batches of the wall time of one ``predict`` (us), with commands every 1 ms in flight."""
-    from constrained_smc_ros.delay_compensation import StatePredictor
+    from constrained_smc_ros.core.delay_compensation import StatePredictor
 
     n = model.nv
     p = StatePredictor(model, horizon_s, step_s=1e-3)
@@ -86,7 +86,7 @@ def predict_cost_us(model: Any, horizon_s: float, calls: int) -> float:
 
 
 def _panda_run(flags: List[str]) -> Dict[str, Any]:
-    from sim_node.offline_arm import build_parser, run_arm, scenario_from_args
+    from sim_node.loops.arm import build_parser, run_arm, scenario_from_args
 
     m, _ = run_arm(scenario_from_args(build_parser().parse_args(["--robot", "panda"] + flags)))
     return {"flags": " ".join(flags), "completed": bool(m["completed"]), "t_waypoints": m["t_waypoints"],

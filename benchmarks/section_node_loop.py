@@ -21,9 +21,9 @@ TITLE = "Controller node loop at 1 kHz: SingleThreadedExecutor vs EventsExecutor
 
 
 def _one_loop_run(kind: str, duration: float, config: str) -> Dict[str, Any]:
-    nodes = [("sim", "sim_node.two_link_sim_node", ["--params-file", config, "-p", f"executor:={kind}",
+    nodes = [("sim", "sim_node.ros.two_link_sim_node", ["--params-file", config, "-p", f"executor:={kind}",
                                                       "--disable-external-lib-logs"]),
-             ("manager", "constrained_smc_ros.manager_node",
+             ("manager", "constrained_smc_ros.ros.manager_node",
               ["--params-file", config, "-p", f"executor:={kind}", "-p", "keep_running:=true",
                "--disable-external-lib-logs"])]
     spec = [("controller", ["controller", "--executor", kind, "--trigger", "timer", "--duration", str(duration),
@@ -74,7 +74,7 @@ def run(opts: RunOptions) -> Section:
     L = [
         f"The real `ConstrainedSmcController` (subclassed only to timestamp each `_tick`, "
         f"`benchmarks/node_timing.py controller`) in its own process, spun by a `spin_once(timeout_sec=0.1)` loop "
-        f"on the executor named, while it controls the simulator (`sim_node.two_link_sim_node`) with the waypoint "
+        f"on the executor named, while it controls the simulator (`sim_node.ros.two_link_sim_node`) with the waypoint "
         f"manager (`keep_running: true`) for the bounds: A -> B -> C of `config/two_link.yaml`, all three nodes on the "
         f"same executor, each its own process, own `ROS_DOMAIN_ID`, localhost discovery.  Recording starts 0.5 s "
         f"after the controller first has state and reference and is publishing commands, and lasts {duration:g} s "

@@ -14,7 +14,7 @@ from typing import Any, Dict
 
 from benchmarks.common import RunOptions, Section, load_avg
 from benchmarks.scenario import paper_config
-from sim_node.offline import run_scenario
+from sim_node.loops.paper import run_scenario
 
 NUMBER = 2
 KEY = "offline"

@@ -47,8 +47,8 @@ def states_over_bound(bag: Path) -> Tuple[int, int, List[float]]:
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
 
-    from constrained_smc_ros.two_link import TwoLinkParams
-    from constrained_smc_ros.waypoints import PAPER_WAYPOINTS, WaypointSequencer, funnel_bound, make_waypoints
+    from constrained_smc_ros.models.two_link_equations import TwoLinkParams
+    from constrained_smc_ros.core.waypoints import PAPER_WAYPOINTS, WaypointSequencer, funnel_bound, make_waypoints
 
     model = TwoLinkParams()
     seq = WaypointSequencer(make_waypoints(PAPER_WAYPOINTS, model), model)
@@ -75,7 +75,7 @@ def states_over_bound(bag: Path) -> Tuple[int, int, List[float]]:
 
 def one_run(options: Sequence[str], domain: int, run_dir: str, env: Dict[str, str]) -> Dict[str, Any]:
     """One launch run; its figures (see the module docstring)."""
-    from constrained_smc_ros.bag_io import diagnostic_values
+    from constrained_smc_ros.analysis.bag_io import diagnostic_values
 
     argv = ["bash", LAUNCH, "--sync", "realtime", "--domain-id", str(domain), "--timeout", "150", *options]
     p = subprocess.run(argv, env=dict(env, CSMC_RUN_DIR=run_dir), cwd=REPO, capture_output=True, text=True,

@@ -20,7 +20,7 @@ KEY = "recorder_impact"
 TITLE = "Recorder impact on the 1 kHz controller loop"
 
 
-RECORDER_MODULE = "constrained_smc_ros.recorder_node"
+RECORDER_MODULE = "constrained_smc_ros.ros.recorder_node"
 
 
 def _bag_joint_state_stamps(bag: str) -> List[int]:
@@ -46,11 +46,11 @@ def _one_recorder_run(with_recorder: bool, duration: float, config: str) -> Dict
     import tempfile
     from collections import Counter
 
-    from constrained_smc_ros.bag_io import topic_counts
+    from constrained_smc_ros.analysis.bag_io import topic_counts
 
     tmp = tempfile.mkdtemp(prefix="csmc_bench_bag_")
     bag = os.path.join(tmp, "bag")
-    nodes = [("manager", "constrained_smc_ros.manager_node",
+    nodes = [("manager", "constrained_smc_ros.ros.manager_node",
               ["--params-file", config, "-p", "executor:=events", "-p", "keep_running:=true",
                # as the launch does with a recorder: the motion starts once the recorder subscribes too
                "-p", f"min_subscribers:={2 if with_recorder else 1}", "--disable-external-lib-logs"])]

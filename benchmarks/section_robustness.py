@@ -14,7 +14,7 @@ from typing import Any, Dict, Tuple
 from benchmarks.common import RunOptions, Section
 from benchmarks.scenario import paper_config
 from benchmarks.tune import TUNED, config_of
-from sim_node.offline import ScenarioConfig, run_scenario
+from sim_node.loops.paper import ScenarioConfig, run_scenario
 
 NUMBER = 7
 KEY = "robustness"

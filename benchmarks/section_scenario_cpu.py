@@ -28,7 +28,7 @@ Per second of simulated motion: % of a core divided by the share of the window t
 paused (a loaded machine pauses the world, and the nodes idle meanwhile); B, C and the
 ``velocity_bounds`` messages per wall second from each manager's summary.
 
-Offline (:func:`offline_bound_stream`): the paper scenario of ``sim_node.offline`` with the
+Offline (:func:`offline_bound_stream`): the paper scenario of ``sim_node.loops.paper`` with the
 controller obeying the manager's bound stream as its ``BoundArbiter`` takes it, each message taken
 0, 1 or 2 periods late: the worst excess of the controller's bound over the true funnel.
 
@@ -57,9 +57,9 @@ from typing import TYPE_CHECKING, Any, Callable, Deque, Dict, List, Optional, Se
 from benchmarks.common import RunOptions, Section, fmt, load_avg, load_rosutil
 
 if TYPE_CHECKING:  # the offline bound stream imports these when it runs (the profiled nodes import this module)
-    from constrained_smc_ros.bound_sender import SendOnDeltaParams
-    from constrained_smc_ros.two_link import TwoLinkParams
-    from sim_node.offline import ScenarioConfig
+    from constrained_smc_ros.core.bound_sender import SendOnDeltaParams
+    from constrained_smc_ros.models.two_link_equations import TwoLinkParams
+    from sim_node.loops.paper import ScenarioConfig
 
 NUMBER = 9
 KEY = "scenario_cpu"
@@ -70,10 +70,10 @@ LAUNCH = os.path.join(REPO, "launch", "paper_scenario.sh")
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 #: node name in the report -> the module the launch script starts (``python -m MODULE``)
 NODES: Dict[str, str] = {
-    "controller": "constrained_smc_ros.controller_node",
-    "sim": "sim_node.two_link_sim_node",
-    "manager": "constrained_smc_ros.manager_node",
-    "recorder": "constrained_smc_ros.recorder_node",
+    "controller": "constrained_smc_ros.ros.controller_node",
+    "sim": "sim_node.ros.two_link_sim_node",
+    "manager": "constrained_smc_ros.ros.manager_node",
+    "recorder": "constrained_smc_ros.ros.recorder_node",
 }
 #: the last waypoint of config/two_link.yaml
 LAST_WAYPOINT = "C"
@@ -481,11 +481,11 @@ class _StreamedBoundsController:
 
     def __init__(self, cfg: "ScenarioConfig", model: "TwoLinkParams", params: "SendOnDeltaParams",
                  send_on_delta: bool, lag: int) -> None:
-        from constrained_smc_ros.bound_sender import FunnelStream
-        from constrained_smc_ros.bounds import BoundArbiter
-        from constrained_smc_ros.controller import ConstrainedController
+        from constrained_smc_ros.core.bound_sender import FunnelStream
+        from constrained_smc_ros.core.bounds import BoundArbiter
+        from constrained_smc_ros.core.controller import ConstrainedController
         from constrained_smc_ros.models.two_link import TwoLinkModel
-        from constrained_smc_ros.waypoints import WaypointSequencer, make_waypoints
+        from constrained_smc_ros.core.waypoints import WaypointSequencer, make_waypoints
 
         self.inner = ConstrainedController(cfg.smc, TwoLinkModel(model), cfg.margin_rad_s)
         # the manager's sequencer, fed the same states as the run's own, switches with it
@@ -532,7 +532,7 @@ class _StreamedBoundsController:
 
 def offline_bound_stream(params: Optional["SendOnDeltaParams"] = None, send_on_delta: bool = True,
                          lag: int = 0, cfg: Optional["ScenarioConfig"] = None) -> Dict[str, Any]:
-    """The offline paper scenario (``sim_node.offline.run_scenario``: plant, friction, payload,
+    """The offline paper scenario (``sim_node.loops.paper.run_scenario``: plant, friction, payload,
     monitor at every plant step) with the controller obeying the manager's ``velocity_bounds``
     stream as its :class:`BoundArbiter` takes it: each message taken when the controller's newest
     state is ``lag`` periods newer than the state it was computed from (0: before the next state).
@@ -541,8 +541,8 @@ def offline_bound_stream(params: Optional["SendOnDeltaParams"] = None, send_on_d
     worst excess of the controller's bound over the true funnel at the same state (rad/s), over
     the whole motion and after its first ``OFFLINE_START_S``, with the time it occurred.
     ``params`` default: the manager's defaults."""
-    from constrained_smc_ros.bound_sender import SendOnDeltaParams
-    from sim_node.offline import ScenarioConfig, run_scenario
+    from constrained_smc_ros.core.bound_sender import SendOnDeltaParams
+    from sim_node.loops.paper import ScenarioConfig, run_scenario
 
     cfg = cfg or ScenarioConfig()
     p = params or SendOnDeltaParams()

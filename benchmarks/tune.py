@@ -6,7 +6,7 @@ time to reach C over the time of a motion that rides exactly on the bound ``l`` 
 1 kHz with the paper's plant, friction and 80 kg payload,
 
 * B and C are reached with zero plant steps at or above the bound (the monitor of
-  ``sim_node.offline``) and ``max |qdot_j| / l_j <= RATIO_CAP`` (a safety distance to the bound);
+  ``sim_node.loops.paper``) and ``max |qdot_j| / l_j <= RATIO_CAP`` (a safety distance to the bound);
 * the theory's conditions hold along the run: ``a0 >= etadot_M / eta_m + mu_a`` (eq. 15, enforced
   by ``SmcParams``), ``eta > eta_m`` everywhere (eqs. 10, 12), ``max |eta_dot| <= etadot_M``
   (eq. 11; the arbiter's rise limit makes it an equality at waypoint switches),
@@ -33,9 +33,9 @@ from typing import Dict, List, Optional, Tuple
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from benchmarks.scenario import funnel_t_min  # noqa: E402
-from constrained_smc_ros.smc import SmcParams  # noqa: E402
-from constrained_smc_ros.waypoints import DEG  # noqa: E402
-from sim_node.offline import ScenarioConfig, run_scenario  # noqa: E402
+from constrained_smc_ros.core.smc import SmcParams  # noqa: E402
+from constrained_smc_ros.core.waypoints import DEG  # noqa: E402
+from sim_node.loops.paper import ScenarioConfig, run_scenario  # noqa: E402
 
 #: The set this search selected (benchmarks/REPORT.md section 5 measures it on every run).
 #: ``margin_deg_s`` is ``l - eta`` of eq. (66); the rest are :class:`SmcParams` fields.

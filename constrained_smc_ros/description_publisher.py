@@ -1,63 +1,6 @@
-"""``description_publisher``: publishes a URDF on the latched ``robot_description`` topic.
+"""Forwards to :mod:`constrained_smc_ros.ros.description_publisher` (the ``python -m constrained_smc_ros.description_publisher`` form)."""
 
-What robot_state_publisher does for the description (std_msgs/String, relative topic name,
-reliable, transient local, depth 1), without the TF part: a late subscriber (the controller with
-``model: urdf``, the ``mujoco_sim`` node, the recorder) gets the URDF whenever it joins.  Used by
-``launch/arm_scenario.sh``; with a real robot, robot_state_publisher does this job.
-
-Parameters: ``urdf_file`` (path of the URDF, read once at start-up; required).  A missing or
-unreadable file, or one that is not a URDF (root element ``<robot>``), exits 2 with one line.
-The node keeps the topic latched until SIGINT/SIGTERM.
-
-Run: ``python -m constrained_smc_ros.description_publisher --ros-args -p urdf_file:=robot.urdf``.
-"""
-
-from __future__ import annotations
-
-import xml.etree.ElementTree as ET
-from typing import List, Optional
-
-from rclpy.node import Node
-from std_msgs.msg import String
-
-from .node_common import QOS_LATCHED, ParameterError, declare, run_node
-
-
-def read_urdf(path: str) -> "tuple[str, str]":
-    """``(text, robot name)`` of a URDF file; ``ParameterError`` naming the file if it is not one."""
-    try:
-        with open(path, encoding="utf-8") as f:
-            text = f.read()
-    except OSError as exc:
-        raise ParameterError(f"parameter 'urdf_file': cannot read {path!r}: {exc.strerror or exc}") from None
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise ParameterError(f"parameter 'urdf_file': {path!r} is not XML: {exc}") from None
-    if root.tag != "robot":
-        raise ParameterError(f"parameter 'urdf_file': {path!r} is not a URDF (root <{root.tag}>, not <robot>)")
-    return text, str(root.get("name", ""))
-
-
-class DescriptionPublisher(Node):
-    """One latched String message: the URDF."""
-
-    def __init__(self) -> None:
-        super().__init__("robot_description_publisher")
-        path = str(declare(self, "urdf_file", "", "URDF file to publish on robot_description (required)", True))
-        if not path:
-            raise ParameterError("parameter 'urdf_file' is required (the URDF to publish)")
-        text, robot = read_urdf(path)
-        self._pub = self.create_publisher(String, "robot_description", QOS_LATCHED)
-        self._pub.publish(String(data=text))
-        self.get_logger().info(f"publishing robot_description of robot '{robot}' ({len(text)} characters, "
-                               f"{path}) on {self._pub.topic_name}, latched")
-
-
-def main(args: Optional[List[str]] = None) -> int:
-    """``ros2 run constrained_smc_ros description_publisher``."""
-    return run_node(DescriptionPublisher, args)
-
+from constrained_smc_ros.ros.description_publisher import main
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    main()

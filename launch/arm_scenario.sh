@@ -100,9 +100,9 @@ csmc_python
 read -r -d '' setup_code <<'EOF'
 import json, math, os, shlex, sys
 import xml.etree.ElementTree as ET
-from constrained_smc_ros.robots import preset_urdf_path
-from constrained_smc_ros.waypoints import load_joint_waypoints
-from sim_node.offline_arm import CONTROLLER_NODE, SIM_NODE, ros_parameters
+from constrained_smc_ros.models.presets import preset_urdf_path
+from constrained_smc_ros.core.waypoints import load_joint_waypoints
+from sim_node.loops.arm import CONTROLLER_NODE, SIM_NODE, ros_parameters
 
 robot, urdf, waypoints, config, mass_scale, friction, damping, rate = sys.argv[1:9]
 def fail(text):
@@ -195,11 +195,11 @@ if [ "$record" = 1 ]; then
   csmc_start_recorder "[joint_states, effort_controller/commands, controller_state, brake, /diagnostics, robot_description]"
 fi
 # the URDF, latched: the simulator and the controller build their models when it arrives
-csmc_start description constrained_smc_ros.description_publisher --ros-args "${remap[@]}" -p "urdf_file:=$urdf"
-csmc_start sim sim_node.mujoco_sim_node "${ros_args[@]}" "${sim_args[@]}"
-csmc_start controller constrained_smc_ros.controller_node "${ros_args[@]}" "${ctrl_args[@]}"
+csmc_start description constrained_smc_ros.ros.description_publisher --ros-args "${remap[@]}" -p "urdf_file:=$urdf"
+csmc_start sim sim_node.ros.mujoco_sim_node "${ros_args[@]}" "${sim_args[@]}"
+csmc_start controller constrained_smc_ros.ros.controller_node "${ros_args[@]}" "${ctrl_args[@]}"
 csmc_recorder_gate
-csmc_start manager constrained_smc_ros.manager_node "${ros_args[@]}" "${mgr_args0[@]}" -p "summary_path:=$summary" \
+csmc_start manager constrained_smc_ros.ros.manager_node "${ros_args[@]}" "${mgr_args0[@]}" -p "summary_path:=$summary" \
   "${mgr_args[@]}"
 csmc_wait_manager
 

@@ -160,7 +160,7 @@ csmc_stop_all() {  # SIGINT to every node, SIGKILL to those still alive after 5 
 csmc_start_recorder() {  # wait_for_topics: the recorder subscribes before anything moves
   bag="${bag:-$run_dir/bag}"
   if [ -e "$bag" ]; then echo "error: bag folder $bag exists already" >&2; exit 2; fi
-  csmc_start recorder constrained_smc_ros.recorder_node "${ros_args[@]}" -p "bag_path:=$bag" \
+  csmc_start recorder constrained_smc_ros.ros.recorder_node "${ros_args[@]}" -p "bag_path:=$bag" \
     -p "wait_for_topics:=$1"
   # the recorder subscribes before anything moves, so the bag holds the whole run
   local recorder_pid="${pids[-1]}" ready_deadline=$((SECONDS + 30))

@@ -68,10 +68,10 @@ csmc_processes
 if [ "$record" = 1 ]; then
   csmc_start_recorder "[joint_states, effort_controller/commands, controller_state, brake, /diagnostics]"
 fi
-csmc_start sim sim_node.two_link_sim_node "${ros_args[@]}" "${sim_args[@]}"
-csmc_start controller constrained_smc_ros.controller_node "${ros_args[@]}" "${ctrl_args[@]}"
+csmc_start sim sim_node.ros.two_link_sim_node "${ros_args[@]}" "${sim_args[@]}"
+csmc_start controller constrained_smc_ros.ros.controller_node "${ros_args[@]}" "${ctrl_args[@]}"
 csmc_recorder_gate
-csmc_start manager constrained_smc_ros.manager_node "${ros_args[@]}" -p "summary_path:=$summary" "${mgr_args[@]}"
+csmc_start manager constrained_smc_ros.ros.manager_node "${ros_args[@]}" -p "summary_path:=$summary" "${mgr_args[@]}"
 csmc_wait_manager
 
 read -r -d '' report <<'EOF'

@@ -7,19 +7,19 @@ venv="$root/.venv"
 stamp="$venv/.csmc_requirements.sha256"
 want="$(cat "$root/requirements.txt" "$root/requirements-arm.txt" "$root/requirements-dev.txt" | sha256sum | cut -d' ' -f1)"
 build_compiled() {  # Algorithm 1's hot loop in C, built in place; rebuilt when its source changes
-  local src="$root/constrained_smc_ros/_algorithm1.c" cstamp="$venv/.csmc_algorithm1.sha256" csum so
+  local src="$root/constrained_smc_ros/core/_algorithm1.c" cstamp="$venv/.csmc_algorithm1.sha256" csum so
   csum="$(cat "$src" "$root/setup.py" | sha256sum | cut -d' ' -f1)"
-  so="$(ls "$root"/constrained_smc_ros/_algorithm1.*.so 2>/dev/null | head -n1 || true)"
+  so="$(ls "$root"/constrained_smc_ros/core/_algorithm1.*.so 2>/dev/null | head -n1 || true)"
   if [ -n "$so" ] && [ -f "$cstamp" ] && [ "$(cat "$cstamp")" = "$csum" ]; then
     return 0
   fi
   local tmp
   tmp="$(mktemp -d)"
   if (cd "$root" && "$venv/bin/python" setup.py -q build_ext --inplace -b "$tmp/lib" -t "$tmp/tmp") >"$tmp/log" 2>&1 \
-      && ls "$root"/constrained_smc_ros/_algorithm1.*.so >/dev/null 2>&1; then
+      && ls "$root"/constrained_smc_ros/core/_algorithm1.*.so >/dev/null 2>&1; then
     echo "$csum" > "$cstamp"
   else
-    echo "warning: could not compile constrained_smc_ros/_algorithm1.c (a C compiler is needed);" \
+    echo "warning: could not compile constrained_smc_ros/core/_algorithm1.c (a C compiler is needed);" \
          "the controller runs its Python reference, 3 to 4 times slower per step:" >&2
     tail -n 5 "$tmp/log" >&2
   fi

@@ -1,11 +1,11 @@
 """What the controller needs of a nominal robot model.
 
-The controller (:mod:`constrained_smc_ros.controller`) runs one Algorithm 1 channel per joint
+The controller (:mod:`constrained_smc_ros.core.controller`) runs one Algorithm 1 channel per joint
 and maps the virtual inputs ``nu`` (rad/s^2) to torques by computed torque, the general form
 of eq. (62): ``tau = M(q) nu + C(q, qdot) qdot + g(q)`` (N m), plus whatever the model knows of
 its joint friction.  A model has a fixed joint order (the controller's ``joints``, the command
 order), per-joint limits from its description, and the few terms the robustness check
-(:mod:`constrained_smc_ros.robustness`) needs.
+(:mod:`constrained_smc_ros.core.robustness`) needs.
 
 Units: rad (m for a prismatic joint), rad/s, rad/s^2, N m (N), kg m^2.
 """

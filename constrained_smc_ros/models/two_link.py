@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from typing import List, Optional, Sequence
 
-from .. import two_link as tl
-from .base import RobotModel
+from constrained_smc_ros.models import two_link_equations as tl
+from constrained_smc_ros.models.base import RobotModel
 
 INF = math.inf
 

@@ -21,8 +21,8 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 import pinocchio as pin
 
-from .. import compiled
-from .base import RobotModel, check_vector
+from constrained_smc_ros.core import compiled
+from constrained_smc_ros.models.base import RobotModel, check_vector
 
 INF = math.inf
 #: writes q, qdot, nu into the one buffer rnea reads (a plain copy; None: numpy's slice assignment)

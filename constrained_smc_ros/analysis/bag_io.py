@@ -1,0 +1,506 @@
+"""Read a rosbag2 bag of a ROS run (recorded by ``run_recorder``) back into a :class:`Trace`.
+
+Time base and alignment (the choices made here):
+
+* The trace's time axis is the ``joint_states`` header stamp (simulation time, s), one trace
+  sample per ``joint_states`` message (``grid="joint_states"``, the default): the measured
+  ``q``, ``q_dot`` and applied ``tau`` are never interpolated.
+* Topics without a header (``controller_state``, ``joint_reference``, ``payload``,
+  ``manager_status``) carry only the recorder's receive time.  Receive times are mapped onto the
+  stamp clock by interpolating the (receive time -> stamp) pairs of ``joint_states``, so the
+  mapping holds even when the simulator runs slower or faster than real time.
+* ``controller_state`` and ``joint_reference`` are then sampled with a causal zero-order hold:
+  each trace sample takes the latest message received at or before it.  With a decimated
+  ``controller_state`` the bounds, manifolds, sigmas and modes are held between its messages
+  (lag <= one ``controller_state`` period plus transport latency, ~0.5 ms).  Before the first
+  message, floats are NaN and the mode is -1 (unknown).
+* ``grid="controller_state"`` instead puts one sample per ``controller_state`` message (the
+  controller rate) and interpolates ``q``, ``q_dot`` and ``tau`` linearly between ``joint_states``.
+* ``window="run"`` (default) keeps the samples from the first ``manager_status`` with state
+  ``running`` (else the first ``joint_states``) to the instant the last waypoint was reached
+  (else the end); ``t = 0`` at the start of the window.  ``window="all"`` keeps everything,
+  ``t = 0`` at the first ``joint_states``.
+* Joints (any N): the controlled joints, in command order, are taken from the first source that
+  names them: the ``joints`` of ``manager_status``; else the names of the first
+  ``joint_reference`` (the manager publishes the controlled joints in command order); else the
+  controller's ``/diagnostics`` (its ``bound.<joint>.upper`` keys, in its joint order); else every
+  name of the first ``joint_states``.  Each ``joint_states`` message is read by name, so extra
+  joints (a gripper's) are ignored; a message in which a controlled joint is missing or named
+  twice, or that has fewer positions than names, is skipped.  ``controller_state`` must have one
+  row per controlled joint (``N = len(data) // 10``); with another count it is left out (a
+  warning), so bounds, manifolds and modes are unknown.
+* Two-link paper trace or joint-space trace: with two joints and a ``manager_status`` that does
+  not say ``"waypoint_space": "joint"``, the trace is the paper's (the end effector and the
+  waypoints in Cartesian coordinates by the forward kinematics of ``model``, eq. 72; Fig. 2).
+  Otherwise the waypoints are kept in joint space (``Trace.waypoint_q``) and there is no end
+  effector position.
+* Waypoints: each distinct ``joint_reference`` is a target; the start waypoint is the measured
+  position at ``t = 0`` (named ``A`` before a ``B`` in the paper's trace, else ``start``, as the
+  joint-space sequencer names it).  Names come from ``manager_status`` (``active``/``reached``),
+  else letters.  A waypoint's instant is its ``manager_status.reached`` time when that lies
+  within the recorded stamps (same clock), else the mapped receive time of the first status
+  reporting it.  The payload instant is the first ``payload`` message with a non-zero force; its
+  link is the status's ``payload_link``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import warnings
+from typing import Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+from constrained_smc_ros.analysis.trace import Trace
+from constrained_smc_ros.models.two_link_equations import TwoLinkParams, forward_kinematics
+from constrained_smc_ros.core.waypoints import START_NAME, joint_indices
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+#: controller_state fields this reader uses (docs/topics.md); the layout label gives their order
+STATE_FIELDS = ("mode", "sigma_r", "sigma_c1", "sigma_c2", "l_upper", "l_lower", "eta_upper", "eta_lower",
+                "nu", "tau")
+
+_TS = None
+
+
+def _typestore():
+    global _TS
+    if _TS is None:
+        _TS = get_typestore(Stores.ROS2_JAZZY)
+    return _TS
+
+
+def topic_counts(bag_path: PathLike) -> Dict[str, int]:
+    """Messages per topic in the bag (fully qualified names, e.g. ``/joint_states``)."""
+    with Reader(os.fspath(bag_path)) as reader:
+        return {name: info.msgcount for name, info in reader.topics.items()}
+
+
+def _pick(topics: Sequence[str], name: str, namespace: Optional[str]) -> Optional[str]:
+    """The bag topic for relative ``name``: ``/<namespace>/<name>`` or the only one ending in it."""
+    if namespace is not None:
+        full = "/" + "/".join(p for p in (namespace.strip("/"), name) if p)
+        return full if full in topics else None
+    if "/" + name in topics:
+        return "/" + name
+    cands = [t for t in topics if t.endswith("/" + name)]
+    if len(cands) > 1:
+        raise ValueError(f"several topics end in {name!r}: {sorted(cands)}; pass namespace=")
+    return cands[0] if cands else None
+
+
+def _read(reader: Reader, topic: Optional[str]) -> List[Tuple[int, object]]:
+    """``(receive time ns, message)`` of one topic, in time order."""
+    if topic is None:
+        return []
+    ts = _typestore()
+    conns = [c for c in reader.connections if c.topic == topic]
+    return [(t, ts.deserialize_cdr(raw, c.msgtype)) for c, t, raw in reader.messages(connections=conns)]
+
+
+def diagnostic_values(bag_path: PathLike, status_name: str = "constrained SMC",
+                      namespace: Optional[str] = None) -> List[Tuple[int, Dict[str, str]]]:
+    """``(receive time ns, {key: value})`` of every ``/diagnostics`` status whose name contains
+    ``status_name`` (default: the controller's), in time order; ``namespace`` selects the statuses
+    whose ``hardware_id`` is that namespace (the controller puts its namespace there)."""
+    with Reader(os.fspath(bag_path)) as reader:
+        diags = _read(reader, "/diagnostics" if "/diagnostics" in reader.topics else None)
+    want = None if namespace is None else "/" + namespace.strip("/")
+    return [(t, {kv.key: kv.value for kv in st.values}) for t, msg in diags for st in msg.status
+            if status_name in st.name and (want is None or st.hardware_id == want)]
+
+
+class _Clock:
+    """Maps recorder receive times (ns) onto the ``joint_states`` stamp clock (s)."""
+
+    def __init__(self, recv_ns: np.ndarray, stamp_s: np.ndarray) -> None:
+        order = np.argsort(recv_ns, kind="stable")
+        self.origin_ns = int(recv_ns[order][0])
+        # relative integer ns before the float conversion: epoch ns in float64 would lose 256 ns
+        self.recv = (recv_ns[order].astype(np.int64) - self.origin_ns).astype(np.float64)
+        self.stamp = stamp_s[order]
+
+    def __call__(self, recv_ns: Union[int, np.ndarray]) -> np.ndarray:
+        x = (np.asarray(recv_ns, dtype=np.int64) - self.origin_ns).astype(np.float64)
+        out = np.interp(x, self.recv, self.stamp)
+        before, after = x < self.recv[0], x > self.recv[-1]
+        out = np.where(before, self.stamp[0] + (x - self.recv[0]) * 1e-9, out)
+        return np.where(after, self.stamp[-1] + (x - self.recv[-1]) * 1e-9, out)
+
+
+def _state_matrix(msg, n_joints: int) -> Optional[Dict[str, np.ndarray]]:
+    """``controller_state`` as ``{field: per-joint array}``; None if it is not ``n_joints`` rows
+    of the fields named in its layout (or of :data:`STATE_FIELDS` without a layout)."""
+    dims = msg.layout.dim
+    data = np.asarray(msg.data, dtype=float)
+    if len(dims) >= 2:
+        n, k = int(dims[0].size), int(dims[1].size)
+        names = [s.strip() for s in dims[1].label.split(",")] if "," in dims[1].label else list(STATE_FIELDS)
+    else:
+        k = len(STATE_FIELDS)
+        n, names = data.size // k, list(STATE_FIELDS)
+    if n != n_joints or len(names) != k or data.size < n * k:
+        return None
+    m = data[: n * k].reshape(n, k)
+    return {name: m[:, i] for i, name in enumerate(names)}
+
+
+def _status_names(statuses: List[Tuple[float, dict]]) -> Tuple[List[str], Dict[str, Tuple[float, float]]]:
+    """Target names in order and ``{name: (reported t_s, mapped receive time s)}`` of first report."""
+    names: List[str] = []
+    reached: Dict[str, Tuple[float, float]] = {}
+    for t_map, st in statuses:
+        active = st.get("active")
+        if isinstance(active, str) and active and active not in names:
+            names.append(active)
+        rd = st.get("reached")
+        if isinstance(rd, dict):
+            for name, t_rep in sorted(rd.items(), key=lambda kv: float(kv[1])):
+                if name not in names:
+                    names.append(name)
+                if name not in reached:
+                    reached[name] = (float(t_rep), float(t_map))
+    return names, reached
+
+
+def _diagnostic_joints(diags: List[Tuple[int, object]]) -> Optional[List[str]]:
+    """The controller's joints from its diagnostics (``bound.<joint>.upper`` keys, in order)."""
+    for _, msg in diags:
+        for status in msg.status:
+            joints = [kv.key[len("bound."):-len(".upper")] for kv in status.values
+                      if kv.key.startswith("bound.") and kv.key.endswith(".upper")]
+            if joints:
+                return joints
+    return None
+
+
+def _controlled_joints(statuses: List[Tuple[float, dict]], ref, diags, js) -> List[str]:
+    """The controlled joints in command order (the module docstring's rule)."""
+    for _, st in statuses:
+        joints = st.get("joints")
+        if isinstance(joints, list) and joints and all(isinstance(j, str) for j in joints):
+            return list(joints)
+    for _, m in ref:
+        if len(m.name) and len(m.name) == len(m.position):
+            return list(m.name)
+    from_diag = _diagnostic_joints(diags)
+    if from_diag:
+        return from_diag
+    for _, m in js:
+        if len(m.name):
+            return list(m.name)
+    return []
+
+
+class _Selector:
+    """Rows of the controlled joints, by name, from JointState messages (indices cached per name list)."""
+
+    def __init__(self, joints: Sequence[str]) -> None:
+        self.joints = list(joints)
+        self._cache: Dict[Tuple[str, ...], Optional[Tuple[int, ...]]] = {}
+
+    def index(self, msg) -> Optional[Tuple[int, ...]]:
+        key = tuple(msg.name)
+        if key not in self._cache:
+            try:
+                self._cache[key] = joint_indices(key, self.joints) if key else None
+            except ValueError:
+                self._cache[key] = None
+        return self._cache[key]
+
+    @staticmethod
+    def pick(values, idx: Tuple[int, ...], n_names: int) -> np.ndarray:
+        """``values[idx]``, or NaN where the message does not carry that array in full."""
+        if len(values) != n_names:
+            return np.full(len(idx), math.nan)
+        return np.asarray(values, dtype=float)[list(idx)]
+
+
+def read_trace(bag_path: PathLike, grid: str = "joint_states", window: str = "run",
+               model: TwoLinkParams = TwoLinkParams(), namespace: Optional[str] = None) -> Trace:
+    """Rebuild a :class:`Trace` of N joints from a bag; see the module docstring for the joint
+    names, the time alignment and the two kinds of trace.
+
+    Args:
+        bag_path: bag directory (or its ``.mcap`` file).
+        grid: ``"joint_states"`` (one sample per joint state) or ``"controller_state"``.
+        window: ``"run"`` (running -> last waypoint) or ``"all"``.
+        model: link lengths for the end-effector position of the paper's trace (eq. 72).
+        namespace: the robot namespace if the bag holds several (``"robot1"``).
+
+    Raises:
+        ValueError: no ``joint_states`` with positions of the controlled joints, or a bad
+            ``grid``/``window``.
+    """
+    if grid not in ("joint_states", "controller_state"):
+        raise ValueError(f"grid must be 'joint_states' or 'controller_state', got {grid!r}")
+    if window not in ("run", "all"):
+        raise ValueError(f"window must be 'run' or 'all', got {window!r}")
+    with Reader(os.fspath(bag_path)) as reader:
+        topics = list(reader.topics)
+        js_all = _read(reader, _pick(topics, "joint_states", namespace))
+        cs = _read(reader, _pick(topics, "controller_state", namespace))
+        ref = _read(reader, _pick(topics, "joint_reference", namespace))
+        pay = _read(reader, _pick(topics, "payload", namespace))
+        status = _read(reader, _pick(topics, "manager_status", namespace))
+        diags = _read(reader, "/diagnostics" if "/diagnostics" in topics else None)
+
+    statuses_raw: List[Tuple[int, dict]] = []
+    for t, m in status:
+        try:
+            st = json.loads(m.data)
+        except ValueError:
+            continue
+        if isinstance(st, dict):
+            statuses_raw.append((t, st))
+    joints = _controlled_joints([(0.0, st) for _, st in statuses_raw], ref, diags, js_all)
+    k = len(joints)
+    sel = _Selector(joints)
+    js = []
+    for t, m in js_all:
+        idx = sel.index(m)
+        if idx is not None and len(m.position) == len(m.name):
+            js.append((t, m, idx))
+    if not js:
+        raise ValueError(f"{os.fspath(bag_path)!r} has no joint_states with positions of the joints {joints}")
+    recv = np.array([t for t, _, _ in js], dtype=np.int64)
+    stamp = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m, _ in js])
+    if not np.all(np.diff(stamp) >= 0.0) or np.all(stamp == stamp[0]):
+        stamp = (recv - recv[0]) * 1e-9  # unstamped or non-monotonic: fall back to the receive time
+    clock = _Clock(recv, stamp)
+    q = np.array([sel.pick(m.position, i, len(m.name)) for _, m, i in js]).reshape(-1, k)
+    qd = np.array([sel.pick(m.velocity, i, len(m.name)) for _, m, i in js]).reshape(-1, k)
+    eff = np.array([sel.pick(m.effort, i, len(m.name)) for _, m, i in js]).reshape(-1, k)
+
+    states = [(t, s) for t, s in ((t, _state_matrix(m, k)) for t, m in cs) if s is not None]
+    if cs and not states:
+        warnings.warn(f"controller_state of {os.fspath(bag_path)!r} does not have one row per joint of {joints}: "
+                      "bounds, manifolds and modes left out", stacklevel=2)
+    cs_t = clock(np.array([t for t, _ in states], dtype=np.int64)) if states else np.zeros(0)
+    refs: List[Tuple[int, Tuple[float, ...]]] = []
+    for t, m in ref:
+        if len(m.position) != len(m.name) and not (len(m.name) == 0 and len(m.position) == k):
+            continue
+        idx = sel.index(m) if len(m.name) else tuple(range(k))
+        if idx is not None:
+            refs.append((t, tuple(float(m.position[i]) for i in idx)))
+    ref_t = clock(np.array([t for t, _ in refs], dtype=np.int64)) if refs else np.zeros(0)
+    statuses = [(float(clock(t)), st) for t, st in statuses_raw]
+
+    # events, still on the stamp clock
+    t_running = next((t for t, st in statuses if st.get("state") == "running"), None)
+    # the manager reports its time origin as a joint-state stamp: exact, no clock mapping needed
+    t0_stamp = next((float(st["t0_stamp_s"]) for _, st in statuses
+                     if isinstance(st.get("t0_stamp_s"), (int, float))), None)
+    if t0_stamp is not None:
+        t_running = t0_stamp
+    names, reached = _status_names(statuses)
+    span = (stamp[0] - 1e-6, stamp[-1] + 1e-6)
+    if t0_stamp is not None:
+        t_reached = {n: t0_stamp + rep for n, (rep, _) in reached.items()}
+    else:
+        t_reached = {n: (rep if span[0] <= rep <= span[1] else mapped) for n, (rep, mapped) in reached.items()}
+    t_payload = None
+    for t, m in pay:
+        f = m.force
+        if abs(f.x) + abs(f.y) + abs(f.z) > 0.0:
+            t_payload = float(clock(t))
+            break
+    space = next((st["waypoint_space"] for _, st in statuses if isinstance(st.get("waypoint_space"), str)), None)
+    payload_link = next((st["payload_link"] for _, st in statuses if isinstance(st.get("payload_link"), str)), None)
+    cartesian = k == 2 and space in (None, "cartesian")
+
+    if window == "run":
+        t_start = t_running if t_running is not None else float(stamp[0])
+        t_stop = max(t_reached.values()) if t_reached else float(stamp[-1])
+    else:
+        t_start, t_stop = float(stamp[0]), float(stamp[-1])
+
+    # the sample grid
+    if grid == "joint_states":
+        keep = (stamp >= t_start - 1e-9) & (stamp <= t_stop + 1e-9)
+        tg = stamp[keep]
+        qg, qdg, effg = q[keep], qd[keep], eff[keep]
+    else:
+        keep = (cs_t >= max(t_start, stamp[0]) - 1e-9) & (cs_t <= min(t_stop, stamp[-1]) + 1e-9)
+        tg = cs_t[keep]
+        interp = lambda a: np.column_stack([np.interp(tg, stamp, a[:, j]) for j in range(k)])  # noqa: E731
+        qg, qdg, effg = interp(q), interp(qd), interp(eff)
+    if tg.size == 0:
+        raise ValueError(f"no samples between t = {t_start} s and {t_stop} s in {os.fspath(bag_path)!r}")
+
+    def hold(times: np.ndarray) -> np.ndarray:
+        """Index of the latest message at or before each grid time (-1: none yet)."""
+        return np.searchsorted(times, tg + 1e-12, side="right") - 1
+
+    nan_k = np.full(k, math.nan)
+    k_cs = hold(cs_t)
+    k_ref = hold(ref_t)
+
+    def field_of(name: str, default: np.ndarray) -> np.ndarray:
+        if not states:
+            return np.tile(default, (tg.size, 1))
+        stacked = np.array([s.get(name, default) for _, s in states], dtype=float).reshape(-1, k)
+        out = stacked[np.maximum(k_cs, 0)]
+        out[k_cs < 0] = default
+        return out
+
+    mode = field_of("mode", np.full(k, -1.0))
+    mode = np.where(np.isfinite(mode), mode, -1).astype(int)
+    cols = {f: field_of(f, nan_k) for f in ("sigma_r", "sigma_c1", "sigma_c2", "l_upper", "l_lower",
+                                             "eta_upper", "eta_lower", "tau")}
+    if not np.any(np.isfinite(effg)):
+        effg = cols["tau"]  # no effort in joint_states: use the commanded torque
+    w = np.array([refs[i][1] if i >= 0 else tuple(nan_k) for i in k_ref]).reshape(-1, k)
+
+    # waypoints: the start = measured position at t_start, then one per distinct reference
+    targets: List[Tuple[float, ...]] = []
+    for _, qr in refs:
+        if not targets or max(abs(a - b) for a, b in zip(qr, targets[-1])) > 1e-9:
+            targets.append(qr)
+    target_names = list(names[: len(targets)])
+    for i in range(len(target_names), len(targets)):
+        target_names.append(chr(ord("B") + i))
+    first = target_names[0] if target_names else "B"
+    start_name = START_NAME
+    if cartesian and len(first) == 1 and first.isalpha() and first not in "Aa":
+        start_name = chr(ord(first) - 1)
+    wp_names = [start_name] + target_names
+    start_q = tuple(float(v) for v in qg[0])
+    if cartesian:
+        wp_xy = [forward_kinematics(start_q[0], start_q[1], model)] + [forward_kinematics(a, b, model)
+                                                                       for a, b in targets]
+        trace = Trace.empty(wp_names, wp_xy, joint_names=joints, waypoint_q=[start_q] + targets)
+    else:
+        trace = Trace.empty(wp_names, [], joint_names=joints, waypoint_q=[start_q] + targets)
+    trace.payload_link = payload_link
+    t0 = t_start if window == "run" else float(stamp[0])
+    tl = (tg - t0).tolist()
+    rows = {name: [tuple(r) for r in a.tolist()] for name, a in (
+        ("q", qg), ("qd", qdg), ("w", w), ("tau", effg), *((f, cols[f]) for f in cols if f != "tau"))}
+    modes = [tuple(r) for r in mode.tolist()]
+    for i in range(tg.size):
+        qi = rows["q"][i]
+        ee = forward_kinematics(qi[0], qi[1], model) if cartesian else None
+        trace.append(tl[i], qi, rows["qd"][i], rows["w"][i], rows["l_upper"][i], rows["l_lower"][i],
+                     rows["eta_upper"][i], rows["eta_lower"][i], rows["tau"][i], modes[i],
+                     rows["sigma_r"][i], rows["sigma_c1"][i], rows["sigma_c2"][i], ee)
+    trace.t_payload = None if t_payload is None else t_payload - t0
+    trace.t_waypoints = {n: t - t0 for n, t in t_reached.items()}
+    return trace
+
+
+def robot_description(bag_path: PathLike, namespace: Optional[str] = None) -> Optional[str]:
+    """The last ``robot_description`` (URDF text) recorded in the bag, or None."""
+    with Reader(os.fspath(bag_path)) as reader:
+        msgs = _read(reader, _pick(list(reader.topics), "robot_description", namespace))
+    return msgs[-1][1].data if msgs else None
+
+
+def write_trace_bag(trace: Trace, bag_path: PathLike, t0_ns: int = 1_700_000_000_000_000_000,
+                    controller_decimation: int = 1, namespace: str = "",
+                    extra_joints: Sequence[str] = (), robot_description: Optional[str] = None) -> Dict[str, int]:
+    """Write ``trace`` as the topics of a ROS run (docs/topics.md layouts) into a new MCAP bag.
+
+    For replaying an offline run in Foxglove/PlotJuggler and for testing :func:`read_trace`.
+    Joints: ``trace.joint_names``, or ``joint1`` .. ``jointN``.  ``joint_states`` are stamped with
+    the trace time and carry ``extra_joints`` first (position, velocity, effort 0: a gripper's
+    joints that a reader must skip); every message's receive time is ``t0_ns + t``;
+    ``controller_state`` (N rows of :data:`STATE_FIELDS`) is written every
+    ``controller_decimation`` samples; ``manager_status`` is written at ``running``, at each
+    waypoint reached and at ``done``, with the joints, the waypoint space (``cartesian`` for the
+    paper's trace, else ``joint``) and the payload link; ``robot_description`` (a URDF), if
+    given, once at the start.  Returns the messages written per topic.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    if len(trace) == 0:
+        raise ValueError("the trace has no samples")
+    if controller_decimation < 1:
+        raise ValueError(f"controller_decimation must be >= 1, got {controller_decimation!r}")
+    ts = _typestore()
+    T = ts.types
+    Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    JointState, F64 = T["sensor_msgs/msg/JointState"], T["std_msgs/msg/Float64MultiArray"]
+    Layout, Dim = T["std_msgs/msg/MultiArrayLayout"], T["std_msgs/msg/MultiArrayDimension"]
+    String, Wrench, Vector3 = T["std_msgs/msg/String"], T["geometry_msgs/msg/Wrench"], T["geometry_msgs/msg/Vector3"]
+    prefix = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    n = trace.n_joints
+    names = list(trace.joint_names) if trace.joint_names else [f"joint{j + 1}" for j in range(n)]
+    extra = [str(e) for e in extra_joints]
+    state_names = extra + names
+    zeros = [0.0] * len(extra)
+    cartesian = trace.is_paper_two_link
+    k_fields = len(STATE_FIELDS)
+    layout = Layout(dim=[Dim(label="joint", size=n, stride=n * k_fields),
+                         Dim(label=",".join(STATE_FIELDS), size=k_fields, stride=1)], data_offset=0)
+    counts: Dict[str, int] = {}
+    with Writer(os.fspath(bag_path), version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {}
+        for topic, msgtype in (("joint_states", "sensor_msgs/msg/JointState"),
+                               ("controller_state", "std_msgs/msg/Float64MultiArray"),
+                               ("joint_reference", "sensor_msgs/msg/JointState"),
+                               ("payload", "geometry_msgs/msg/Wrench"),
+                               ("manager_status", "std_msgs/msg/String")):
+            conns[topic] = (writer.add_connection(f"{prefix}/{topic}", msgtype, typestore=ts), msgtype)
+            counts[f"{prefix}/{topic}"] = 0
+
+        def put(topic: str, t_s: float, msg: object) -> None:
+            conn, msgtype = conns[topic]
+            writer.write(conn, t0_ns + int(round(t_s * 1e9)), ts.serialize_cdr(msg, msgtype))
+            counts[f"{prefix}/{topic}"] += 1
+
+        def status(state: str, t_s: float, reached: Dict[str, float], active: str) -> None:
+            put("manager_status", t_s, String(data=json.dumps(
+                {"state": state, "active": active, "reached": reached, "t_s": t_s, "joints": names,
+                 "waypoint_space": "cartesian" if cartesian else "joint", "payload_link": trace.payload_link})))
+
+        def array(values: Sequence[float]) -> np.ndarray:
+            return np.array(list(zeros) + list(values), dtype=float)
+
+        if robot_description is not None:
+            conn = writer.add_connection(f"{prefix}/robot_description", "std_msgs/msg/String", typestore=ts)
+            writer.write(conn, t0_ns + int(round(trace.t[0] * 1e9)),
+                         ts.serialize_cdr(String(data=robot_description), "std_msgs/msg/String"))
+            counts[f"{prefix}/robot_description"] = 1
+        targets = trace.waypoint_names[1:]
+        events = sorted(trace.t_waypoints.items(), key=lambda kv: kv[1])
+        reached: Dict[str, float] = {}
+        status("running", trace.t[0], {}, targets[0] if targets else "")
+        last_w = None
+        payload_done = False
+        marker = (0.0, -1.0, 0.0) if cartesian else (0.0, 0.0, -1.0)  # any non-zero force
+        for k, t in enumerate(trace.t):
+            while events and events[0][1] <= t:
+                name, tw = events.pop(0)
+                reached[name] = tw
+                nxt = [w for w in targets if w not in reached]
+                status("done" if not nxt else "running", tw, dict(reached), nxt[0] if nxt else name)
+            if trace.t_payload is not None and not payload_done and trace.t_payload <= t:
+                put("payload", trace.t_payload, Wrench(force=Vector3(x=marker[0], y=marker[1], z=marker[2]),
+                                                       torque=Vector3(x=0.0, y=0.0, z=0.0)))
+                payload_done = True
+            if trace.w[k] != last_w:
+                last_w = trace.w[k]
+                put("joint_reference", t, JointState(
+                    header=Header(stamp=Time(sec=0, nanosec=0), frame_id=""), name=names,
+                    position=np.array(trace.w[k], dtype=float), velocity=np.zeros(0), effort=np.zeros(0)))
+            sec = int(math.floor(t))
+            put("joint_states", t, JointState(
+                header=Header(stamp=Time(sec=sec, nanosec=int(round((t - sec) * 1e9))), frame_id=""),
+                name=state_names, position=array(trace.q[k]), velocity=array(trace.q_dot[k]),
+                effort=array(trace.tau[k])))
+            if k % controller_decimation == 0:
+                rows = [[trace.mode[k][j], trace.sigma_r[k][j], trace.sigma_c1[k][j], trace.sigma_c2[k][j],
+                         trace.l_upper[k][j], trace.l_lower[k][j], trace.eta_upper[k][j], trace.eta_lower[k][j],
+                         0.0, trace.tau[k][j]] for j in range(n)]
+                put("controller_state", t, F64(layout=layout, data=np.array(rows, dtype=float).ravel()))
+        for name, tw in events:  # reached after the last sample
+            reached[name] = tw
+            status("done", tw, dict(reached), name)
+    return counts
