@@ -9,16 +9,15 @@ import math
 import signal
 
 import pytest
+from controller_harness import CONTROLLER, Robot, assert_close, close_all, joint_state, send_until_counted, wait_diag
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
+from rosutil import NodeProcess, wait_for
 from std_msgs.msg import Float64MultiArray, String
 
 from constrained_smc_ros.core.controller import ConstrainedController
-from constrained_smc_ros.models.urdf import UrdfModel
-from constrained_smc_ros.models.presets import PRESET_JOINTS, preset_urdf
 from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
-from rosutil import NodeProcess, wait_for
-from test_faults import CONTROLLER, Robot, assert_close, close_all, joint_state, send_until_counted, wait_diag
+from constrained_smc_ros.models.presets import PRESET_JOINTS, preset_urdf
+from constrained_smc_ros.models.urdf import UrdfModel
 
 pytestmark = pytest.mark.ros
 

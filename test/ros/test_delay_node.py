@@ -7,18 +7,26 @@ from __future__ import annotations
 import time
 
 import pytest
+from controller_harness import (
+    MODEL,
+    WARN,
+    Robot,
+    assert_close,
+    close_all,
+    expected_tau,
+    running,
+    start_controller,
+    wait_diag,
+)
+from rosutil import wait_for
 from std_msgs.msg import Float64MultiArray
 
 from constrained_smc_ros.core.command_validity import command_hold_s
 from constrained_smc_ros.core.controller import ConstrainedController
-from constrained_smc_ros.models.two_link import TwoLinkModel
-from constrained_smc_ros.ros.node_common import VALID_FOR_PREFIX
 from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
 from constrained_smc_ros.core.waypoints import PAPER_MARGIN_RAD_S
-
-from rosutil import wait_for
-from test_faults import (MODEL, WARN, Robot, assert_close, close_all, expected_tau, running, start_controller,
-                         wait_diag)
+from constrained_smc_ros.models.two_link import TwoLinkModel
+from constrained_smc_ros.ros.node_common import VALID_FOR_PREFIX
 
 pytestmark = pytest.mark.ros
 

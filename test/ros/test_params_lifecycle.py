@@ -10,18 +10,29 @@ import time
 from typing import List, Tuple
 
 import pytest
+from controller_harness import (
+    CONTROLLER,
+    MODEL,
+    SIM,
+    Q,
+    Robot,
+    all_finite_commands,
+    assert_close,
+    close_all,
+    expected_tau,
+    running,
+    start_controller,
+)
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
+from rosutil import PYTHON, REPO, NodeProcess, Probe, wait_for
 from sensor_msgs.msg import JointState
+from system_util import joint_state_row, start_system
 
 from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
 from constrained_smc_ros.models.two_link_equations import gravity
-from rosutil import PYTHON, REPO, NodeProcess, Probe, wait_for
-from system_util import joint_state_row, start_system
-from test_faults import (CONTROLLER, MODEL, OK, Q, SIM, Robot, all_finite_commands, assert_close, close_all,
-                         expected_tau, running, start_controller, wait_diag)
 
 pytestmark = pytest.mark.ros
 

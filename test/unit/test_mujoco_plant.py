@@ -3,51 +3,15 @@ on the URDF, the mismatch terms, the payload's joint torques J^T w, the brake, j
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import mujoco
 import numpy as np
 import pytest
 
 pin = pytest.importorskip("pinocchio")
 
+from arm_models import PANDA, PANDA_ARM, PANDA_Q0, UR5, UR5_ARM, pin_model, pin_q, pin_v_index
+
 from sim_node.plants.mujoco_arm import MAX_TIMESTEP_S, Mismatch, MujocoPlant, PlantConfigError  # noqa: E402
-
-
-
-def _robots_dir() -> Path:
-    """example-robot-data's robots, in site-packages/cmeel.prefix (no loader package needed)."""
-    for p in map(Path, sys.path):
-        d = p / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
-        if d.is_dir():
-            return d
-    pytest.skip("example-robot-data is not installed", allow_module_level=True)
-
-
-ROBOTS = _robots_dir()
-PANDA = (ROBOTS / "panda_description" / "urdf" / "panda.urdf").read_text()
-UR5 = (ROBOTS / "ur_description" / "urdf" / "ur5_robot.urdf").read_text()
-PANDA_ARM = [f"panda_joint{i}" for i in range(1, 8)]
-UR5_ARM = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
-PANDA_Q0 = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
-
-
-def pin_model(urdf: str):
-    model = pin.buildModelFromXML(urdf)
-    return model, model.createData()
-
-
-def pin_q(model, names, values) -> np.ndarray:
-    """A Pinocchio configuration from joint values by name (every joint here has nq = 1)."""
-    q = pin.neutral(model)
-    for name, v in zip(names, values):
-        q[model.joints[model.getJointId(name)].idx_q] = v
-    return q
-
-
-def pin_v_index(model, names):
-    return [model.joints[model.getJointId(n)].idx_v for n in names]
 
 
 def random_pose(plant: MujocoPlant, rng) -> np.ndarray:
