@@ -57,13 +57,11 @@ from rosbags.typesys import Stores, get_typestore
 
 from constrained_smc_ros.analysis.trace import Trace
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams, forward_kinematics
+from constrained_smc_ros.core.controller_state import STATE_FIELDS
 from constrained_smc_ros.core.waypoints import START_NAME, joint_indices
 
 PathLike = Union[str, "os.PathLike[str]"]
 
-#: controller_state fields this reader uses (docs/topics.md); the layout label gives their order
-STATE_FIELDS = ("mode", "sigma_r", "sigma_c1", "sigma_c2", "l_upper", "l_lower", "eta_upper", "eta_lower",
-                "nu", "tau")
 
 _TS = None
 

@@ -27,11 +27,11 @@ import numpy as np
 from constrained_smc_ros.core.controller import per_joint
 from constrained_smc_ros.models import RobotModel
 from constrained_smc_ros.models.two_link import TwoLinkModel
+from constrained_smc_ros.core.paper import GRAVITY_M_S2
 from constrained_smc_ros.core.smc import SmcParams
 
 _SQRT2 = math.sqrt(2.0)
 #: Standard gravity, m/s^2: the weight of a payload when the model does not say its gravity.
-STANDARD_GRAVITY = 9.81
 #: ``k_r T / margin`` above which :func:`check_gains` reports "error" and "warn".
 KT_ERROR_RATIO = 1.0
 KT_WARN_RATIO = 0.75
@@ -180,7 +180,7 @@ def _gravity_vector(model: RobotModel) -> Optional[np.ndarray]:
     if grav is not None:
         return np.array(grav.linear, dtype=float)
     if isinstance(model, TwoLinkModel):
-        return np.array((0.0, -STANDARD_GRAVITY, 0.0))  # eq. (70): gravity along -y
+        return np.array((0.0, -GRAVITY_M_S2, 0.0))  # eq. (70): gravity along -y
     return None
 
 
@@ -347,7 +347,7 @@ def derive_channel_bounds(model: RobotModel, unc: Uncertainty, velocity_limits: 
         if t.payload_arm is None:
             raise ValueError(f"{type(model).__name__} has no payload Jacobian: payload_kg must be 0")
         gvec = _gravity_vector(model)
-        weight = unc.payload_kg * (float(np.linalg.norm(gvec)) if gvec is not None else STANDARD_GRAVITY)
+        weight = unc.payload_kg * (float(np.linalg.norm(gvec)) if gvec is not None else GRAVITY_M_S2)
         r = r + weight * t.payload_arm
     gamma_min = 1.0 / (1.0 + eps * t.link_share.max(axis=0))
     gamma_max = 1.0 / (1.0 - eps * t.link_share.max(axis=0))

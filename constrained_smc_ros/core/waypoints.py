@@ -28,20 +28,16 @@ from typing import Any, List, Mapping, Optional, Protocol, Sequence, Tuple, Unio
 
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams, forward_kinematics, inverse_kinematics
 
-DEG = math.pi / 180.0  # rad per degree; the paper's 2 pi / 360
-GRAVITY_M_S2 = 9.81  # the paper's g, also for a joint-space payload's weight
-
-#: Table I: name, x (m), y (m).
-PAPER_WAYPOINTS: Tuple[Tuple[str, float, float], ...] = (
-    ("A", 0.9, 0.1),
-    ("B", -0.7, 0.5),
-    ("C", 0.1, 0.4),
+from constrained_smc_ros.core.paper import (  # noqa: F401 (the names this module's users import)
+    DEG,
+    GRAVITY_M_S2,
+    PAPER_FUNNEL_A_C,
+    PAPER_FUNNEL_B_C,
+    PAPER_MARGIN_RAD_S,
+    PAPER_PAYLOAD_FORCE_N,
+    PAPER_SWITCH_DISTANCE_M,
+    PAPER_WAYPOINTS,
 )
-PAPER_FUNNEL_A_C = 26.26  # deg/s per rad^2, eq. (61)
-PAPER_FUNNEL_B_C = 10.0  # deg/s, eq. (61)
-PAPER_MARGIN_RAD_S = 4.0 * DEG  # eq. (66): eta = l - 4 deg/s
-PAPER_PAYLOAD_FORCE_N = 80.0 * GRAVITY_M_S2  # F_y at WP-B
-PAPER_SWITCH_DISTANCE_M = 0.005
 
 #: name of the start waypoint of a joint-space file (its ``start``); no goal may take it
 START_NAME = "start"

@@ -53,6 +53,7 @@ from constrained_smc_ros.formats.cdr import JointState as CdrJointState
 from constrained_smc_ros.formats.cdr import JointStateReader, MalformedMessage
 from constrained_smc_ros.core.command_validity import command_hold_s
 from constrained_smc_ros.core.controller import ConstrainedController
+from constrained_smc_ros.core.controller_state import STATE_FIELDS
 from constrained_smc_ros.core.delay_compensation import DEFAULT_MAX_HORIZON_S, StatePredictor
 from constrained_smc_ros.models import RobotModel
 from constrained_smc_ros.models.two_link import TwoLinkModel
@@ -76,8 +77,6 @@ from constrained_smc_ros.core.robustness import gains_for_model, nominal_terms, 
 from constrained_smc_ros.core.smc import MODE_NAMES
 from constrained_smc_ros.core.waypoints import PAPER_MARGIN_RAD_S
 
-STATE_FIELDS = ("mode", "sigma_r", "sigma_c1", "sigma_c2", "l_upper", "l_lower", "eta_upper", "eta_lower",
-                "nu", "tau")
 SOURCES = ("velocity_bounds", "velocity_bounds_override")
 #: how often the ROS graph is read for bound publishers and wrong-typed publishers (s)
 GRAPH_PERIOD_S = 0.1

@@ -26,20 +26,19 @@ from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
 from constrained_smc_ros.analysis.trace import Trace
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams, forward_kinematics
-from constrained_smc_ros.core.waypoints import (
+from constrained_smc_ros.core.paper import (
     DEG,
+    GRAVITY_M_S2,
     PAPER_FUNNEL_A_C,
     PAPER_FUNNEL_B_C,
     PAPER_MARGIN_RAD_S,
     PAPER_SWITCH_DISTANCE_M,
     PAPER_WAYPOINTS,
-    WaypointSequencer,
-    make_waypoints,
 )
+from constrained_smc_ros.core.waypoints import WaypointSequencer, make_waypoints
 from sim_node.loops.delay import DelayedActuation, DelaySettings, add_delay_arguments, delay_from_args, delay_metrics
 from sim_node.plants.two_link import FrictionParams, TwoLinkPlant, computed_torque_uncertainty
 
-GRAVITY_M_S2 = 9.81
 
 
 @dataclass
