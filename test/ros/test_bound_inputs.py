@@ -240,8 +240,7 @@ def test_a_required_source_is_waited_for_exactly_as_its_fallback_across_deactiva
     core's torque for the fallback bound, before and after deactivate/activate, with a WARN
     naming the source; the first funnel message ends the wait."""
     from lifecycle_msgs.msg import Transition
-    from test_faults import PI, assert_close, expected_tau
-    from test_params_lifecycle import change_state
+    from controller_harness import PI, assert_close, change_state, expected_tau
 
     qd = (0.3, -0.3)  # above the fallback's manifold (0.2 - 0.07): the constraint law acts
     robot = Robot(domain_id, qd=qd, clear_bounds=False)

@@ -12,6 +12,10 @@ from typing import List, Tuple
 import pytest
 from controller_harness import (
     CONTROLLER,
+    NODE,
+    call,
+    change_state,
+    state_label,
     MODEL,
     SIM,
     Q,
@@ -24,7 +28,6 @@ from controller_harness import (
     start_controller,
 )
 from lifecycle_msgs.msg import Transition
-from lifecycle_msgs.srv import ChangeState, GetState
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 from rosutil import PYTHON, REPO, NodeProcess, Probe, wait_for
@@ -36,16 +39,7 @@ from constrained_smc_ros.models.two_link_equations import gravity
 
 pytestmark = pytest.mark.ros
 
-NODE = "/constrained_smc_controller"
 MANAGER = "constrained_smc_ros.ros.manager_node"
-
-
-def call(robot: Robot, srv_type, name: str, request, timeout: float = 10.0):
-    client = robot.probe.node.create_client(srv_type, name)
-    assert client.wait_for_service(timeout_sec=timeout), f"service {name} not available"
-    future = client.call_async(request)
-    wait_for(future.done, timeout, f"response of {name}")
-    return future.result()
 
 
 def param(name: str, value) -> Parameter:
@@ -73,15 +67,6 @@ def set_params(robot: Robot, *pairs, atomic: bool = False):
 
 def get_double(robot: Robot, name: str) -> float:
     return call(robot, GetParameters, NODE + "/get_parameters", GetParameters.Request(names=[name])).values[0].double_value
-
-
-def change_state(robot: Robot, transition: int) -> bool:
-    return call(robot, ChangeState, NODE + "/change_state",
-                ChangeState.Request(transition=Transition(id=transition))).success
-
-
-def state_label(robot: Robot) -> str:
-    return call(robot, GetState, NODE + "/get_state", GetState.Request()).current_state.label
 
 
 # -- start-up -------------------------------------------------------------------------------------------

@@ -10,6 +10,8 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
 from rosutil import NodeProcess, Probe, wait_for
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -183,3 +185,24 @@ def send_until_counted(robot: Robot, publish, key: str, count: int, procs=()) ->
 
 def running(robot: Robot, ctrl: NodeProcess, timeout: float = 30.0) -> None:
     wait_for(lambda: len(robot.cmds()) >= 5, timeout, "commands from the controller", procs=[ctrl])
+
+
+#: the controller's node name (its lifecycle and parameter services)
+NODE = "/constrained_smc_controller"
+
+
+def call(robot: Robot, srv_type, name: str, request, timeout: float = 10.0):
+    client = robot.probe.node.create_client(srv_type, name)
+    assert client.wait_for_service(timeout_sec=timeout), f"service {name} not available"
+    future = client.call_async(request)
+    wait_for(future.done, timeout, f"response of {name}")
+    return future.result()
+
+
+def change_state(robot: Robot, transition: int) -> bool:
+    return call(robot, ChangeState, NODE + "/change_state",
+                ChangeState.Request(transition=Transition(id=transition))).success
+
+
+def state_label(robot: Robot) -> str:
+    return call(robot, GetState, NODE + "/get_state", GetState.Request()).current_state.label
