@@ -12,7 +12,7 @@
 #   joint typically has (MuJoCo Menagerie's Panda and UR5e use it).  It is physical: the controller's
 #   model and the simulated robot have it both.  Without it a wrist's few 1e-3 kg m^2 turn any unknown
 #   friction into tens of rad/s^2, and the start-up robustness check refuses the gains
-#   (docs/robustness.md).
+#   (docs/studies/guarantee_limits.md).
 # - uncertainty.*: what you know about your robot's errors, in your units (docs/theory.md, "Robustness
 #   a user can state"); the gains are derived from them and checked at start-up (robustness_check).
 # - mismatch.* (simulator only): how the simulated robot differs from the URDF; the controller does

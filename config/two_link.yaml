@@ -22,7 +22,7 @@
     eta_min: 0.1
     mu_a: 0.01
     a0: 0.0                     # 0 = eta_dot_max / eta_min + mu_a = 60.01 1/s (eq. 15)
-    # boundary layers (docs/eps_sweep.md)
+    # boundary layers (docs/studies/eps_sweep.md)
     eps_r: 0.05
     eps_b: 0.1
     eps_c: 0.005

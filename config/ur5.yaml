@@ -12,7 +12,7 @@
     trigger: state
     # The drives' rotor inertia reflected through the gears, which a URDF cannot express; 0.1 kg m^2
     # per joint is what MuJoCo Menagerie's UR5e model uses.  Without it the wrist's 0.017 kg m^2
-    # makes any unknown friction tens of rad/s^2 (docs/robustness.md).
+    # makes any unknown friction tens of rad/s^2 (docs/studies/guarantee_limits.md).
     armature: [0.1]
     compensate_urdf_friction: true
     payload_link: tool0         # the manager announces the payload picked up at B: compensated
