@@ -120,7 +120,7 @@ class TwoLinkPlant:
         det = b11 * b22 - b12 * b12
         return (b22 * r1 - b12 * r2) / det, (b11 * r2 - b12 * r1) / det
 
-    # -- the N-joint interface of sim_node.drive.drive.DrivePlant --------------------------------------
+    # -- the N-joint interface of sim_node.drive.base.DrivePlant --------------------------------------
     def positions(self) -> Tuple[float, float]:
         """``(q1, q2)`` in rad."""
         return self.q1, self.q2

@@ -1,13 +1,13 @@
-"""The ROS 2 side of :mod:`sim_node.drive.drive`, shared by the simulator nodes.
+"""The ROS 2 side of :mod:`sim_node.drive`, shared by the simulator nodes.
 
 :func:`declare_drive_parameters` declares the drive's parameters (same names and defaults in
-every simulator); :class:`DriveTopics` puts a :class:`~sim_node.drive.drive.Drive` on a node: it
+every simulator); :class:`DriveTopics` puts a :class:`~sim_node.drive.base.Drive` on a node: it
 publishes ``joint_states`` (sensor_msgs/JointState, reliable keep-last 10) and ``brake``
 (std_msgs/Bool, latched), takes ``effort_controller/commands`` (std_msgs/Float64MultiArray, any
 usual publisher QoS; a wrong length or a non-finite torque is ignored with a throttled WARN;
 ``layout.data_offset`` is the tag of the state the command was built from), ticks the drive
 at ``publish_rate_hz``, and publishes the drive's counters (:meth:`Drive.stats
-<sim_node.drive.drive.Drive.stats>`: real-time factor, time paused, command expiries) as JSON on
+<sim_node.drive.base.Drive.stats>`: real-time factor, time paused, command expiries) as JSON on
 ``sim_status`` (std_msgs/String, latched) every :data:`STATUS_PERIOD_S` of wall clock.
 """
 
@@ -33,7 +33,8 @@ from constrained_smc_ros.ros.node_common import (
     check_positive,
     declare,
 )
-from sim_node.drive.drive import SYNC_MODES, Drive, DriveParams, DrivePlant
+from sim_node.drive.base import SYNC_MODES, DriveParams, DrivePlant
+from sim_node.drive.drive import make_drive
 
 #: how often ``sim_status`` is published (s, wall clock)
 STATUS_PERIOD_S = 0.1
@@ -124,8 +125,8 @@ class DriveTopics:
         self._log = node.get_logger()
         self.pub = node.create_publisher(JointState, "joint_states", QOS_STREAM)
         self._brake_pub = node.create_publisher(Bool, "brake", QOS_LATCHED)
-        self.drive = Drive(plant, n_commands, config.params(step_s), node.get_clock().now().nanoseconds,
-                           on_brake=self._on_brake, on_pause=self._on_pause)
+        self.drive = make_drive(plant, n_commands, config.params(step_s), node.get_clock().now().nanoseconds,
+                                on_brake=self._on_brake, on_pause=self._on_pause)
         self._status_pub = node.create_publisher(String, "sim_status", QOS_LATCHED)
         self._js = JointState()
         self._js.name = list(joint_names)

@@ -11,7 +11,7 @@ carries every joint of the model (position, velocity, effort = applied torque or
 Brake, watchdog, the sync modes (``sync: lockstep`` with its soft lock-step, or ``realtime``
 with ``command_validity``), the emulated fieldbus (``actuation_delay_s``, ``actuation_jitter_s``,
 ``sensor_delay_s``), stamps, tags, the publish schedule and ``sim_status`` are those of the
-two-link simulator (:class:`sim_node.drive.drive.Drive`, same parameter names and defaults).
+two-link simulator (:class:`sim_node.drive.base.Drive`, same parameter names and defaults).
 
 Parameters of the true robot: ``armature`` (kg m^2 per command joint, a rotor inertia the
 controller's model has too), and what the controller does not know, added to the model's own

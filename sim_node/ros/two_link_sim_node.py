@@ -21,7 +21,7 @@ on.  Joint states are stamped ``start time + simulated time`` of their sample (R
 start-up): in step with the system clock, lagging it by the dropped time, so that durations
 computed from stamps are simulated durations.  The drive's counters (real-time factor, time
 paused, expiries) go out on ``sim_status``.  The drive logic (modes, fieldbus, brake, watchdog,
-lock-step, stamps, tags) is :class:`sim_node.drive.drive.Drive`, on the node through
+lock-step, stamps, tags) is :class:`sim_node.drive.base.Drive`, on the node through
 :class:`sim_node.ros.drive_ros.DriveTopics`.
 """
 

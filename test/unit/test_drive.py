@@ -1,5 +1,5 @@
-"""Tests of the ROS-free drive (sim_node.drive.drive) with a fake plant and a fake clock: the brake and
-its watchdog, the zero-order hold, the soft lock-step, max_catch_up, tag pairing, stamps and the
+"""Tests of the ROS-free drive (sim_node.drive: base, lockstep, realtime) with a fake plant and a fake
+clock: the brake and its watchdog, the zero-order hold, the soft lock-step, max_catch_up, tag pairing, stamps and the
 publish schedule."""
 
 from __future__ import annotations
@@ -9,7 +9,10 @@ from typing import List, Sequence, Tuple
 
 import pytest
 
-from sim_node.drive.drive import Drive, DriveParams, JointSample, state_tag
+from sim_node.drive.base import Drive, DriveParams, JointSample, state_tag
+from sim_node.drive.drive import make_drive
+from sim_node.drive.lockstep import LockstepBusDrive, LockstepDrive
+from sim_node.drive.realtime import RealtimeDrive
 from sim_node.plants.two_link import TwoLinkPlant
 
 H = 1e-4
@@ -52,8 +55,8 @@ class Clock:
 def make(n: int = 3, **kw) -> Tuple[Drive, FakePlant, Clock, List]:
     plant, clock, events = FakePlant(n), Clock(), []
     params = DriveParams(step_s=kw.pop("step_s", H), publish_period_s=kw.pop("period", PERIOD), **kw)
-    drive = Drive(plant, n, params, STAMP0, clock, on_brake=lambda e: events.append(("brake", e)),
-                  on_pause=lambda p, total: events.append(("pause", round(p, 6), round(total, 6))))
+    drive = make_drive(plant, n, params, STAMP0, clock, on_brake=lambda e: events.append(("brake", e)),
+                       on_pause=lambda p, total: events.append(("pause", round(p, 6), round(total, 6))))
     return drive, plant, clock, events
 
 
@@ -201,7 +204,7 @@ def test_bad_params():
         with pytest.raises(ValueError):
             DriveParams(**args)
     with pytest.raises(ValueError):
-        Drive(FakePlant(), 0, DriveParams(H, PERIOD))
+        make_drive(FakePlant(), 0, DriveParams(H, PERIOD))
 
 
 def test_two_link_plant_through_the_drive_is_the_plant_itself():
@@ -211,7 +214,7 @@ def test_two_link_plant_through_the_drive_is_the_plant_itself():
     ref.brake_engaged = False
     plant = TwoLinkPlant((0.46, -0.9))
     clock = Clock()
-    drive = Drive(plant, 2, DriveParams(H, PERIOD), STAMP0, clock)
+    drive = make_drive(plant, 2, DriveParams(H, PERIOD), STAMP0, clock)
     s = drive.tick()
     for k in range(50):
         tau = (300.0 + k, 80.0 - k)
@@ -223,7 +226,7 @@ def test_two_link_plant_through_the_drive_is_the_plant_itself():
         assert s.effort == list(tau)
 
 
-# -- sync modes and the emulated fieldbus (issue 11) ------------------------------------------------
+# -- sync modes and the emulated fieldbus ------------------------------------------------------------
 
 def segments(plant: FakePlant) -> List[Tuple[float, Tuple[float, ...], int, bool]]:
     """The plant's integration as (start time s, torques, steps, braked), one row per call."""
@@ -241,8 +244,20 @@ def acting_from(plant: FakePlant, tau: Sequence[float]) -> float:
 
 def test_lockstep_without_delays_keeps_the_fast_path():
     drive, *_ = make()
-    assert drive._bus is None and drive.tick.__func__ is Drive.tick and drive.command.__func__ is Drive.command
+    assert type(drive) is LockstepDrive and drive._bus is None
     assert drive.stats()["sync"] == "lockstep" and drive.stats()["command_validity_s"] is None
+
+
+@pytest.mark.parametrize("kw, cls", [
+    ({}, LockstepDrive), ({"actuation_delay_s": 0.001}, LockstepBusDrive),
+    ({"actuation_jitter_s": 0.001}, LockstepBusDrive), ({"sensor_delay_s": 0.001}, LockstepBusDrive), ({"sync": "realtime"}, RealtimeDrive),
+    ({"sync": "realtime", "sensor_delay_s": 0.001}, RealtimeDrive),
+])
+def test_make_drive_builds_the_class_of_the_sync_mode_and_fieldbus(kw, cls):
+    drive = make_drive(FakePlant(), 3, DriveParams(H, PERIOD, **kw))
+    assert type(drive) is cls and drive.realtime == (cls is RealtimeDrive)
+    assert (drive._bus is None) == (cls is LockstepDrive)
+    assert "tick" not in vars(drive) and "command" not in vars(drive)
 
 
 def test_realtime_never_waits_for_a_late_controller():
@@ -409,7 +424,7 @@ def test_realtime_expiry_splits_the_catch_up_of_a_stalled_simulator():
 def test_the_expiry_brake_never_increases_a_velocity():
     plant = TwoLinkPlant((0.46, -0.9))
     clock = Clock()
-    drive = Drive(plant, 2, DriveParams(H, PERIOD, sync="realtime"), STAMP0, clock)
+    drive = make_drive(plant, 2, DriveParams(H, PERIOD, sync="realtime"), STAMP0, clock)
     s = drive.tick()
     for _ in range(300):  # accelerate hard both ways
         drive.command((2000.0, -900.0), s.tag if s else 0)
@@ -490,7 +505,7 @@ def _paper_loop_with_a_stall(stall_from_s: float, stall_s: float, until_s: float
     steps: List[Tuple[float, float, float, float]] = []
     plant.advance_steps = lambda tau, h, n: TwoLinkPlant.advance(plant, tau[0], tau[1], h, n, steps)
     clock = Clock(0.0)
-    drive = Drive(plant, 2, DriveParams(H, PERIOD, sync="realtime", **params), 0, clock)
+    drive = make_drive(plant, 2, DriveParams(H, PERIOD, sync="realtime", **params), 0, clock)
     ctrl = ConstrainedController(SmcParams(**DEFAULT_EPS), TwoLinkModel(model), PAPER_MARGIN_RAD_S)
     arbiter = BoundArbiter(2, [100.0, 100.0], 6.0, {"velocity_bounds": 0.0}, fallback=1.0)
     worst = 0.0
@@ -516,7 +531,7 @@ def _paper_loop_with_a_stall(stall_from_s: float, stall_s: float, until_s: float
 
 
 def test_a_controller_stall_brakes_instead_of_violating_the_bound():
-    """Issue 11's stall acceptance: a 40 ms stall of the controller just after the payload
+    """The stall acceptance: a 40 ms stall of the controller just after the payload
     pick-up at B.  Held for the whole stall, the stale torque takes joint 1 26 % over its
     bound; with the default validity (10 ms) the drive brakes and the bound holds."""
     stale, drive = _paper_loop_with_a_stall(5.63, 0.040, 5.8, command_validity_s=10.0)
