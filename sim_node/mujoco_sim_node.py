@@ -3,4 +3,4 @@
 from sim_node.ros.mujoco_sim_node import main
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

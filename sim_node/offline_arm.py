@@ -3,4 +3,4 @@
 from sim_node.loops.arm import main
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

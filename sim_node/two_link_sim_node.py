@@ -3,4 +3,4 @@
 from sim_node.ros.two_link_sim_node import main
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

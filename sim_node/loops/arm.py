@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import sys
 import time
@@ -32,7 +31,9 @@ from constrained_smc_ros.models.presets import PRESET_URDFS, preset_urdf
 from constrained_smc_ros.core.robustness import gains_for_model, nominal_terms, sample_configurations
 from constrained_smc_ros.analysis.trace import Trace
 from constrained_smc_ros.core.waypoints import DEG, GRAVITY_M_S2, JointSpaceSequencer, JointSpaceTask, load_joint_waypoints
-from sim_node.loops.delay import DelayedActuation, DelaySettings, add_delay_arguments, delay_from_args, delay_metrics
+from sim_node.loops.delay import (DelayedActuation, DelaySettings, add_delay_arguments, control_step, delay_from_args,
+                                  delay_metrics)
+from sim_node.loops.report import finish, timing_metrics
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 CONTROLLER_NODE = "constrained_smc_controller"
@@ -168,12 +169,7 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
         bounds, rates = seq.funnel(q, qd)  # eq. (61) per joint
         arbiter.update("velocity_bounds", t, bounds + bounds + rates + rates)
         up, lo, upd, lod = arbiter.effective(t)
-        if predictor is None:
-            tau = ctrl.step(q, qd, w, up, lo, upd, lod)
-        else:  # Algorithm 1 on the state predicted to the instant this torque takes effect
-            pq, pv = predictor.predict(q, qd, t, t)  # age 0: sampled now
-            tau = ctrl.step(pq, pv, w, up, lo, upd, lod)
-            predictor.record(t, tau)
+        tau = control_step(ctrl.step, predictor, t, q, qd, w, up, lo, upd, lod)
         if not math.isfinite(math.fsum(tau)):
             raise FloatingPointError(f"non-finite torque at t={t:.4f} s: {tau}")
         if trace is not None:
@@ -225,9 +221,7 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
         "robustness": {c.joint: {"level": c.level, "k_period_over_margin": round(c.k_period_over_margin, 4)}
                        for c in checks},
         "psi_max": [round(p.psi_max, 4) for p in ctrl.params],
-        "sim_time_s": round(t_end, 6),
-        "wall_time_s": round(wall, 4),
-        "real_time_factor": round(t_end / wall, 3) if wall > 0 else None,
+        **timing_metrics(t_end, wall),
         "rate_hz": rate,
         "timestep_s": h,
         "delay": delay_metrics(sc.delay, actuation, predictor),
@@ -320,12 +314,9 @@ def main(argv: Optional[List[str]] = None) -> int:
         model_limits = plotting.velocity_limits_from_urdf(sc.urdf)
         plotting.plot_joints(trace, args.plot, velocity_limits=model_limits)
     ratio = metrics["max_velocity_ratio"]
-    print(f"reached {metrics['reached']} at {metrics['t_waypoints']} s; max |qdot_j|/min(l_j, limit_j) = "
-          f"{', '.join(f'{r:.3f}' for r in ratio)}; peak torque {metrics['peak_torque_nm']} N m; "
-          f"wall {metrics['wall_time_s']} s (x{metrics['real_time_factor']} real time)")
-    if args.json:
-        print(json.dumps(metrics, sort_keys=True))
-    return 0 if metrics["completed"] else 1
+    return finish(metrics, f"reached {metrics['reached']} at {metrics['t_waypoints']} s; max |qdot_j|/min(l_j, "
+                           f"limit_j) = {', '.join(f'{r:.3f}' for r in ratio)}; peak torque "
+                           f"{metrics['peak_torque_nm']} N m", args.json)
 
 
 if __name__ == "__main__":

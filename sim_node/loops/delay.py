@@ -7,7 +7,7 @@ order), rounded UP to the plant's step grid (0.1 ms for the two-link plant, the 
 for an arm): the plant integrates whole steps with a constant torque.  Until then the plant
 applies the previous command; before the first command takes effect it holds its brake (as the
 simulators do until their first command).  With ``delay_s = jitter_s = 0`` every command is due
-when sent and the runs take the undelayed path, unchanged.
+when sent and the runs take the undelayed path.
 
 Compensation (:class:`constrained_smc_ros.core.delay_compensation.StatePredictor`): the controller
 runs on the state predicted ``compensation_s`` ahead (default ``delay_s + jitter_s``, the upper
@@ -22,7 +22,7 @@ import argparse
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Deque, Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Deque, Dict, List, Optional, Sequence, Tuple, TypeVar
 
 from constrained_smc_ros.core.delay_compensation import DEFAULT_MAX_HORIZON_S, StatePredictor
 from constrained_smc_ros.models import RobotModel
@@ -161,3 +161,20 @@ def delay_from_args(args: argparse.Namespace) -> DelaySettings:
                              compensation=not args.no_delay_compensation, compensation_s=comp)
     settings.validate()
     return settings
+
+
+Torques = TypeVar("Torques")
+
+
+def control_step(step: Callable[..., Torques], predictor: Optional[StatePredictor], t_s: float,
+                 q: Sequence[float], qd: Sequence[float], w: Sequence[float], *bounds: Sequence[float]) -> Torques:
+    """One controller step at ``t_s`` on the state sampled then (age 0): ``step(q, qd, w, *bounds)``
+    (Algorithm 1; ``bounds`` the effective upper, lower and their rates), or with a
+    ``predictor``, Algorithm 1 on the state predicted to the instant this torque takes effect,
+    the torque then recorded for the next predictions."""
+    if predictor is None:
+        return step(q, qd, w, *bounds)
+    pq, pv = predictor.predict(q, qd, t_s, t_s)
+    tau = step(pq, pv, w, *bounds)
+    predictor.record(t_s, tau)
+    return tau

@@ -12,7 +12,6 @@ The same core classes run inside the ROS nodes: ``WaypointSequencer`` (manager),
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -36,7 +35,9 @@ from constrained_smc_ros.core.paper import (
     PAPER_WAYPOINTS,
 )
 from constrained_smc_ros.core.waypoints import WaypointSequencer, make_waypoints
-from sim_node.loops.delay import DelayedActuation, DelaySettings, add_delay_arguments, delay_from_args, delay_metrics
+from sim_node.loops.delay import (DelayedActuation, DelaySettings, add_delay_arguments, control_step, delay_from_args,
+                                  delay_metrics)
+from sim_node.loops.report import finish, timing_metrics
 from sim_node.plants.two_link import FrictionParams, TwoLinkPlant, computed_torque_uncertainty
 
 
@@ -186,12 +187,7 @@ def run_scenario(
         bounds, rates = seq_funnel((q1, q2), (v1, v2), a_c, b_c)  # eq. (61)
         arb_update("velocity_bounds", t, bounds + bounds + rates + rates)
         up, lo, upd, lod = arb_effective(t)
-        if predictor is None:
-            tau1, tau2 = ctrl_step((q1, q2), (v1, v2), (w1, w2), up, lo, upd, lod)
-        else:  # Algorithm 1 on the state predicted to the instant this torque takes effect
-            pq, pv = predictor.predict((q1, q2), (v1, v2), t, t)  # age 0: sampled now
-            tau1, tau2 = ctrl_step(pq, pv, (w1, w2), up, lo, upd, lod)
-            predictor.record(t, (tau1, tau2))
+        tau1, tau2 = control_step(ctrl_step, predictor, t, (q1, q2), (v1, v2), (w1, w2), up, lo, upd, lod)
         if not (isfinite(tau1) and isfinite(tau2)):
             raise FloatingPointError(f"non-finite torque at t={t:.4f} s: ({tau1}, {tau2})")
         if n_steps:
@@ -264,9 +260,7 @@ def run_scenario(
         "violation_plant_steps": violation_steps,
         "peak_torque_nm": [round(v, 3) for v in peak_tau],
         "chattering_rms_dtau_nm": round(math.sqrt(sum_dtau2 / max(1, n_steps - 1)), 4),
-        "sim_time_s": round(t_end, 6),
-        "wall_time_s": round(wall, 4),
-        "real_time_factor": round(t_end / wall, 3) if wall > 0 else None,
+        **timing_metrics(t_end, wall),
         "rate_hz": cfg.rate_hz,
         "plant_step_s": cfg.plant_step_s,
         "eps": {n: getattr(cfg.smc, n) for n in ("eps_r", "eps_b", "eps_c", "eps_q")},
@@ -354,12 +348,9 @@ def main(argv: Optional[List[str]] = None) -> int:
         if args.plot_modes:
             plotting.plot_modes(trace, args.plot_modes)
     ratio = metrics["max_velocity_ratio"]
-    print(f"reached {metrics['reached']} at {metrics['t_waypoints']} s; max |qdot|/l = "
-          f"{ratio[0]:.4f}, {ratio[1]:.4f}; violation {metrics['max_violation_deg_s']} deg/s; "
-          f"wall {metrics['wall_time_s']} s (x{metrics['real_time_factor']} real time)")
-    if args.json:
-        print(json.dumps(metrics, sort_keys=True))
-    return 0 if metrics["completed"] else 1
+    return finish(metrics, f"reached {metrics['reached']} at {metrics['t_waypoints']} s; max |qdot|/l = "
+                           f"{ratio[0]:.4f}, {ratio[1]:.4f}; violation {metrics['max_violation_deg_s']} deg/s",
+                  args.json)
 
 
 if __name__ == "__main__":
