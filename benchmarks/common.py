@@ -7,6 +7,7 @@
 * the ROS helper processes of sections 3, 3b and 4: :func:`run_helpers` (``node_timing.py`` and
   node modules in a fresh ``ROS_DOMAIN_ID``), :func:`loop_figures`, :func:`pooled_periods`,
   :func:`loop_cells` (tick periods of a 1 kHz loop), :func:`reached_waypoints` (manager log);
+* the child processes of ``profile_scenario.py``: :func:`run_children`;
 * output: :func:`fmt` (table cells), :func:`render` (the Markdown report), :func:`check_finite`
   (the JSON holds finite numbers only).
 
@@ -26,6 +27,8 @@ from types import ModuleType
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 NODE_TIMING = os.path.join(os.path.dirname(os.path.abspath(__file__)), "node_timing.py")
+#: the profiles' command line; its child processes are started through it (:func:`run_children`)
+PROFILE_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "profile_scenario.py")
 #: the controller's nominal period (ms) and the factor above which a period counts as missed
 NOMINAL_PERIOD_MS = 1.0
 MISSED_FACTOR = 1.5
@@ -169,6 +172,40 @@ def run_helpers(specs: Sequence[Tuple[str, List[str]]], nodes: Sequence[Tuple[st
 
         shutil.rmtree(log_dir, ignore_errors=True)
     return results, outputs, load  # type: ignore[return-value]
+
+
+def run_children(script: str, prefix: str, children: Sequence[Tuple[str, List[str]]],
+                 timeout_s: float) -> Dict[str, Any]:
+    """Start ``children`` (key, arguments of the Python ``script``; each gets ``--out FILE``
+    appended) together in one fresh ROS domain (logs in a temporary folder named ``prefix...``),
+    wait for them, and return each one's JSON by key (or ``{"error": the end of its stderr}``)."""
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    ru = load_rosutil()
+    lease = ru.DomainLease()
+    tmp = tempfile.mkdtemp(prefix=prefix)
+    env = ru.ros_env(lease.domain_id, Path(tmp))
+    env.pop("COVERAGE_PROCESS_START", None)
+    procs = []
+    try:
+        for k, (key, argv) in enumerate(children):
+            path = os.path.join(tmp, f"{k}.json")
+            procs.append((key, path, subprocess.Popen([sys.executable, script, *argv, "--out", path], env=env,
+                                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)))
+        row: Dict[str, Any] = {}
+        for key, path, p in procs:
+            p.wait(timeout=timeout_s)
+            doc = read_json(path)
+            row[key] = doc if doc is not None else {
+                "error": (p.stderr.read() if p.stderr else b"").decode(errors="replace")[-300:]}
+        return row
+    finally:
+        for _, _, p in procs:
+            if p.poll() is None:
+                p.kill()
+        lease.release()
 
 
 def loop_figures(r: Dict[str, Any]) -> Dict[str, Any]:

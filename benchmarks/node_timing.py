@@ -48,17 +48,7 @@ from typing import Any, Dict, List, Optional
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-CLK_TCK = os.sysconf("SC_CLK_TCK")
-
-
-def proc_cpu_s(pid: int) -> Optional[float]:
-    """utime + stime (s) of a process (all its threads) from /proc/<pid>/stat, None if gone."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            fields = f.read().rsplit(")", 1)[1].split()
-    except OSError:
-        return None
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+from benchmarks.proc_cpu import proc_cpu_s  # noqa: E402
 
 
 def _executor(kind: str):
