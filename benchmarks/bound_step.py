@@ -1,4 +1,4 @@
-"""Bound-step study: recovery after a downward step of the velocity bound (issue 4).
+"""Bound-step study: recovery after a downward step of the velocity bound.
 
 ROS-free closed loop of the core classes the nodes run: :class:`sim_node.plants.two_link.TwoLinkPlant`
 (true plant with friction), :class:`ConstrainedController` (Algorithm 1 in computed

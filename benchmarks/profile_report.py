@@ -53,7 +53,7 @@ BUILTIN_OTHER = "C builtins (callers unknown)"
 def calibrate(timer: str, n: int = 200_000) -> Dict[str, float]:
     """cProfile's own cost per profiled call (s), measured here with the profile's timer: the part
     booked on the callee (``callee_*``) and on its caller (``caller_*``), for a Python function
-    and for a C builtin.  ``time.thread_time`` is a system call here, about 1.3 us per call in all."""
+    and for a C builtin."""
     import cProfile
     import math
     import pstats

@@ -8,10 +8,10 @@ uncertainty over ``--samples`` configurations and the URDF velocity limits, and 
 
 * the largest joint friction bound (N m, Coulomb, every joint) and the largest unannounced payload
   (kg, at the tool end) for which ``check_gains`` gives no "error" on any joint, once with the
-  rest of the issue's mismatch (mass error 10 %, friction 0.1 N m, damping 0.1 N m s/rad, payload
+  rest of the reference mismatch (mass error 10 %, friction 0.1 N m, damping 0.1 N m s/rad, payload
   announced) and once alone (every other term zero);
-* the largest mass error with the rest of the issue's mismatch;
-* ``k_r T / margin`` per joint at the issue's mismatch, and the joints whose estimated peak torque
+* the largest mass error with the rest of the reference mismatch;
+* ``k_r T / margin`` per joint at the reference mismatch, and the joints whose estimated peak torque
   exceeds the URDF effort limit there (a "warn").
 
 A bound is found by bisection to 0.1 % (the check is monotone in each stated term); "none" means

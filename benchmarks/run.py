@@ -1,10 +1,10 @@
-"""Performance and behaviour benchmarks of the constrained SMC (issue 6).
+"""Performance and behaviour benchmarks of the constrained SMC.
 
 Prints a Markdown report; ``--json FILE`` writes the same figures, ``--markdown FILE`` the same
 text, ``--quick`` a short version for smoke tests.  This file only parses the command line and
 runs the sections in order; each section is a module ``benchmarks/section_*.py`` exposing
 ``run(opts: RunOptions) -> Section`` and its ``NUMBER``, ``KEY`` (in the JSON) and ``TITLE``
-(shared helpers in ``benchmarks/common.py``).  Sections (numbers as in the issue):
+(shared helpers in ``benchmarks/common.py``).  Sections:
 
 0. ``host_floor`` (``section_host_floor``): the timing floor of a plain 1 ms sleep loop on this host.
 1. ``control_law`` (``section_control_law``): cost of Algorithm 1 (``control_law``) and of the
@@ -21,18 +21,18 @@ runs the sections in order; each section is a module ``benchmarks/section_*.py``
    1 kHz loop on the 7 Panda joints against ``mujoco_sim``.
 9. ``scenario_cpu`` (``section_scenario_cpu``): CPU of each node (controller, simulator, manager,
    recorder) of ``launch/paper_scenario.sh`` during the motion, from ``/proc``, one robot and two
-   namespaced robots, with and without recording, and the simulated world's paused time (issue 12).
+   namespaced robots, with and without recording, and the simulated world's paused time.
 11. ``realtime`` (``section_realtime``): free-running ROS runs (``--sync realtime``), plain and with
     2 ms + 0..1 ms of fieldbus delay, with and without compensation: states over the bound per run.
 10. ``delay`` (``section_delay``): the paper's scenario offline with an actuation delay and jitter,
    with and without the controller's prediction over it (max ratio, T / T_min), and the
-   predictor's cost (issue 11).
+   predictor's cost.
 
 3. ``node_loop`` (``section_node_loop``): the controller node's 1 kHz loop (achieved rate, periods,
    missed periods, CPU of the controller and of the whole sim + manager + controller system),
    SingleThreadedExecutor vs rclpy.experimental.EventsExecutor, while it controls the simulator.
 3b. ``recorder_impact`` (``section_recorder_impact``): section 3's loop on the EventsExecutor (timer
-   trigger) without and with the rosbag2 recorder node running (issue 5): period p99 and CPU with /
+   trigger) without and with the rosbag2 recorder node running: period p99 and CPU with /
    without, the recorder's own CPU, the window's joint states found in the bag against those the
    simulator published.
 4. ``latency`` (``section_latency``): joint state published -> command built from it received back,

@@ -1,4 +1,4 @@
-"""Section 8, ``arm``: the package on arms from their URDF (issue 10).
+"""Section 8, ``arm``: the package on arms from their URDF.
 
 * The offline run of each preset (``python -m sim_node.offline_arm``, Pinocchio model against the
   MuJoCo plant, mismatch on): real-time factor (simulated / wall time of the loop), median of

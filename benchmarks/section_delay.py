@@ -1,4 +1,4 @@
-"""Section 10, ``delay``: the actuation delay of a real drive and its compensation (issue 11).
+"""Section 10, ``delay``: the actuation delay of a real drive and its compensation.
 
 The paper's scenario offline (``run_scenario`` with :class:`sim_node.loops.delay.DelaySettings`):
 every torque takes effect ``D`` ms plus a seeded uniform ``0..J`` ms after the state it was built

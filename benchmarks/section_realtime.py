@@ -1,4 +1,4 @@
-"""Section 11, ``realtime``: free-running ROS runs of the paper's scenario (issue 11).
+"""Section 11, ``realtime``: free-running ROS runs of the paper's scenario.
 
 ``launch/paper_scenario.sh --sync realtime`` (the simulated world runs on the wall clock and never
 waits for the controller), plain and through an emulated fieldbus of 2 ms + 0..1 ms actuation
@@ -8,7 +8,7 @@ the joint states over the bound (``|qdot_j| >= l_j`` of the active waypoint, eq.
 every recorded joint state), max ``|qdot_j|/l_j``, the times of B and C, the simulator's
 real-time factor, its command expiries and time braked on them (the fail-safe of a command
 that carries its validity, docs/topics.md), and the state age by stamp the controller measured
-(its 1 s medians and maxima in /diagnostics).  Target (issue 11): no state over the bound in 10
+(its 1 s medians and maxima in /diagnostics).  Target: no state over the bound in 10
 of 10 runs with compensation.
 """
 

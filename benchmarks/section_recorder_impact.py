@@ -1,4 +1,4 @@
-"""Section 3b, ``recorder_impact``: section 3's loop without and with the rosbag2 recorder (issue 5).
+"""Section 3b, ``recorder_impact``: section 3's loop without and with the rosbag2 recorder.
 
 On the EventsExecutor (controller forced to the timer trigger): period median / p99 / max (ms),
 missed periods, CPU of each process, of the control system and of the whole system (% of one core),
@@ -114,7 +114,7 @@ def _ratio(a: Optional[float], b: Optional[float]) -> Optional[float]:
 
 
 def run(opts: RunOptions) -> Section:
-    """Section 3b: the controller loop with and without the rosbag2 recorder running (issue 5).
+    """Section 3b: the controller loop with and without the rosbag2 recorder running.
 
     Full mode: without, with, with, without (10 s each); quick: without, with (2 s each)."""
     duration = 2.0 if opts.quick else 10.0

@@ -35,10 +35,8 @@
   is constant over every step), ``integrator`` ``rk4`` by default.  Over a 2 s Panda swing
   under sinusoidal torques its velocity error against RK4 at 25 us is 3e-12 rad/s (6e-6 rad/s
   with 0.1 N m friction loss), against 8e-4 rad/s for MuJoCo's Euler at 1 ms and 4e-4 rad/s at
-  0.5 ms: a truth model that is exact to well below the controller's margins.  It costs about
-  30 us per 1 ms step for the Panda (real-time factor about 30, about 21 with friction loss and
-  a payload) against about 10 us for ``euler`` or ``implicitfast``, which also treat damping
-  implicitly.  With ``rk4`` (explicit damping) a joint's damping rate ``b h / m_eff`` must stay
+  0.5 ms: a truth model that is exact to well below the controller's margins.  ``euler`` and
+  ``implicitfast`` take less time per step and treat damping implicitly.  With ``rk4`` (explicit damping) a joint's damping rate ``b h / m_eff`` must stay
   below ``MAX_RK4_DAMPING_H``.
 
 Only hinge and slide joints (revolute, continuous, prismatic) are supported.  Units: rad, m,

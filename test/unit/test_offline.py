@@ -59,7 +59,7 @@ def test_unparsable_flag_exits_nonzero() -> None:
 
 
 def test_the_table2_urdf_model_reaches_b_and_c_within_1_percent_of_the_built_in_model() -> None:
-    """Cross-check of the urdf model (issue 10): config/two_link_table2.urdf with armature (0, 99)."""
+    """Cross-check of the urdf model: config/two_link_table2.urdf with armature (0, 99)."""
     from pathlib import Path
 
     from sim_node.loops.paper import ScenarioConfig, run_scenario
@@ -74,7 +74,7 @@ def test_the_table2_urdf_model_reaches_b_and_c_within_1_percent_of_the_built_in_
 
 
 def test_a_3_ms_actuation_delay_breaks_the_bound_and_the_prediction_keeps_it() -> None:
-    """Issue 11: a torque that acts 3 ms after its state was sampled; the first 2 s toward B hold the
+    """A torque that acts 3 ms after its state was sampled; the first 2 s toward B hold the
     worst of it (ratio 1.45 on joint 2 uncompensated)."""
     from sim_node.loops.paper import ScenarioConfig, run_scenario
     from sim_node.loops.delay import DelaySettings

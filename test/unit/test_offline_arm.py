@@ -57,7 +57,7 @@ def test_command_line_json_and_errors(tmp_path) -> None:
 
 
 def test_a_3_ms_actuation_delay_on_the_panda_breaks_the_bound_and_the_prediction_keeps_it() -> None:
-    """Issue 11 on 7 joints (Pinocchio's forward dynamics in the predictor, MuJoCo's plant): the first
+    """The 3 ms actuation delay on 7 joints (Pinocchio's forward dynamics in the predictor, MuJoCo's plant): the first
     1.5 s toward B hold the worst of it (joint 3 at 1.2 of its bound uncompensated)."""
     ratios = {}
     for flag in ("--no-delay-compensation", ""):

@@ -83,7 +83,7 @@ def test_rk4_fourth_order() -> None:
     y1, y2, y3, y4 = _swing(0.02), _swing(0.01), _swing(0.005), _swing(0.0025)
     r1 = np.linalg.norm(y1 - y2) / np.linalg.norm(y2 - y3)
     r2 = np.linalg.norm(y2 - y3) / np.linalg.norm(y3 - y4)
-    assert 15.0 < r1 < 17.0 and 15.0 < r2 < 17.0  # measured 16.003, 16.001
+    assert 15.0 < r1 < 17.0 and 15.0 < r2 < 17.0
 
 
 def test_advance_equals_reference_rk4() -> None:
