@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import math
 import time
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Callable, Dict, Optional, Protocol, Sequence, Tuple
 
@@ -177,7 +178,7 @@ def _ignore(*_args) -> None:
     pass
 
 
-class Drive:
+class Drive(ABC):
     """The drive logic of a simulator node, shared by both sync modes; see the module docstring.
 
     ``plant``: a :class:`DrivePlant`; ``n_commands``: the length of a command; ``stamp0_ns``:
@@ -235,17 +236,17 @@ class Drive:
         return self.counts.dropped_s
 
     # -- the interface of both modes -----------------------------------------------------------
+    @abstractmethod
     def command(self, tau: Sequence[float], tag: int = 0, valid_for_s: Optional[float] = None) -> bool:
         """A command arrived: ``n_commands`` torques (N m), the tag of the state it was built
         from (0: none) and, if the command carries it, how long past that state's sample time it
         is valid (s; realtime only).  Returns False, and changes nothing, unless
         :meth:`_accepts` it."""
-        raise NotImplementedError
 
+    @abstractmethod
     def tick(self) -> Optional[JointSample]:
         """Integrate the wall-clock time since the last tick (within the mode's limits) and
         return the joint state to publish now, if any."""
-        raise NotImplementedError
 
     # -- commands ------------------------------------------------------------------------------
     def _accepts(self, tau: Sequence[float]) -> bool:
