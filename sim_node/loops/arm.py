@@ -33,7 +33,7 @@ from constrained_smc_ros.analysis.trace import Trace
 from constrained_smc_ros.core.waypoints import DEG, GRAVITY_M_S2, JointSpaceSequencer, JointSpaceTask, load_joint_waypoints
 from sim_node.loops.delay import (DelayedActuation, DelaySettings, add_delay_arguments, control_step, delay_from_args,
                                   delay_metrics)
-from sim_node.loops.report import finish, timing_metrics
+from sim_node.loops.report import finish, progress_metrics, timing_metrics
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 CONTROLLER_NODE = "constrained_smc_controller"
@@ -208,11 +208,7 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
     metrics: Dict[str, object] = {
         "robot": sc.task.source,
         "joints": list(sc.task.joints),
-        "completed": seq.done and violations == 0,
-        "reached": [name for name, _ in seq.reached],
-        "waypoints": [w.name for w in seq.waypoints[1:]],
-        "t_waypoints": {name: round(tw, 6) for name, tw in seq.reached},
-        "t_payload_s": t_payload,
+        **progress_metrics(seq.reached, seq.done, [w.name for w in seq.waypoints], violations, t_payload),
         "max_velocity_ratio": [round(r, 6) for r in ratio],
         "violation_plant_steps": violations,
         "peak_torque_nm": [round(v, 3) for v in ctrl.peak_torque],
@@ -314,9 +310,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         model_limits = plotting.velocity_limits_from_urdf(sc.urdf)
         plotting.plot_joints(trace, args.plot, velocity_limits=model_limits)
     ratio = metrics["max_velocity_ratio"]
-    return finish(metrics, f"reached {metrics['reached']} at {metrics['t_waypoints']} s; max |qdot_j|/min(l_j, "
-                           f"limit_j) = {', '.join(f'{r:.3f}' for r in ratio)}; peak torque "
-                           f"{metrics['peak_torque_nm']} N m", args.json)
+    return finish(metrics, f"max |qdot_j|/min(l_j, limit_j) = {', '.join(f'{r:.3f}' for r in ratio)}; "
+                           f"peak torque {metrics['peak_torque_nm']} N m", args.json)
 
 
 if __name__ == "__main__":

@@ -37,7 +37,7 @@ from constrained_smc_ros.core.paper import (
 from constrained_smc_ros.core.waypoints import WaypointSequencer, make_waypoints
 from sim_node.loops.delay import (DelayedActuation, DelaySettings, add_delay_arguments, control_step, delay_from_args,
                                   delay_metrics)
-from sim_node.loops.report import finish, timing_metrics
+from sim_node.loops.report import finish, progress_metrics, timing_metrics
 from sim_node.plants.two_link import FrictionParams, TwoLinkPlant, computed_torque_uncertainty
 
 
@@ -246,15 +246,9 @@ def run_scenario(
     max_ratio = [mr1, mr2]
     peak_tau = [peak1, peak2]
     wall = time.perf_counter() - wall0
-    names = [w.name for w in waypoints]
-    reached_names = [n for n, _ in seq.reached]
     t_end = k * period
     metrics: Dict[str, object] = {
-        "completed": seq.done and violation_steps == 0,
-        "reached": reached_names,
-        "waypoints": names[1:],
-        "t_waypoints": {n: round(tw, 6) for n, tw in seq.reached},
-        "t_payload_s": t_payload,
+        **progress_metrics(seq.reached, seq.done, [w.name for w in waypoints], violation_steps, t_payload),
         "max_velocity_ratio": [round(r, 6) for r in max_ratio],
         "max_violation_deg_s": round(max_violation / DEG, 6),
         "violation_plant_steps": violation_steps,
@@ -348,9 +342,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         if args.plot_modes:
             plotting.plot_modes(trace, args.plot_modes)
     ratio = metrics["max_velocity_ratio"]
-    return finish(metrics, f"reached {metrics['reached']} at {metrics['t_waypoints']} s; max |qdot|/l = "
-                           f"{ratio[0]:.4f}, {ratio[1]:.4f}; violation {metrics['max_violation_deg_s']} deg/s",
-                  args.json)
+    return finish(metrics, f"max |qdot|/l = {ratio[0]:.4f}, {ratio[1]:.4f}; violation "
+                           f"{metrics['max_violation_deg_s']} deg/s", args.json)
 
 
 if __name__ == "__main__":

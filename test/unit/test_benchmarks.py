@@ -79,3 +79,28 @@ def test_quick_report_json(tmp_path: Any) -> None:
         assert "error" not in row, row
         assert row["matched"] > 0 and row["total"]["n"] == row["matched"]
         assert row["total"]["median_ms"] > 0.0
+
+
+def test_proc_cpu_reads_this_process_and_shares_a_window_over_its_threads() -> None:
+    sys.path.insert(0, ROOT)
+    from benchmarks.proc_cpu import proc_cpu_s, snapshot, thread_cpu_s, window_cpu
+
+    pid = os.getpid()
+    assert proc_cpu_s(pid) is not None and proc_cpu_s(pid) >= 0.0
+    assert pid in thread_cpu_s(pid)  # the main thread's tid is the pid
+    assert proc_cpu_s(2 ** 22 + 1) is None and thread_cpu_s(2 ** 22 + 1) == {}
+    s0 = {"n": {"pid": 10, "cpu_s": 1.0, "threads": {10: ("main", 0.5), 11: ("dds.rc1", 0.5)}}}
+    s1 = {"n": {"pid": 10, "cpu_s": 2.0, "threads": {10: ("main", 1.0), 11: ("dds.rc1", 0.75), 12: ("dds.rc2", 0.25)}}}
+    w = window_cpu(s0, s1, 2.0)["n"]
+    assert w["cpu_pct"] == 50.0 and w["main_thread_pct"] == 25.0 and w["other_threads_pct"] == 25.0
+    assert w["threads_pct"] == {"dds.rc#": 25.0}
+    assert window_cpu(s0, {"n": {"cpu_s": None}}, 2.0) == {"n": None}
+    assert set(snapshot({"me": pid})["me"]) == {"pid", "cpu_s", "threads"}
+
+
+def test_profile_scenario_offers_every_documented_command() -> None:
+    for cmd, option in (("run", "--nodes"), ("report", "--out"), ("perf", "--reuse"), ("micro", "--no-ros"),
+                        ("floor", "--states-only")):
+        proc = subprocess.run([sys.executable, os.path.join(ROOT, "benchmarks", "profile_scenario.py"), cmd, "--help"],
+                              cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 0 and option in proc.stdout, (cmd, proc.stderr)
