@@ -61,7 +61,7 @@ def test_quick_report_json(tmp_path: Any) -> None:
     assert len(s["baselines"]["rows"]) >= 3
     cells = s["robustness"]["cells"]
     assert cells and all("outside_assumptions" in c and c["max_abs_psi"] >= 0.0 for c in cells)
-    delay = s["delay"]["cells"]  # issue 11: 3 ms breaks the bound, the prediction keeps it
+    delay = s["delay"]["cells"]  # 3 ms breaks the bound, the prediction keeps it
     assert delay["D=3 J=0 off"]["violation_plant_steps"] > 0 and delay["D=3 J=0 upper"]["max_velocity_ratio"] < 1.0
     assert delay["D=3 J=0 upper"]["horizon_ms"] == 3.0 and s["delay"]["predict_cost_us"]["panda"]["3"] > 0.0
     # ROS sections: the measurements exist and are consistent (never how fast they are)
@@ -79,3 +79,28 @@ def test_quick_report_json(tmp_path: Any) -> None:
         assert "error" not in row, row
         assert row["matched"] > 0 and row["total"]["n"] == row["matched"]
         assert row["total"]["median_ms"] > 0.0
+
+
+def test_proc_cpu_reads_this_process_and_shares_a_window_over_its_threads() -> None:
+    sys.path.insert(0, ROOT)
+    from benchmarks.proc_cpu import proc_cpu_s, snapshot, thread_cpu_s, window_cpu
+
+    pid = os.getpid()
+    assert proc_cpu_s(pid) is not None and proc_cpu_s(pid) >= 0.0
+    assert pid in thread_cpu_s(pid)  # the main thread's tid is the pid
+    assert proc_cpu_s(2 ** 22 + 1) is None and thread_cpu_s(2 ** 22 + 1) == {}
+    s0 = {"n": {"pid": 10, "cpu_s": 1.0, "threads": {10: ("main", 0.5), 11: ("dds.rc1", 0.5)}}}
+    s1 = {"n": {"pid": 10, "cpu_s": 2.0, "threads": {10: ("main", 1.0), 11: ("dds.rc1", 0.75), 12: ("dds.rc2", 0.25)}}}
+    w = window_cpu(s0, s1, 2.0)["n"]
+    assert w["cpu_pct"] == 50.0 and w["main_thread_pct"] == 25.0 and w["other_threads_pct"] == 25.0
+    assert w["threads_pct"] == {"dds.rc#": 25.0}
+    assert window_cpu(s0, {"n": {"cpu_s": None}}, 2.0) == {"n": None}
+    assert set(snapshot({"me": pid})["me"]) == {"pid", "cpu_s", "threads"}
+
+
+def test_profile_scenario_offers_every_documented_command() -> None:
+    for cmd, option in (("run", "--nodes"), ("report", "--out"), ("perf", "--reuse"), ("micro", "--no-ros"),
+                        ("floor", "--states-only")):
+        proc = subprocess.run([sys.executable, os.path.join(ROOT, "benchmarks", "profile_scenario.py"), cmd, "--help"],
+                              cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 0 and option in proc.stdout, (cmd, proc.stderr)
