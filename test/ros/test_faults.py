@@ -15,13 +15,13 @@ import time
 from typing import Dict
 
 import pytest
-from rosutil import REPO, NodeProcess, Probe, wait_for
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
-from system_util import funnel_ratios, joint_state_row, read_summary, start_system
 
 from constrained_smc_ros.models.two_link_equations import gravity
 from constrained_smc_ros.ros.node_common import QOS_COMMAND, QOS_LATCHED
+from rosutil import REPO, NodeProcess, Probe, wait_for
+from system_util import funnel_ratios, joint_state_row, read_summary, start_system
 
 sys.path.insert(0, str(REPO / "benchmarks"))
 
@@ -39,6 +39,8 @@ from controller_harness import (
     W,
     all_finite_commands,
     assert_close,
+    assert_throttled,
+    burst_until_counted,
     close_all,
     expected_tau,
     joint_state,
@@ -81,10 +83,24 @@ def test_bad_bound_messages_are_rejected_counted_logged_and_the_last_valid_bound
         out = ctrl.output()
         lines = [ln for ln in out.splitlines() if "rejected velocity_bounds" in ln]
         assert lines and "not finite" in out.split("rejected velocity_bounds", 1)[1].splitlines()[0]
-        # throttled per topic: at most one line a second for the 3 bad funnel messages
-        assert 1 <= len([ln for ln in lines if "rejected velocity_bounds:" in ln]) <= 3, lines
+        # throttled per topic: a burst of bad funnel messages, each counted, logs one line a second
+        burst = burst_until_counted(robot, lambda: robot.bounds_pub.publish(Float64MultiArray(data=[math.nan, 1.0])),
+                                    "rejected.velocity_bounds", 30, procs=[ctrl])
+        assert_throttled(ctrl.output(), "rejected velocity_bounds:", len(bad_funnel) + burst)
     finally:
         close_all(robot, ctrl)
+
+
+def test_the_throttle_check_fails_on_unthrottled_output() -> None:
+    """Negative control of assert_throttled: lines 10 ms apart, or as many lines as rejections."""
+    lines = "\n".join(f"[WARN] [{100.0 + 0.01 * k:.6f}] [c]: rejected joint_states: bad ({k + 1} so far)"
+                      for k in range(5))
+    with pytest.raises(AssertionError, match="apart"):
+        assert_throttled(lines, "rejected joint_states", 30)
+    spaced = "\n".join(f"[WARN] [{100.0 + 1.5 * k:.6f}] [c]: rejected joint_states: bad" for k in range(5))
+    assert_throttled(spaced, "rejected joint_states", 30)
+    with pytest.raises(AssertionError, match="nothing was held back"):
+        assert_throttled(spaced, "rejected joint_states", 5)
 
 
 def test_a_silent_funnel_times_out_to_the_fallback_while_the_override_holds(node_env, domain_id, tmp_path):
@@ -263,10 +279,11 @@ def test_bad_states_and_references_are_rejected_counted_and_never_reach_the_law(
         assert len(robot.cmds(t0)) > 20
         for c in cmds:
             assert_close(c, good)
+        # throttled to one line per second per topic: a burst of bad states, each counted
+        burst = burst_until_counted(robot, lambda: robot.bad_state_pub.publish(bad_states[0]),
+                                    "rejected.joint_states", 30, procs=[ctrl])
         out = ctrl.output()
-        # throttled to one line per second per topic
-        n_lines = len([ln for ln in out.splitlines() if "rejected joint_states" in ln])
-        assert n_lines <= 1 + (time.monotonic() - t0), n_lines
+        assert_throttled(out, "rejected joint_states", len(bad_states) + burst)
         assert "rejected joint_states" in out and "rejected joint_reference" in out
         # a valid but later reference is taken at once
         robot.publish_reference((0.35, -0.45))

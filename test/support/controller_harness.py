@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import math
+import re
 import signal
 import time
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
-from rosutil import NodeProcess, Probe, wait_for
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -21,6 +21,7 @@ from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
 from constrained_smc_ros.core.waypoints import PAPER_MARGIN_RAD_S
 from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
+from rosutil import NodeProcess, Probe, wait_for
 
 CONTROLLER = "constrained_smc_ros.ros.controller_node"
 SIM = "sim_node.ros.two_link_sim_node"
@@ -181,6 +182,44 @@ def send_until_counted(robot: Robot, publish, key: str, count: int, procs=()) ->
         except AssertionError:
             continue
     raise AssertionError(f"{key} never reached {count}")
+
+
+def burst_until_counted(robot: Robot, publish, key: str, count: int, rate_hz: float = 200.0, procs=()) -> int:
+    """Publish a bad message every ``1 / rate_hz`` s from a probe timer until the controller's
+    ``key`` count has grown by at least ``count``; return the count's growth.  Each counted
+    message is a rejection an unthrottled node would log."""
+    start = int(wait_diag(robot, lambda lv, m, v: key in v, 10, f"{key} reported", procs=procs)[2][key])
+    timer = robot.probe.node.create_timer(1.0 / rate_hz, publish)
+    try:
+        _, _, v = wait_diag(robot, lambda lv, m, v: int(v.get(key, 0)) >= start + count, 30,
+                            f"{key} grown by {count}", procs=procs)
+    finally:
+        robot.probe.node.destroy_timer(timer)
+    return int(v[key]) - start
+
+
+_LOG_TIME = re.compile(r"\[(\d+\.\d+)\]")
+
+
+def log_times(output: str, text: str) -> List[float]:
+    """The console timestamps (s) of the output lines containing ``text``, in order."""
+    times = []
+    for line in output.splitlines():
+        if text in line:
+            m = _LOG_TIME.search(line)
+            assert m, f"no timestamp in {line!r}"
+            times.append(float(m.group(1)))
+    return times
+
+
+def assert_throttled(output: str, text: str, rejected: int, period_s: float = 1.0) -> None:
+    """The lines containing ``text`` come at most one per ``period_s`` (the node's throttle), and
+    fewer lines than ``rejected`` rejections were counted (so some were held back)."""
+    times = log_times(output, text)
+    assert times, f"no line with {text!r}"
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    assert all(g >= 0.9 * period_s for g in gaps), f"{text!r} lines {gaps} s apart, throttle {period_s} s"
+    assert len(times) < rejected, f"{len(times)} lines for {rejected} rejections: nothing was held back"
 
 
 def running(robot: Robot, ctrl: NodeProcess, timeout: float = 30.0) -> None:

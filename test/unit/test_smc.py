@@ -4,6 +4,7 @@ of eqs. (32), (34), parameter validation and smoothness of the boundary-layer la
 from __future__ import annotations
 
 import math
+import re
 import random
 from typing import Callable, List, Tuple
 
@@ -252,21 +253,42 @@ NON_NEGATIVE = ("psi_max", "eps_r", "eps_b", "eps_c", "eps_q")
 NOT_A_NUMBER = (math.nan, math.inf, -math.inf, True, False, "1.0", None, [1.0])
 
 
+def _rule_error(name: str, value: object, rule: str) -> str:
+    """The message (a regular expression) of the check that must reject ``value`` for ``name``:
+    the type check, the finiteness check, or ``rule`` (``> 0``, ``>= 0``)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return rf"^{name} must be a real number"
+    if not math.isfinite(value):
+        return rf"^{name} must be finite"
+    return rf"^{name} must be {re.escape(rule)}, got"
+
+
 @pytest.mark.parametrize("name", POSITIVE)
 @pytest.mark.parametrize("value", (0.0, -1.0, 0, *NOT_A_NUMBER))
 def test_positive_fields_rejected(name: str, value: object) -> None:
     kwargs = {name: value}
     if name == "gamma_min" and isinstance(value, (int, float)) and not isinstance(value, bool):
         kwargs["gamma_max"] = 2.0
-    with pytest.raises(ValueError, match=name):
+    with pytest.raises(ValueError, match=_rule_error(name, value, "> 0")):
         SmcParams(**kwargs)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("name", NON_NEGATIVE)
 @pytest.mark.parametrize("value", (-1e-9, -1.0, *NOT_A_NUMBER))
 def test_non_negative_fields_rejected(name: str, value: object) -> None:
-    with pytest.raises(ValueError, match=name):
+    with pytest.raises(ValueError, match=_rule_error(name, value, ">= 0")):
         SmcParams(**{name: value})  # type: ignore[arg-type]
+
+
+def test_the_rule_messages_are_told_apart() -> None:
+    """Negative control: gamma_max = 0 is also below the default gamma_min, so without its own
+    positivity check it would still be rejected, by the ordering rule; that message must not
+    pass for the positivity one."""
+    with pytest.raises(ValueError) as ordering:
+        SmcParams(gamma_min=2.5, gamma_max=2.0)
+    assert str(ordering.value).startswith("gamma_min must be <= gamma_max")
+    assert not re.search(_rule_error("gamma_max", 0.0, "> 0"), str(ordering.value))
+    assert not re.search(_rule_error("mu_r", math.nan, "> 0"), "mu_r must be > 0, got nan")
 
 
 @pytest.mark.parametrize("name", NON_NEGATIVE)
