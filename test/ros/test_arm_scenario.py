@@ -20,14 +20,14 @@ from typing import Dict, List, Sequence, Tuple
 
 import pytest
 import yaml
-from bound_harness import bound_publisher, publish_next, wait_output
 from diagnostic_msgs.msg import DiagnosticArray
-from rosutil import REPO, NodeProcess, Probe, wait_for
 from sensor_msgs.msg import JointState
-from system_util import read_summary, script_error_lines
 
+from bound_harness import bound_publisher, publish_next, wait_output
 from constrained_smc_ros.core.waypoints import JointSpaceSequencer, funnel_bound, load_joint_waypoints
 from constrained_smc_ros.models.presets import PRESET_JOINTS, preset_urdf_path
+from rosutil import REPO, NodeProcess, Probe, wait_for
+from system_util import read_summary, script_error_lines
 
 pytestmark = pytest.mark.ros
 

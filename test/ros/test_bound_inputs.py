@@ -14,10 +14,11 @@ from typing import Optional
 
 import pytest
 import yaml
-from controller_harness import ERROR, Robot, start_controller, wait_diag
-from rosutil import NodeProcess, Probe, wait_for
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray, Float64MultiArray
+
+from controller_harness import ERROR, Robot, start_controller, wait_diag
+from rosutil import NodeProcess, Probe, wait_for
 from system_util import WAYPOINTS, joint_state_row, start_system
 
 pytestmark = pytest.mark.ros
@@ -240,6 +241,7 @@ def test_a_required_source_is_waited_for_exactly_as_its_fallback_across_deactiva
     core's torque for the fallback bound, before and after deactivate/activate, with a WARN
     naming the source; the first funnel message ends the wait."""
     from lifecycle_msgs.msg import Transition
+
     from controller_harness import PI, assert_close, change_state, expected_tau
 
     qd = (0.3, -0.3)  # above the fallback's manifold (0.2 - 0.07): the constraint law acts

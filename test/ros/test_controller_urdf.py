@@ -9,15 +9,24 @@ import math
 import signal
 
 import pytest
-from controller_harness import CONTROLLER, Robot, assert_close, close_all, joint_state, send_until_counted, wait_diag
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosutil import NodeProcess, wait_for
 from std_msgs.msg import Float64MultiArray, String
 
 from constrained_smc_ros.core.controller import ConstrainedController
 from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
 from constrained_smc_ros.models.presets import PRESET_JOINTS, preset_urdf
 from constrained_smc_ros.models.urdf import UrdfModel
+from controller_harness import (
+    CONTROLLER,
+    Robot,
+    assert_close,
+    assert_no_commands,
+    close_all,
+    joint_state,
+    send_until_counted,
+    wait_diag,
+)
+from rosutil import NodeProcess, wait_for
 
 pytestmark = pytest.mark.ros
 
@@ -128,7 +137,7 @@ def test_a_urdf_that_lacks_a_joint_is_reported_and_nothing_is_commanded(node_env
                                            "robot_description rejected", procs=[ctrl])
         assert level == ERROR and "'joint1' is not a movable joint" in message
         assert values["rejected.robot_description"] == "1"
-        assert robot.cmds() == []
+        assert_no_commands(robot, ctrl)
     finally:
         close_all(robot, ctrl)
     assert ctrl.returncode == 0 or ctrl.returncode == -signal.SIGINT
@@ -144,6 +153,6 @@ def test_gains_that_do_not_fit_the_period_are_refused_with_the_reason(node_env, 
         level, message, values = wait_diag(robot, lambda lv, m, v: "robot_description rejected" in m, 60,
                                            "robot_description rejected", procs=[ctrl])
         assert level == ERROR and "panda_joint7: k_r T" in message and "raise the rate to >=" in message
-        assert robot.cmds() == []
+        assert_no_commands(robot, ctrl)
     finally:
         close_all(robot, ctrl)

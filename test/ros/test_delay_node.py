@@ -7,6 +7,14 @@ from __future__ import annotations
 import time
 
 import pytest
+from std_msgs.msg import Float64MultiArray
+
+from constrained_smc_ros.core.command_validity import command_hold_s
+from constrained_smc_ros.core.controller import ConstrainedController
+from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
+from constrained_smc_ros.core.waypoints import PAPER_MARGIN_RAD_S
+from constrained_smc_ros.models.two_link import TwoLinkModel
+from constrained_smc_ros.ros.node_common import VALID_FOR_PREFIX
 from controller_harness import (
     MODEL,
     WARN,
@@ -19,14 +27,6 @@ from controller_harness import (
     wait_diag,
 )
 from rosutil import wait_for
-from std_msgs.msg import Float64MultiArray
-
-from constrained_smc_ros.core.command_validity import command_hold_s
-from constrained_smc_ros.core.controller import ConstrainedController
-from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
-from constrained_smc_ros.core.waypoints import PAPER_MARGIN_RAD_S
-from constrained_smc_ros.models.two_link import TwoLinkModel
-from constrained_smc_ros.ros.node_common import VALID_FOR_PREFIX
 
 pytestmark = pytest.mark.ros
 

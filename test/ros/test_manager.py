@@ -17,8 +17,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from constrained_smc_ros.core.bound_sender import GUARD_RAD_S
-from constrained_smc_ros.ros.node_common import QOS_LATCHED
 from constrained_smc_ros.core.waypoints import DEG, load_joint_waypoints
+from constrained_smc_ros.ros.node_common import QOS_LATCHED
 from rosutil import REPO, NodeProcess, Probe, wait_for
 
 pytestmark = pytest.mark.ros
@@ -107,7 +107,9 @@ def test_manager_runs_a_joint_space_file(node_env, domain_id, tmp_path: Path) ->
         wait_for(lambda: robot.last(robot.status) is not None, 20, "the latched status", procs=procs)
         assert robot.last(robot.status)["state"] == "waiting" and robot.last(robot.status)["joints"] == JOINTS
 
-        # a joint state without panda_joint7 is rejected (logged), and no bound is sent for it
+        # a joint state without panda_joint7 is rejected (logged), and no bound is sent for it (the
+        # probe hears the manager's bound publisher first; it receives bounds below)
+        robot.probe.wait_matched("velocity_bounds", procs=procs)
         robot.set_state(TASK.start, names=FINGERS + JOINTS[:6])
         wait_for(lambda: "rejected joint_states" in mgr.output(), 20, "the rejection of a state", procs=procs)
         out = mgr.output()

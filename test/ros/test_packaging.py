@@ -36,8 +36,8 @@ def _ros2_run_path(prefix_env: str, package: str, exe: str, env) -> Path:
     return Path(out.stdout.strip()) / "lib" / package / exe
 
 
-@pytest.mark.skipif(not COLCON.exists(), reason="colcon is installed by requirements-dev.txt")
 def test_colcon_build_gives_ros2_run_layout_and_nodes_join_the_graph(tmp_path, node_env, domain_id):
+    assert COLCON.exists(), "colcon is missing: requirements-dev.txt installs it"
     ws = tmp_path / "ws"
     _copy_source(ws)
     env = dict(node_env)

@@ -10,32 +10,32 @@ import time
 from typing import List, Tuple
 
 import pytest
+from lifecycle_msgs.msg import Transition
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
+from sensor_msgs.msg import JointState
+
+from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
+from constrained_smc_ros.models.two_link_equations import gravity
 from controller_harness import (
     CONTROLLER,
-    NODE,
-    call,
-    change_state,
-    state_label,
     MODEL,
+    NODE,
     SIM,
     Q,
     Robot,
     all_finite_commands,
     assert_close,
+    call,
+    change_state,
     close_all,
     expected_tau,
     running,
     start_controller,
+    state_label,
 )
-from lifecycle_msgs.msg import Transition
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 from rosutil import PYTHON, REPO, NodeProcess, Probe, wait_for
-from sensor_msgs.msg import JointState
 from system_util import joint_state_row, start_system
-
-from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
-from constrained_smc_ros.models.two_link_equations import gravity
 
 pytestmark = pytest.mark.ros
 
@@ -201,7 +201,9 @@ def test_lifecycle_configure_checks_activate_commands_deactivate_sends_a_safe_co
         (res,) = set_params(robot, ("mu_r", 3.0))
         assert change_state(robot, Transition.TRANSITION_CONFIGURE)
         assert state_label(robot) == "inactive"
-        time.sleep(0.5)  # negative check: inactive means no commands
+        # inactive means no commands: the probe hears the configured publisher, for 500 periods
+        robot.probe.wait_matched("effort_controller/commands", procs=[ctrl])
+        time.sleep(0.5)  # the observation window of the negative check (no event marks it)
         assert robot.cmds() == []
         assert change_state(robot, Transition.TRANSITION_ACTIVATE)
         assert state_label(robot) == "active"

@@ -14,10 +14,10 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from rosutil import REPO, NodeProcess, Probe, wait_for
 from constrained_smc_ros.core import compiled
+from rosutil import REPO, NodeProcess, Probe, wait_for
 from sim_node.loops.paper import ScenarioConfig, run_scenario
-from system_util import all_finite, funnel_ratios, joint_state_row, read_summary, script_error_lines, start_system
+from system_util import all_finite, funnel_ratios, joint_state_row, read_summary, script_error_lines
 
 pytestmark = pytest.mark.ros
 
@@ -229,7 +229,7 @@ def test_two_namespaces_in_one_domain_complete_without_crosstalk(node_env, domai
         for ns, proc in (("robot1", a), ("robot2", b)):
             summary = read_summary(tmp_path / f"run{ns}" / "summary.json")
             assert summary["state"] == "done" and set(summary["reached"]) == {"B", "C"}, proc.output()[-3000:]
-            assert f"[manager] [INFO]" in proc.output() and f"{ns}.waypoint_manager" in proc.output()
+            assert "[manager] [INFO]" in proc.output() and f"{ns}.waypoint_manager" in proc.output()
             # Both systems complete.  The strict |qdot| < l check is the single-system test's: two
             # 1 kHz systems need about two cores, all this machine has, so the ratio is reported.
             print(f"{ns}: reached {summary['reached']}, max |qdot_j|/l_j = {summary['max_velocity_ratio']}")

@@ -13,13 +13,12 @@ cannot be created (not root, no iproute2).
 from __future__ import annotations
 
 import math
-import os
 import statistics
 
 import pytest
 
 from constrained_smc_ros.analysis.bag_io import diagnostic_values
-from netns_util import two_hosts, netns_unavailable
+from netns_util import netns_unavailable, two_hosts
 from rosutil import NodeProcess, ros_env
 from system_util import read_summary
 

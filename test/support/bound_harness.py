@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import List
 
 from rclpy.qos import DurabilityPolicy, QoSProfile
+
 from rosutil import REPO, NodeProcess, Probe, wait_for
 
 CONTROLLER = "constrained_smc_ros.ros.controller_node"

@@ -222,6 +222,16 @@ def assert_throttled(output: str, text: str, rejected: int, period_s: float = 1.
     assert len(times) < rejected, f"{len(times)} lines for {rejected} rejections: nothing was held back"
 
 
+def assert_no_commands(robot: Robot, ctrl: NodeProcess, statuses: int = 2) -> None:
+    """The controller commands nothing: the probe's command subscription is matched to its
+    publisher, and ``statuses`` controller statuses arrive after that with no command between
+    (each status is a diagnostics period of a live, ticking node)."""
+    robot.probe.wait_matched("effort_controller/commands", procs=[ctrl])
+    t0 = time.monotonic()
+    wait_for(lambda: len(robot.diag(t0)) >= statuses, 30, f"{statuses} statuses", procs=[ctrl])
+    assert robot.cmds() == [], robot.cmds()[:3]
+
+
 def running(robot: Robot, ctrl: NodeProcess, timeout: float = 30.0) -> None:
     wait_for(lambda: len(robot.cmds()) >= 5, timeout, "commands from the controller", procs=[ctrl])
 

@@ -9,10 +9,9 @@ import sys
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
-from rosutil import REPO, NodeProcess
-
 from constrained_smc_ros.core.waypoints import PAPER_WAYPOINTS, WaypointSequencer, funnel_bound, make_waypoints
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
+from rosutil import REPO, NodeProcess
 
 MODEL = TwoLinkParams()
 WAYPOINTS = make_waypoints(PAPER_WAYPOINTS, MODEL)

@@ -15,14 +15,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rosutil import REPO
-
 from constrained_smc_ros.core import compiled
 from constrained_smc_ros.core.controller import ConstrainedController
+from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams, law_step
 from constrained_smc_ros.models.base import RobotModel
 from constrained_smc_ros.models.two_link import TwoLinkModel
-from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams, law_step
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
+from rosutil import REPO
 
 C = compiled.ALGORITHM1
 needs_c = pytest.mark.skipif(C is None, reason="the compiled loop is not built (see test_the_checkout_builds_it)")

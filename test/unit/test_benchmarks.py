@@ -60,7 +60,7 @@ def test_quick_report_json(tmp_path: Any) -> None:
     assert set(s["time_to_finish"]["runs"]) == {"paper", "tuned"}
     assert len(s["baselines"]["rows"]) >= 3
     cells = s["robustness"]["cells"]
-    assert cells and all("outside_assumptions" in c and c["max_abs_psi"] >= 0.0 for c in cells)
+    assert cells and all("outside_assumptions" in c and 0.0 < c["max_abs_psi"] < math.inf for c in cells)
     delay = s["delay"]["cells"]  # issue 11: 3 ms breaks the bound, the prediction keeps it
     assert delay["D=3 J=0 off"]["violation_plant_steps"] > 0 and delay["D=3 J=0 upper"]["max_velocity_ratio"] < 1.0
     assert delay["D=3 J=0 upper"]["horizon_ms"] == 3.0 and s["delay"]["predict_cost_us"]["panda"]["3"] > 0.0

@@ -20,9 +20,7 @@ from constrained_smc_ros.core.bound_sender import (
     SendOnDeltaParams,
 )
 from constrained_smc_ros.core.bounds import BoundArbiter, follow_bound
-from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 from constrained_smc_ros.core.waypoints import (
-    DEG,
     PAPER_FUNNEL_A_C,
     PAPER_WAYPOINTS,
     WaypointSequencer,
@@ -31,6 +29,7 @@ from constrained_smc_ros.core.waypoints import (
     funnel_bound_rate,
     make_waypoints,
 )
+from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 
 P = SendOnDeltaParams()  # heartbeat 20 ms, tolerance 2 mrad/s, latency 1 ms
 DT = 0.001

@@ -16,8 +16,8 @@ from typing import Callable, List, Sequence
 
 import numpy as np
 import pytest
-from arm_models import PANDA, PANDA_ARM, PANDA_Q0, UR5, UR5_ARM
 
+from arm_models import PANDA, PANDA_ARM, PANDA_Q0, UR5, UR5_ARM
 from constrained_smc_ros.models import RobotModel
 from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.models.urdf import UrdfModel

@@ -77,8 +77,8 @@ def _predictor_with_history(model: RobotModel, delay_s: float, torques: List[Lis
 
 
 def _panda() -> RobotModel:
-    from constrained_smc_ros.models.urdf import UrdfModel
     from constrained_smc_ros.models.presets import PRESET_JOINTS, preset_urdf
+    from constrained_smc_ros.models.urdf import UrdfModel
 
     return UrdfModel(preset_urdf("panda"), PRESET_JOINTS["panda"], armature=0.1)
 

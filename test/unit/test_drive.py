@@ -476,12 +476,19 @@ def _paper_loop_with_a_stall(stall_from_s: float, stall_s: float, until_s: float
     sends nothing.  Returns max |qdot_j| / l_j over every plant step (eq. 61), and the drive."""
     from constrained_smc_ros.core.bounds import BoundArbiter
     from constrained_smc_ros.core.controller import ConstrainedController
-    from constrained_smc_ros.models.two_link import TwoLinkModel
     from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
+    from constrained_smc_ros.core.waypoints import (
+        DEG,
+        PAPER_FUNNEL_A_C,
+        PAPER_FUNNEL_B_C,
+        PAPER_MARGIN_RAD_S,
+        PAPER_PAYLOAD_FORCE_N,
+        PAPER_WAYPOINTS,
+        WaypointSequencer,
+        make_waypoints,
+    )
+    from constrained_smc_ros.models.two_link import TwoLinkModel
     from constrained_smc_ros.models.two_link_equations import TwoLinkParams
-    from constrained_smc_ros.core.waypoints import (DEG, PAPER_FUNNEL_A_C, PAPER_FUNNEL_B_C, PAPER_MARGIN_RAD_S,
-                                               PAPER_PAYLOAD_FORCE_N, PAPER_WAYPOINTS, WaypointSequencer,
-                                               make_waypoints)
 
     model = TwoLinkParams()
     waypoints = make_waypoints(PAPER_WAYPOINTS, model)

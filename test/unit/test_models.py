@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from constrained_smc_ros.core.controller import ConstrainedController
-from constrained_smc_ros.models import RobotModel
-from constrained_smc_ros.models.two_link import TwoLinkModel
-from constrained_smc_ros.models.urdf import UrdfModel
-from constrained_smc_ros.models.presets import PRESET_JOINTS, preset_urdf
 from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
+from constrained_smc_ros.models import RobotModel
+from constrained_smc_ros.models.presets import PRESET_JOINTS, preset_urdf
+from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
+from constrained_smc_ros.models.urdf import UrdfModel
 
 TABLE2_URDF = (Path(__file__).resolve().parents[2] / "config" / "two_link_table2.urdf").read_text()
 PANDA_Q = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]

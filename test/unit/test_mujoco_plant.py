@@ -5,12 +5,10 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+import pinocchio as pin
 import pytest
 
-pin = pytest.importorskip("pinocchio")
-
 from arm_models import PANDA, PANDA_ARM, PANDA_Q0, UR5, UR5_ARM, pin_model, pin_q, pin_v_index
-
 from sim_node.plants.mujoco_arm import MAX_TIMESTEP_S, Mismatch, MujocoPlant, PlantConfigError  # noqa: E402
 
 

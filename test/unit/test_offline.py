@@ -76,8 +76,8 @@ def test_the_table2_urdf_model_reaches_b_and_c_within_1_percent_of_the_built_in_
 def test_a_3_ms_actuation_delay_breaks_the_bound_and_the_prediction_keeps_it() -> None:
     """Issue 11: a torque that acts 3 ms after its state was sampled; the first 2 s toward B hold the
     worst of it (ratio 1.45 on joint 2 uncompensated)."""
-    from sim_node.loops.paper import ScenarioConfig, run_scenario
     from sim_node.loops.delay import DelaySettings
+    from sim_node.loops.paper import ScenarioConfig, run_scenario
 
     runs = {}
     for comp in (False, True):

@@ -109,7 +109,7 @@ def test_advance_equals_reference_rk4() -> None:
                           v1 + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4),
                           v2 + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4))
     plant.advance(*tau, h, 50)
-    assert plant.state == pytest.approx((q1, q2, v1, v2), rel=1e-13, abs=1e-15)
+    assert plant.state == (q1, q2, v1, v2)
     assert plant.t == pytest.approx(50 * h)
 
 

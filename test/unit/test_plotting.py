@@ -6,14 +6,13 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from constrained_smc_ros.analysis import plot_run
-from constrained_smc_ros.analysis import plotting
+from constrained_smc_ros.analysis import plot_run, plotting
 from constrained_smc_ros.analysis.trace import FIELDS, Trace
+from constrained_smc_ros.models.presets import preset_urdf_path
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams, forward_kinematics
 from sim_node.loops.paper import ScenarioConfig, run_scenario
 from trace_util import synthetic_trace
@@ -209,9 +208,7 @@ def test_plot_run_arguments(tmp_path) -> None:
 
 # ---------------------------------------------------------------- N joints (issue 10)
 
-PANDA_URDF = (Path(sys.prefix) / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" /
-              "site-packages" / "cmeel.prefix" / "share" / "example-robot-data" / "robots" /
-              "panda_description" / "urdf" / "panda.urdf")
+PANDA_URDF = preset_urdf_path("panda")
 URDF = """<robot name="r">
   <link name="l0"/><link name="l1"/><link name="l2"/>
   <joint name="panda_joint1" type="revolute"><parent link="l0"/><child link="l1"/>
@@ -304,11 +301,10 @@ def test_velocity_limits_from_urdf(tmp_path) -> None:
     assert plotting.velocity_limits_from_urdf(str(path)) == {"panda_joint1": 2.175, "panda_joint7": 2.61}
     with pytest.raises(ValueError, match="not a URDF"):
         plotting.velocity_limits_from_urdf("<robot>")
-    if PANDA_URDF.is_file():
-        limits = plotting.velocity_limits_from_urdf(str(PANDA_URDF))
-        assert limits == {**{f"panda_joint{j}": 2.175 for j in range(1, 5)},
-                          **{f"panda_joint{j}": 2.61 for j in range(5, 8)},
-                          "panda_finger_joint1": 0.2, "panda_finger_joint2": 0.2}
+    limits = plotting.velocity_limits_from_urdf(str(PANDA_URDF))
+    assert limits == {**{f"panda_joint{j}": 2.175 for j in range(1, 5)},
+                      **{f"panda_joint{j}": 2.61 for j in range(5, 8)},
+                      "panda_finger_joint1": 0.2, "panda_finger_joint2": 0.2}
 
 
 def test_plot_run_picks_the_joints_figure_for_an_arm_bag(tmp_path, capsys) -> None:

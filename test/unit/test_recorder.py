@@ -15,13 +15,12 @@ import pytest
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from constrained_smc_ros.core.controller_state import STATE_FIELDS
 from constrained_smc_ros.analysis.bag_io import read_trace, topic_counts, write_trace_bag
-from constrained_smc_ros.ros.recorder_node import RECORDED_TOPICS
 from constrained_smc_ros.analysis.trace import FIELDS, Trace
-from sim_node.loops.paper import ScenarioConfig, run_scenario
-
+from constrained_smc_ros.core.controller_state import STATE_FIELDS
+from constrained_smc_ros.ros.recorder_node import RECORDED_TOPICS
 from rosutil import NodeProcess, Probe, wait_for
+from sim_node.loops.paper import ScenarioConfig, run_scenario
 from trace_util import PANDA_JOINTS, synthetic_trace
 
 RECORDER = "constrained_smc_ros.ros.recorder_node"

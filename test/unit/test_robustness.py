@@ -10,28 +10,32 @@ from __future__ import annotations
 
 import math
 import re
-import sysconfig
-from pathlib import Path
 from typing import List
 
 import numpy as np
 import pytest
 
-from constrained_smc_ros.models import two_link_equations as tl
-from constrained_smc_ros.models.base import RobotModel
-from constrained_smc_ros.models.two_link import TwoLinkModel
-from constrained_smc_ros.core.robustness import (ChannelBounds, Uncertainty, check_gains, coriolis_bound,
-                                            derive_channel_bounds, nominal_terms, params_from_uncertainty,
-                                            sample_configurations)
+from constrained_smc_ros.core.robustness import (
+    KT_WARN_RATIO,
+    ChannelBounds,
+    Uncertainty,
+    check_gains,
+    coriolis_bound,
+    derive_channel_bounds,
+    nominal_terms,
+    params_from_uncertainty,
+    sample_configurations,
+)
 from constrained_smc_ros.core.smc import SmcParams
 from constrained_smc_ros.core.waypoints import PAPER_MARGIN_RAD_S, PAPER_WAYPOINTS, funnel_bound, make_waypoints
+from constrained_smc_ros.models import two_link_equations as tl
+from constrained_smc_ros.models.base import RobotModel
+from constrained_smc_ros.models.presets import preset_urdf
+from constrained_smc_ros.models.two_link import TwoLinkModel
+from constrained_smc_ros.models.urdf import UrdfModel
 
-pin = pytest.importorskip("pinocchio")
-from constrained_smc_ros.models.urdf import UrdfModel  # noqa: E402
-
-ROBOTS = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
-PANDA = (ROBOTS / "panda_description" / "urdf" / "panda.urdf").read_text()
-UR5 = (ROBOTS / "ur_description" / "urdf" / "ur5_robot.urdf").read_text()
+PANDA = preset_urdf("panda")
+UR5 = preset_urdf("ur5")
 PANDA_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
 UR5_JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
               "wrist_3_joint"]
@@ -308,8 +312,12 @@ def test_paper_gains_fit_one_kilohertz_and_break_at_one_hundred_hertz() -> None:
     slow = check_gains(model, SmcParams(), PAPER_MARGIN_RAD_S, 1e-2, v, samples)
     assert [c.level for c in slow] == ["error", "error"]
     msg = slow[1].message
-    assert msg.startswith("joint2: ") and "6.53 x the margin" in msg and "0.0698 rad/s" in msg
-    assert "raise the rate to >= 871 Hz" in msg and "widen the margin" in msg and "armature" in msg
+    k_r = SmcParams().k_r  # eq. (42) with the paper's gains, rad/s^2
+    assert msg.startswith("joint2: ") and f"{k_r * 1e-2 / PAPER_MARGIN_RAD_S:.2f} x the margin" in msg
+    assert f"{PAPER_MARGIN_RAD_S:.4f} rad/s" in msg
+    # the rate that brings k_r T to the warning's threshold, KT_WARN_RATIO of the margin
+    assert f"raise the rate to >= {k_r / (KT_WARN_RATIO * PAPER_MARGIN_RAD_S):.0f} Hz" in msg
+    assert "widen the margin" in msg and "armature" in msg
     mid = check_gains(model, SmcParams(), PAPER_MARGIN_RAD_S, 1.0 / 750.0, v, samples)
     assert [c.level for c in mid] == ["warn", "warn"] and "above 0.75 of it" in mid[0].message
 

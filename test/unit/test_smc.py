@@ -4,8 +4,8 @@ of eqs. (32), (34), parameter validation and smoothness of the boundary-layer la
 from __future__ import annotations
 
 import math
-import re
 import random
+import re
 from typing import Callable, List, Tuple
 
 import pytest

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Tuple
@@ -14,7 +13,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from constrained_smc_ros.models.two_link_equations import TwoLinkParams, forward_kinematics, inverse_kinematics
 from constrained_smc_ros.core.waypoints import (
     DEG,
     PAPER_FUNNEL_A_C,
@@ -35,6 +33,8 @@ from constrained_smc_ros.core.waypoints import (
     make_waypoints,
     parse_joint_waypoints,
 )
+from constrained_smc_ros.models.presets import robots_dir
+from constrained_smc_ros.models.two_link_equations import TwoLinkParams, forward_kinematics, inverse_kinematics
 
 MODEL = TwoLinkParams()
 
@@ -290,8 +290,7 @@ def test_load_file_errors(tmp_path) -> None:
         load_joint_waypoints(nan)
 
 
-URDF_DIR = Path(sys.prefix) / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / \
-    "site-packages" / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+URDF_DIR = robots_dir()
 
 
 @pytest.mark.parametrize("name, urdf, n, link, mass", [
@@ -306,8 +305,6 @@ def test_preset_files_fit_their_urdf(name: str, urdf: str, n: int, link: str, ma
     assert task.payload == Payload("B", (0.0, 0.0, -mass * 9.81), link, mass)
     assert 2 <= len(task.goals) <= 3 and task.goals[0].name == "B"
     path = URDF_DIR / urdf
-    if not path.is_file():
-        pytest.skip(f"example-robot-data not installed ({path})")
     root = ET.parse(path).getroot()
     limits = {j.get("name"): (float(j.find("limit").get("lower")), float(j.find("limit").get("upper")))
               for j in root.findall("joint") if j.find("limit") is not None}
