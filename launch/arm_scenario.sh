@@ -8,7 +8,7 @@
 #            [--mass-scale S] [--joint-friction-nm F] [--joint-damping D]
 #            [--bag DIR | --no-bag] [--any-host] [--timeout S]
 #            [--sync lockstep|realtime] [--actuation-delay-ms MS] [--jitter-ms MS] [--sensor-delay-ms MS]
-#            [--transport-ms MS] [--delay-compensation on|off]
+#            [--transport-ms MS] [--delay-compensation on|off] [--rt auto|on|off]
 #
 # --robot: config/ROBOT.yaml and config/ROBOT_waypoints.yaml, the URDF from example-robot-data.
 # --urdf/--waypoints: your arm; parameters config/arm_defaults.yaml unless --params (docs/your_robot.md).
@@ -24,6 +24,10 @@
 # published --sensor-delay-ms after it is sampled; the controller's actuation_delay is the
 # actuation delay plus the jitter (plus --transport-ms in realtime), its delay_compensation off
 # in lockstep, on in realtime unless --delay-compensation off.
+# --rt: real-time scheduling of the controller and the simulator (SCHED_FIFO 10, as ros2_control
+# runs its loop): auto (default; CSMC_RT=1 means on, CSMC_RT=0 off) where the machine permits it
+# and the kernel throttles real-time processes, else normal scheduling; the run's third line
+# says which and why.  on: exit 2 where it cannot; off: normal scheduling.
 # The URDF reaches the nodes on the latched robot_description topic (description_publisher, as
 # robot_state_publisher publishes it).  Discovery stays on localhost unless --any-host.  Waits for
 # the manager to finish, stops every node with SIGINT (also on Ctrl-C or when a node dies),
@@ -43,7 +47,7 @@ mass_scale=""
 friction=""
 damping=""
 
-usage() { sed -n '2,32p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "${BASH_SOURCE[0]}"; }
 fail() { echo "error: $*" >&2; exit 2; }
 value() { [ -n "${2:-}" ] || fail "$1 needs a value (see --help)"; }
 while [ $# -gt 0 ]; do
@@ -196,8 +200,8 @@ if [ "$record" = 1 ]; then
 fi
 # the URDF, latched: the simulator and the controller build their models when it arrives
 csmc_start description constrained_smc_ros.ros.description_publisher --ros-args "${remap[@]}" -p "urdf_file:=$urdf"
-csmc_start sim sim_node.ros.mujoco_sim_node "${ros_args[@]}" "${sim_args[@]}"
-csmc_start controller constrained_smc_ros.ros.controller_node "${ros_args[@]}" "${ctrl_args[@]}"
+csmc_start_rt sim sim_node.ros.mujoco_sim_node "${ros_args[@]}" "${sim_args[@]}"
+csmc_start_rt controller constrained_smc_ros.ros.controller_node "${ros_args[@]}" "${ctrl_args[@]}"
 csmc_recorder_gate
 csmc_start manager constrained_smc_ros.ros.manager_node "${ros_args[@]}" "${mgr_args0[@]}" -p "summary_path:=$summary" \
   "${mgr_args[@]}"

@@ -4,15 +4,16 @@
 #
 # The sourcing script calls csmc_defaults first: share (the package folder), ns (namespace, "" or
 # /NAME), domain, rate, any_host (0/1), record (0/1), bag ("" = in the run folder), timeout_s,
-# sync (lockstep/realtime), act_ms, jitter_ms, sensor_ms (the emulated fieldbus, ms), which its
-# options then change (csmc_bus_option parses --sync, --actuation-delay-ms, --jitter-ms and
-# --sensor-delay-ms).  After parsing them it calls, in this order:
+# sync (lockstep/realtime), act_ms, jitter_ms, sensor_ms (the emulated fieldbus, ms), rt
+# (auto/on/off: real-time scheduling), which its options then change (csmc_bus_option parses
+# --sync, --actuation-delay-ms, --jitter-ms, --sensor-delay-ms and --rt).  After parsing them it calls, in this order:
 #   csmc_bus_args          -> sim_bus_args, ctrl_bus_args (-p ... for the simulator and controller),
 #                             bus_line; exits 2 on a bad value
 #   csmc_python            -> py (and PYTHONPATH for a checkout)
 #   csmc_environment       -> ROS_DOMAIN_ID, discovery range, run_dir, ROS_LOG_DIR, summary
 #   (ros_args=(--ros-args --params-file FILE ...), the ctrl/sim arguments)
-#   csmc_processes         -> prio, csmc_start, csmc_stop_all, the INT/TERM trap, "run folder:" line
+#   csmc_processes         -> rt_prio (csmc_realtime), csmc_start, csmc_start_rt, csmc_stop_all, the
+#                             INT/TERM trap, the "run folder:", bus and "real-time:" lines
 #   csmc_start_recorder TOPICS   (if record=1; TOPICS the recorder's wait_for_topics)
 #   csmc_start NAME MODULE ARGS...  for each node
 #   csmc_recorder_gate     -> mgr_args (min_subscribers 2 when recording)
@@ -35,16 +36,18 @@ csmc_defaults() {  # the options both scripts share, before parsing
   sensor_ms=0
   transport_ms=0.5
   compensation=on
+  case "${CSMC_RT:-}" in 1) rt=on ;; 0) rt=off ;; *) rt=auto ;; esac
 }
 
 csmc_bus_option() {  # option value: --sync, --actuation-delay-ms, --jitter-ms, --sensor-delay-ms,
-  case "$1" in      # --transport-ms, --delay-compensation (returns 1 if $1 is none of them)
+  case "$1" in      # --transport-ms, --delay-compensation, --rt (returns 1 if $1 is none of them)
     --sync) sync="${2:-}" ;;
     --actuation-delay-ms) act_ms="${2:-}" ;;
     --jitter-ms) jitter_ms="${2:-}" ;;
     --sensor-delay-ms) sensor_ms="${2:-}" ;;
     --transport-ms) transport_ms="${2:-}" ;;
     --delay-compensation) compensation="${2:-}" ;;
+    --rt) rt="${2:-}" ;;
     *) return 1 ;;
   esac
   [ -n "${2:-}" ] || { echo "error: $1 needs a value (see --help)" >&2; exit 2; }
@@ -61,6 +64,10 @@ csmc_bus_args() {  # the simulator's sync mode and fieldbus, the controller's ho
   case "$sync" in
     lockstep|realtime) ;;
     *) echo "error: --sync must be lockstep or realtime, got '$sync'" >&2; exit 2 ;;
+  esac
+  case "$rt" in
+    auto|on|off) ;;
+    *) echo "error: --rt must be auto, on or off, got '$rt'" >&2; exit 2 ;;
   esac
   case "$compensation" in
     on|off) ;;
@@ -122,28 +129,58 @@ csmc_environment() {
   rm -f "$summary"
 }
 
-csmc_processes() {
-  # CSMC_RT=1: real-time priority (SCHED_FIFO 10) for the nodes, as ros2_control's loops use on an
-  # RT kernel (needs root or CAP_SYS_NICE).  Off by default: on a machine without spare cores a
-  # FIFO node that falls behind its timer starves everything else.
-  prio=""
-  if [ "${CSMC_RT:-0}" = 1 ]; then
-    if command -v chrt >/dev/null && chrt -f 10 true 2>/dev/null; then prio="chrt -f 10"
-    else echo "warning: CSMC_RT=1 but real-time priority is not allowed here; normal scheduling" >&2; fi
+csmc_realtime() {  # rt (auto/on/off) -> rt_prio (the controller's and the simulator's prefix), rt_line
+  # SCHED_FIFO 10 for the two processes on the 1 kHz loop (the controller and the simulated drive),
+  # as ros2_control runs its control loop; the manager, the recorder and the description publisher
+  # keep normal scheduling.  auto: where the machine allows it (root, CAP_SYS_NICE or RLIMIT_RTPRIO
+  # >= 10) and the kernel keeps time for normal processes from real-time ones
+  # (sched_rt_runtime_us not -1: a FIFO process that cannot keep up is throttled, it does not
+  # freeze the machine); on: the same, or exit 2; off: normal scheduling.
+  rt_prio=""
+  if [ "$rt" = off ]; then
+    rt_line="real-time: off (--rt off or CSMC_RT=0); normal scheduling"
+    return 0
   fi
+  local why="" runtime
+  runtime="$(cat /proc/sys/kernel/sched_rt_runtime_us 2>/dev/null || true)"
+  if ! command -v chrt >/dev/null; then
+    why="chrt is not installed (util-linux)"
+  elif [ -z "$runtime" ] || [ "$runtime" = -1 ]; then
+    why="the kernel does not throttle real-time processes (sched_rt_runtime_us ${runtime:-missing})"
+  elif ! chrt -f 10 true 2>/dev/null; then
+    why="not permitted (needs root, CAP_SYS_NICE or an RLIMIT_RTPRIO of at least 10)"
+  fi
+  if [ -z "$why" ]; then
+    rt_prio="chrt -f 10"
+    rt_line="real-time: controller and simulator at SCHED_FIFO priority 10 (the kernel keeps $((1000000 - runtime)) us/s for other processes)"
+  elif [ "$rt" = on ]; then
+    echo "error: --rt on: real-time scheduling is $why" >&2
+    exit 2
+  else
+    rt_line="real-time: off: $why; normal scheduling"
+  fi
+}
+
+csmc_processes() {
+  csmc_realtime
   pids=()
   names=()
   interrupted=0
   trap 'interrupted=1' INT TERM
   echo "run folder: $run_dir (ROS_DOMAIN_ID=$ROS_DOMAIN_ID${ns:+, namespace $ns})"
   echo "$bus_line"
+  echo "$rt_line"
 }
 
 csmc_start() {  # name module args...: the node's output goes to the run folder and, prefixed, here
   local name="$1" module="$2"; shift 2
-  $prio "$py" -m "$module" "$@" > >(tee -a "$run_dir/$name.log" | sed -u "s/^/[$name] /") 2>&1 &
+  ${start_prio:-} "$py" -m "$module" "$@" > >(tee -a "$run_dir/$name.log" | sed -u "s/^/[$name] /") 2>&1 &
   pids+=($!)
   names+=("$name")
+}
+
+csmc_start_rt() {  # csmc_start with real-time priority where csmc_realtime allows it
+  start_prio="$rt_prio" csmc_start "$@"
 }
 
 csmc_stop_all() {  # SIGINT to every node, SIGKILL to those still alive after 5 s

@@ -6,7 +6,7 @@
 #                            [--bag DIR | --no-bag] [--any-host] [--timeout S]
 #                            [--sync lockstep|realtime] [--actuation-delay-ms MS] [--jitter-ms MS]
 #                            [--sensor-delay-ms MS]
-#                            [--transport-ms MS] [--delay-compensation on|off]
+#                            [--transport-ms MS] [--delay-compensation on|off] [--rt auto|on|off]
 #
 # --sync: lockstep (default) pauses the simulated world for a late controller; realtime runs it
 # on the wall clock, never waiting (a command past the validity it carries brakes until a valid
@@ -21,6 +21,10 @@
 # waits for the manager to finish, stops every node with SIGINT (also on Ctrl-C or when a node
 # dies), prints a summary (with the simulator's real-time factor and time paused) and exits 0
 # only if every waypoint was reached without a bound violation; 2 on a bad argument.
+# --rt: real-time scheduling of the controller and the simulator (SCHED_FIFO 10, as ros2_control
+# runs its loop): auto (default; CSMC_RT=1 means on, CSMC_RT=0 off) where the machine permits it
+# and the kernel throttles real-time processes, else normal scheduling; the run's third line
+# says which and why.  on: exit 2 where it cannot; off: normal scheduling.
 # Python: $CSMC_PYTHON, else the checkout's .venv (created on first use), else python3.
 set -u -o pipefail
 
@@ -29,7 +33,7 @@ source "$here/common.sh"
 csmc_defaults
 config="$share/config/two_link.yaml"
 
-usage() { sed -n '2,24p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "${BASH_SOURCE[0]}"; }
 while [ $# -gt 0 ]; do
   csmc_bus_option "$@" && { shift 2; continue; }
   case "$1" in
@@ -68,8 +72,8 @@ csmc_processes
 if [ "$record" = 1 ]; then
   csmc_start_recorder "[joint_states, effort_controller/commands, controller_state, brake, /diagnostics]"
 fi
-csmc_start sim sim_node.ros.two_link_sim_node "${ros_args[@]}" "${sim_args[@]}"
-csmc_start controller constrained_smc_ros.ros.controller_node "${ros_args[@]}" "${ctrl_args[@]}"
+csmc_start_rt sim sim_node.ros.two_link_sim_node "${ros_args[@]}" "${sim_args[@]}"
+csmc_start_rt controller constrained_smc_ros.ros.controller_node "${ros_args[@]}" "${ctrl_args[@]}"
 csmc_recorder_gate
 csmc_start manager constrained_smc_ros.ros.manager_node "${ros_args[@]}" -p "summary_path:=$summary" "${mgr_args[@]}"
 csmc_wait_manager
