@@ -24,8 +24,8 @@
 # published --sensor-delay-ms after it is sampled; the controller's actuation_delay is the
 # actuation delay plus the jitter (plus --transport-ms in realtime), its delay_compensation off
 # in lockstep, on in realtime unless --delay-compensation off.
-# --rt: real-time scheduling of the controller and the simulator (SCHED_FIFO 10, as ros2_control
-# runs its loop): auto (default; CSMC_RT=1 means on, CSMC_RT=0 off) where the machine permits it
+# --rt: real-time scheduling of the controller, the simulator and the manager (SCHED_FIFO 10, as
+# ros2_control runs its loop): auto (default; CSMC_RT=1 means on, CSMC_RT=0 off) where the machine permits it
 # and the kernel throttles real-time processes, else normal scheduling; the run's third line
 # says which and why.  on: exit 2 where it cannot; off: normal scheduling.
 # The URDF reaches the nodes on the latched robot_description topic (description_publisher, as
@@ -203,7 +203,7 @@ csmc_start description constrained_smc_ros.ros.description_publisher --ros-args 
 csmc_start_rt sim sim_node.ros.mujoco_sim_node "${ros_args[@]}" "${sim_args[@]}"
 csmc_start_rt controller constrained_smc_ros.ros.controller_node "${ros_args[@]}" "${ctrl_args[@]}"
 csmc_recorder_gate
-csmc_start manager constrained_smc_ros.ros.manager_node "${ros_args[@]}" "${mgr_args0[@]}" -p "summary_path:=$summary" \
+csmc_start_rt manager constrained_smc_ros.ros.manager_node "${ros_args[@]}" "${mgr_args0[@]}" -p "summary_path:=$summary" \
   "${mgr_args[@]}"
 csmc_wait_manager
 

@@ -130,13 +130,16 @@ csmc_environment() {
 }
 
 csmc_realtime() {  # rt (auto/on/off) -> rt_prio (the controller's and the simulator's prefix), rt_line
-  # SCHED_FIFO 10 for the two processes on the 1 kHz loop (the controller and the simulated drive),
-  # as ros2_control runs its control loop; the manager, the recorder and the description publisher
-  # keep normal scheduling.  auto: where the machine allows it (root, CAP_SYS_NICE or RLIMIT_RTPRIO
+  # SCHED_FIFO 10 for the processes of the control loop, as ros2_control runs its loop: the
+  # controller, the simulated drive and the manager (the source of the funnel bounds, which the
+  # simulated world does not wait for); SCHED_FIFO 5 for the recorder (below the loop, above the
+  # rest of the machine: the bag is the record of every joint state); the description publisher
+  # keeps normal scheduling.  auto: where the machine allows it (root, CAP_SYS_NICE or RLIMIT_RTPRIO
   # >= 10) and the kernel keeps time for normal processes from real-time ones
   # (sched_rt_runtime_us not -1: a FIFO process that cannot keep up is throttled, it does not
   # freeze the machine); on: the same, or exit 2; off: normal scheduling.
   rt_prio=""
+  rt_prio_recorder=""
   if [ "$rt" = off ]; then
     rt_line="real-time: off (--rt off or CSMC_RT=0); normal scheduling"
     return 0
@@ -152,7 +155,8 @@ csmc_realtime() {  # rt (auto/on/off) -> rt_prio (the controller's and the simul
   fi
   if [ -z "$why" ]; then
     rt_prio="chrt -f 10"
-    rt_line="real-time: controller and simulator at SCHED_FIFO priority 10 (the kernel keeps $((1000000 - runtime)) us/s for other processes)"
+    rt_prio_recorder="chrt -f 5"
+    rt_line="real-time: controller, simulator and manager at SCHED_FIFO priority 10, recorder 5 (the kernel keeps $((1000000 - runtime)) us/s for other processes)"
   elif [ "$rt" = on ]; then
     echo "error: --rt on: real-time scheduling is $why" >&2
     exit 2
@@ -197,7 +201,7 @@ csmc_stop_all() {  # SIGINT to every node, SIGKILL to those still alive after 5 
 csmc_start_recorder() {  # wait_for_topics: the recorder subscribes before anything moves
   bag="${bag:-$run_dir/bag}"
   if [ -e "$bag" ]; then echo "error: bag folder $bag exists already" >&2; exit 2; fi
-  csmc_start recorder constrained_smc_ros.ros.recorder_node "${ros_args[@]}" -p "bag_path:=$bag" \
+  start_prio="${rt_prio_recorder:-}" csmc_start recorder constrained_smc_ros.ros.recorder_node "${ros_args[@]}" -p "bag_path:=$bag" \
     -p "wait_for_topics:=$1"
   # the recorder subscribes before anything moves, so the bag holds the whole run
   local recorder_pid="${pids[-1]}" ready_deadline=$((SECONDS + 30))

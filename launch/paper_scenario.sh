@@ -21,8 +21,8 @@
 # waits for the manager to finish, stops every node with SIGINT (also on Ctrl-C or when a node
 # dies), prints a summary (with the simulator's real-time factor and time paused) and exits 0
 # only if every waypoint was reached without a bound violation; 2 on a bad argument.
-# --rt: real-time scheduling of the controller and the simulator (SCHED_FIFO 10, as ros2_control
-# runs its loop): auto (default; CSMC_RT=1 means on, CSMC_RT=0 off) where the machine permits it
+# --rt: real-time scheduling of the controller, the simulator and the manager (SCHED_FIFO 10, as
+# ros2_control runs its loop): auto (default; CSMC_RT=1 means on, CSMC_RT=0 off) where the machine permits it
 # and the kernel throttles real-time processes, else normal scheduling; the run's third line
 # says which and why.  on: exit 2 where it cannot; off: normal scheduling.
 # Python: $CSMC_PYTHON, else the checkout's .venv (created on first use), else python3.
@@ -75,7 +75,7 @@ fi
 csmc_start_rt sim sim_node.ros.two_link_sim_node "${ros_args[@]}" "${sim_args[@]}"
 csmc_start_rt controller constrained_smc_ros.ros.controller_node "${ros_args[@]}" "${ctrl_args[@]}"
 csmc_recorder_gate
-csmc_start manager constrained_smc_ros.ros.manager_node "${ros_args[@]}" -p "summary_path:=$summary" "${mgr_args[@]}"
+csmc_start_rt manager constrained_smc_ros.ros.manager_node "${ros_args[@]}" -p "summary_path:=$summary" "${mgr_args[@]}"
 csmc_wait_manager
 
 read -r -d '' report <<'EOF'

@@ -17,7 +17,15 @@ from std_msgs.msg import Float64MultiArray
 from constrained_smc_ros.core import compiled
 from rosutil import REPO, NodeProcess, Probe, wait_for
 from sim_node.loops.paper import ScenarioConfig, run_scenario
-from system_util import all_finite, funnel_ratios, joint_state_row, read_summary, script_error_lines
+from system_util import (
+    all_finite,
+    assert_realtime_line,
+    bag_joint_states,
+    funnel_ratios,
+    joint_state_row,
+    read_summary,
+    script_error_lines,
+)
 
 pytestmark = pytest.mark.ros
 
@@ -118,29 +126,32 @@ def _check_simulator_summary(summary, out: str, sync: str) -> dict:
 
 
 def test_launch_script_realtime_with_a_fieldbus_completes_and_reports_the_real_time_factor(node_env, tmp_path):
-    """Issue 11: ``--sync realtime`` (the world never waits) through the emulated fieldbus (2 ms
-    actuation delay, 1 ms jitter) completes the scenario with the controller's delay
-    compensation (which the script turns on), and the summary reports the real-time factor and
-    the time paused.  The bound is printed, not asserted: benchmark section 11 measured no state
-    over it in 10 of 10 such runs on this host, but with another core kept busy the nodes are
-    late often enough that the commands' validity brakes the arm most of the time (C at 60 to 90
-    s instead of 11 s) and a run had 2 states over (docs/timing.md); the suite runs under such
-    load."""
+    """``--sync realtime`` (the world never waits) through the emulated fieldbus (2 ms actuation
+    delay, 1 ms jitter), exactly as the README gives it: the scenario completes with every
+    recorded joint state under the funnel (eq. 61), the controller's delay compensation on (the
+    script turns it on), real-time scheduling where the machine allows it, and the summary
+    reports the real-time factor and the time paused."""
     rc, out = _run_launch(node_env, tmp_path, "--sync", "realtime", "--actuation-delay-ms", "2", "--jitter-ms", "1",
-                          "--timeout", "140", timeout=150)
+                          "--timeout", "140", bag=True, timeout=150)
     assert "stopped: manager finished" in out and "C: reached at" in out, out[-4000:]
     assert "sync realtime; fieldbus: actuation delay 2 ms + jitter 0..1 ms" in out
     # the controller's horizon: 2 ms + 1 ms of the bus + 0.5 ms of transport (--transport-ms)
     assert "controller actuation_delay 0.003500 s, delay compensation on" in out
+    assert_realtime_line(out)
     summary = read_summary(tmp_path / "run" / "summary.json")
     assert summary["reached"].keys() == {"B", "C"}
-    assert rc == (0 if summary["completed"] else 1), out[-4000:]
+    assert rc == 0 and summary["completed"], out[-4000:]
+    # the guarantee, judged from the bag: every joint state the simulator published, replayed
+    # against the funnel independently of the manager's own check
+    rows = bag_joint_states(tmp_path / "run" / "bag")
+    worst, reached, _ = funnel_ratios(rows)
+    assert reached == ["B", "C"] and max(worst) < 1.0, f"max |qdot_j|/l_j = {worst} over {len(rows)} states"
     sim = _check_simulator_summary(summary, out, "realtime")
     assert sim["actuation_delay_s"] == 0.002 and sim["actuation_jitter_s"] == 0.001 and sim["sensor_delay_s"] == 0.0
     # realtime never waits for a command; a gap beyond the 1 s cap is the only pause
     assert sim["paused_for_commands_s"] == 0.0 and sim["real_time_factor"] > 0.9
-    print(f"realtime: max |qdot_j|/l_j = {summary['max_velocity_ratio']}, {sim['command_expiries']} command "
-          f"expiries, braked {sim['braked_on_expiry_s']} s")
+    print(f"realtime: max |qdot_j|/l_j = {worst} ({len(rows)} states in the bag), C at {summary['reached']['C']} s, "
+          f"{sim['command_expiries']} command expiries, braked {sim['braked_on_expiry_s']} s")
 
 
 @pytest.mark.parametrize("args, message", [
@@ -203,36 +214,39 @@ def test_two_namespaces_in_one_domain_complete_without_crosstalk(node_env, domai
     probe = Probe(domain_id)
     launched = []
     try:
-        # Two systems share two cores: run both at 500 Hz (offline-verified rate) to keep CPU headroom.
-        a = _launch(node_env, tmp_path, "--namespace", "/robot1")
+        a = _launch(node_env, tmp_path, "--namespace", "/robot1", bag=True)
         launched.append(a)
-        b = _launch(node_env, tmp_path, "--namespace", "/robot2")
+        b = _launch(node_env, tmp_path, "--namespace", "/robot2", bag=True)
         launched.append(b)
         node = probe.node
 
         def graph_complete() -> bool:  # the probe discovers endpoints one by one: wait for all of them
             return all(node.count_publishers(f"/{ns}/{topic}") >= 1 for ns in ("robot1", "robot2")
                        for topic in ("effort_controller/commands", "joint_states", "velocity_bounds")) and all(
-                node.count_subscribers(f"/{ns}/effort_controller/commands") >= 1 for ns in ("robot1", "robot2"))
+                node.count_subscribers(f"/{ns}/effort_controller/commands") >= 2 for ns in ("robot1", "robot2"))
 
         wait_for(graph_complete, 30, "both systems in the graph", procs=[a, b])
-        # Each topic of one robot has exactly that robot's endpoints: no crosstalk.
+        # Each topic of one robot has exactly that robot's endpoints: no crosstalk (the commands'
+        # subscribers are its simulator and its recorder).
         for ns in ("robot1", "robot2"):
             assert node.count_publishers(f"/{ns}/effort_controller/commands") == 1
-            assert node.count_subscribers(f"/{ns}/effort_controller/commands") == 1
+            assert node.count_subscribers(f"/{ns}/effort_controller/commands") == 2
             assert node.count_publishers(f"/{ns}/joint_states") == 1
             assert node.count_publishers(f"/{ns}/velocity_bounds") == 1
         for topic in ("/effort_controller/commands", "/joint_states", "/velocity_bounds"):
             assert node.count_publishers(topic) == 0 and node.count_subscribers(topic) == 0
-        a.wait(timeout=120)
-        b.wait(timeout=120)
+        rcs = {"robot1": a.wait(timeout=120), "robot2": b.wait(timeout=120)}
         for ns, proc in (("robot1", a), ("robot2", b)):
             summary = read_summary(tmp_path / f"run{ns}" / "summary.json")
+            assert rcs[ns] == 0 and summary["completed"], proc.output()[-3000:]
             assert summary["state"] == "done" and set(summary["reached"]) == {"B", "C"}, proc.output()[-3000:]
             assert "[manager] [INFO]" in proc.output() and f"{ns}.waypoint_manager" in proc.output()
-            # Both systems complete.  The strict |qdot| < l check is the single-system test's: two
-            # 1 kHz systems need about two cores, all this machine has, so the ratio is reported.
-            print(f"{ns}: reached {summary['reached']}, max |qdot_j|/l_j = {summary['max_velocity_ratio']}")
+            # the bound of each system, from every joint state its recorder wrote
+            rows = bag_joint_states(tmp_path / f"run{ns}" / "bag", f"/{ns}/joint_states")
+            worst, reached, _ = funnel_ratios(rows)
+            assert len(rows) > 5000 and reached == ["B", "C"], (len(rows), reached)
+            assert max(worst) < 1.0, f"{ns}: max |qdot_j|/l_j = {worst}"
+            print(f"{ns}: reached {summary['reached']}, max |qdot_j|/l_j = {worst} over {len(rows)} states")
     finally:
         for p in launched:
             p.stop(signal.SIGINT, timeout=10)

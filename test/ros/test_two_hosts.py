@@ -20,7 +20,7 @@ import pytest
 from constrained_smc_ros.analysis.bag_io import diagnostic_values
 from netns_util import netns_unavailable, two_hosts
 from rosutil import NodeProcess, ros_env
-from system_util import read_summary
+from system_util import bag_joint_states, fifo_allowed, funnel_ratios, read_summary
 
 pytestmark = pytest.mark.ros
 
@@ -46,14 +46,17 @@ def test_paper_scenario_across_two_hosts_in_realtime(domain_id, tmp_path):
                                             ["-p", f"bag_path:={bag}",
                                              "-p", "wait_for_topics:=[joint_states, /diagnostics]"],
                                             prefix=pc.exec_prefix()))
+            # the controller and the drive at SCHED_FIFO 10 where allowed, as the launch scripts run them
+            rt = ["chrt", "-f", "10"] if fifo_allowed() else []
             procs.append(NodeProcess.module("sim", "sim_node.ros.two_link_sim_node", robot_env, tmp_path,
-                                            ["-p", "sync:=realtime"], prefix=robot.exec_prefix()))
+                                            ["-p", "sync:=realtime"], prefix=[*robot.exec_prefix(), *rt]))
             procs.append(NodeProcess.module("controller", "constrained_smc_ros.ros.controller_node", pc_env, tmp_path,
                                             # across the link ~1 ms of transport; the validity's
                                             # cap 2 ms above the default: fewer expiries on a loaded
                                             # host (the hold itself keeps the bound)
                                             ["-p", "delay_compensation:=true", "-p", "actuation_delay:=0.001",
-                                             "-p", "command_validity_margin:=0.003"], prefix=pc.exec_prefix()))
+                                             "-p", "command_validity_margin:=0.003"],
+                                            prefix=[*pc.exec_prefix(), *rt]))
             manager = NodeProcess.module("manager", "constrained_smc_ros.ros.manager_node", pc_env, tmp_path,
                                          ["-p", f"summary_path:={summary}", "-p", "min_subscribers:=2"],
                                          prefix=pc.exec_prefix())
@@ -65,10 +68,12 @@ def test_paper_scenario_across_two_hosts_in_realtime(domain_id, tmp_path):
                 p.stop()
                 p.close()
     s = read_summary(summary)
-    # every waypoint reached across the link; the bound is reported (benchmark section 11 measures
-    # it in free-running runs; under the suite's load a run can brake for most of its time and
-    # let a state or two over, docs/timing.md)
-    assert set(s["reached"]) == {"B", "C"} and s["state"] == "done", s
+    # every waypoint reached across the link, and every recorded joint state under the funnel
+    assert set(s["reached"]) == {"B", "C"} and s["state"] == "done" and s["completed"], s
+    rows = bag_joint_states(bag)
+    ratios, reached, _ = funnel_ratios(rows)
+    assert len(rows) > 5000 and reached == ["B", "C"], (len(rows), reached)
+    assert max(ratios) < 1.0, f"max |qdot_j|/l_j = {ratios} over {len(rows)} recorded states"
     assert s["simulator"]["sync"] == "realtime", s["simulator"]
     diags = [v for _, v in diagnostic_values(bag) if v.get("delay_compensation") == "true"]
     medians = [float(v["state_stamp_age_median_ms"]) for v in diags if v.get("state_stamp_age_median_ms") != "nan"]
@@ -76,7 +81,7 @@ def test_paper_scenario_across_two_hosts_in_realtime(domain_id, tmp_path):
     assert medians and all(math.isfinite(x) for x in medians + worst)
     # the controller measures a positive age by the stamps of the other host (the clocks agree)
     assert statistics.median(medians) > 0.05 and min(medians) >= 0.0, medians
-    print(f"two hosts: B {s['reached']['B']} s, C {s['reached']['C']} s, max |qdot|/l {s['max_velocity_ratio']}, "
+    print(f"two hosts: B {s['reached']['B']} s, C {s['reached']['C']} s, max |qdot|/l {[round(r, 4) for r in ratios]}, "
           f"expiries {s['simulator']['command_expiries']}; "
           f"state age by stamp at the controller: median of the 1 s medians {statistics.median(medians):.3f} ms, "
           f"max {max(worst):.3f} ms")

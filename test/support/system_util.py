@@ -72,6 +72,31 @@ def funnel_ratios(rows: Sequence[Tuple]) -> Tuple[List[float], List[str], List[T
     return worst, [n for n, _ in seq.reached], per_row
 
 
+def bag_joint_states(bag: Path, topic: str = "/joint_states") -> List[Tuple]:
+    """Every joint state of a bag as :func:`joint_state_row` rows, in recording order."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([Path(bag)]) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        return [joint_state_row(reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages(connections=conns)]
+
+
+def fifo_allowed() -> bool:
+    """Whether the launch scripts' ``--rt auto`` grants SCHED_FIFO here (their own test)."""
+    runtime = Path("/proc/sys/kernel/sched_rt_runtime_us")
+    if not runtime.exists() or runtime.read_text().strip() == "-1":
+        return False
+    return subprocess.run(["chrt", "-f", "10", "true"], capture_output=True).returncode == 0
+
+
+def assert_realtime_line(out: str) -> None:
+    """The run's real-time line says what the machine allows."""
+    if fifo_allowed():
+        assert "real-time: controller, simulator and manager at SCHED_FIFO priority 10, recorder 5" in out, out[:2000]
+    else:
+        assert "real-time: off: " in out, out[:2000]
+
+
 def read_summary(path: Path) -> Dict[str, object]:
     return json.loads(Path(path).read_text())
 
