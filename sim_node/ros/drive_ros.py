@@ -130,6 +130,8 @@ class DriveTopics:
         self._status_pub = node.create_publisher(String, "sim_status", QOS_LATCHED)
         self._js = JointState()
         self._js.name = list(joint_names)
+        self._published = 0  # joint states published since the start
+        self._last_stamp_ns: Optional[int] = None  # the stamp of the newest one (ns)
         # inputs take publishers of any usual QoS (docs/topics.md)
         self.incidents = incidents if incidents is not None else QosIncidents(self._log)
         # the 1 kHz stream read from its bytes (constrained_smc_ros/formats/cdr.py)
@@ -172,8 +174,13 @@ class DriveTopics:
             self._log.info("command received: brake released")
 
     def publish_status(self) -> None:
-        """The drive's counters as JSON on ``sim_status``."""
-        self._status_pub.publish(String(data=json.dumps(self.drive.stats())))
+        """The drive's counters as JSON on ``sim_status``, with ``joint_states_published`` (since
+        the start) and ``last_joint_state_stamp_ns`` (the newest one's stamp, ns; null before the
+        first): a recorder can check that it holds every state between two statuses."""
+        stats = self.drive.stats()
+        stats["joint_states_published"] = self._published
+        stats["last_joint_state_stamp_ns"] = self._last_stamp_ns
+        self._status_pub.publish(String(data=json.dumps(stats)))
 
     def _on_pause(self, paused_s: float, total_s: float) -> None:
         why = ("not scheduled beyond realtime_max_catch_up" if self.drive.realtime
@@ -195,3 +202,5 @@ class DriveTopics:
         js.velocity = s.velocity
         js.effort = s.effort
         self.pub.publish(js)
+        self._published += 1
+        self._last_stamp_ns = s.stamp_ns

@@ -27,7 +27,7 @@ from bound_harness import bound_publisher, publish_next, wait_output
 from constrained_smc_ros.core.waypoints import JointSpaceSequencer, funnel_bound, load_joint_waypoints
 from constrained_smc_ros.models.presets import PRESET_JOINTS, preset_urdf_path
 from rosutil import REPO, NodeProcess, Probe, wait_for
-from system_util import read_summary, script_error_lines
+from system_util import assert_bag_holds_every_state, read_summary, script_error_lines
 
 pytestmark = pytest.mark.ros
 
@@ -170,8 +170,9 @@ def test_preset_completes_within_its_bounds_and_effort_limits(node_env, domain_i
     # the motion starts with the first torque (the simulator reports effort 0 while braked)
     t_motion = next(r[0] for r in rows if any(e != 0.0 for e in r[4][:len(joints)]))
     moving = [r for r in rows if r[0] >= t_motion]
-    duration = moving[-1][0] - moving[0][0]
-    assert len(moving) > 0.95 * 1000.0 * duration, (len(moving), duration)
+    # no state lost, none twice: exactly what the simulator says it published
+    window = assert_bag_holds_every_state(bag)
+    assert window > 0.9 * len(rows) and len(moving) > 5000, (window, len(rows), len(moving))
     worst, reached = replay_ratios(rows, waypoints, joints, velocity_limits, t_motion)
     assert list(reached) == ["B", "C"] and max(worst) < 1.0, (reached, worst)
     reference = offline_reference(robot)

@@ -19,6 +19,7 @@ from rosutil import REPO, NodeProcess, Probe, wait_for
 from sim_node.loops.paper import ScenarioConfig, run_scenario
 from system_util import (
     all_finite,
+    assert_bag_holds_every_state,
     assert_realtime_line,
     bag_joint_states,
     funnel_ratios,
@@ -61,7 +62,7 @@ def _run_launch(node_env, tmp_path, *args: str, bag: bool = False, timeout: floa
 
 
 def test_launch_script_completes_the_paper_scenario(node_env, domain_id, tmp_path, offline_1khz):
-    probe = Probe(domain_id)
+    probe = Probe(domain_id, fifo_priority=5)  # it reads the 1 kHz stream beside the real-time loop
     try:
         received = probe.collect(JointState, "joint_states", 100, lambda m: (joint_state_row(m), time.monotonic()))
         bounds_wall = probe.collect(Float64MultiArray, "velocity_bounds", 100, lambda m: time.monotonic())
@@ -193,10 +194,9 @@ def _check_bag(bag, tmp_path):
     duration = stamps[-1] - stamps[0]
     n = counts["/joint_states"]
     print(f"bag: {n} joint states over {duration:.3f} s of stamps ({n / duration:.1f} Hz)")
-    # at most one state per ms of stamps (no duplicates); at least 85 %: the simulator publishes one
-    # state per tick, so a tick that is late under load integrates several ms and skips their slots
-    # (925 to 976 Hz measured with one core kept busy); a recorder that lost states would fall lower
-    assert 0.85 * 1000.0 * duration <= n <= 1.05 * 1000.0 * duration, (n, duration)
+    # no state lost, none twice: exactly what the simulator says it published
+    window = assert_bag_holds_every_state(bag)
+    assert window > 0.9 * n, (window, n)
     png = tmp_path / "fig2.png"
     res = subprocess.run([sys.executable, "-m", "constrained_smc_ros.analysis.plot_run", str(bag), "--out", str(png)],
                          capture_output=True, text=True, timeout=120, env={**os.environ, "PYTHONPATH": str(REPO)})

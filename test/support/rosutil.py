@@ -125,9 +125,12 @@ class NodeProcess:
 
 
 class Probe:
-    """An rclpy node in the test process, in the test's domain, spun by a background thread."""
+    """An rclpy node in the test process, in the test's domain, spun by a background thread.
 
-    def __init__(self, domain_id: int, name: str = "test_probe") -> None:
+    ``fifo_priority`` > 0: the spinning thread runs at that SCHED_FIFO priority where allowed (an
+    observer of 1 kHz streams beside a real-time control loop; the launch scripts' recorder has 5)."""
+
+    def __init__(self, domain_id: int, name: str = "test_probe", fifo_priority: int = 0) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
@@ -142,10 +145,16 @@ class Probe:
         self.lock = threading.Lock()
         self.subscriptions: Dict[str, object] = {}
         self._stop = False
+        self._fifo_priority = fifo_priority
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
     def _spin(self) -> None:
+        if self._fifo_priority > 0:
+            try:  # 0: this thread (Linux)
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._fifo_priority))
+            except (PermissionError, OSError):
+                pass  # normal scheduling, as the launch scripts' nodes then have too
         while not self._stop and self.context.ok():
             try:
                 self.executor.spin_once(timeout_sec=0.05)

@@ -81,6 +81,32 @@ def bag_joint_states(bag: Path, topic: str = "/joint_states") -> List[Tuple]:
         return [joint_state_row(reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages(connections=conns)]
 
 
+def assert_bag_holds_every_state(bag: Path, ns: str = "") -> int:
+    """The bag's joint states have distinct stamps, and between the simulator's first status
+    after the bag's first state and its last status the bag holds exactly the states the simulator
+    says it published (its ``joint_states_published`` and ``last_joint_state_stamp_ns``).
+    Returns the number of joint states in that window."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([Path(bag)]) as reader:
+        conns = [c for c in reader.connections if c.topic == f"{ns}/joint_states"]
+        stamps = []
+        for c, _, raw in reader.messages(connections=conns):
+            st = reader.deserialize(raw, c.msgtype).header.stamp
+            stamps.append(st.sec * 1_000_000_000 + st.nanosec)
+        conns = [c for c in reader.connections if c.topic == f"{ns}/sim_status"]
+        statuses = [json.loads(reader.deserialize(raw, c.msgtype).data)
+                    for c, _, raw in reader.messages(connections=conns)]
+    assert stamps and len(set(stamps)) == len(stamps), f"{len(stamps) - len(set(stamps))} duplicate stamps"
+    marks = [(s["joint_states_published"], s["last_joint_state_stamp_ns"]) for s in statuses
+             if s.get("last_joint_state_stamp_ns") is not None and s["last_joint_state_stamp_ns"] >= stamps[0]]
+    assert len(marks) >= 2, f"{len(marks)} simulator statuses after the bag's first state"
+    (n_a, s_a), (n_b, s_b) = marks[0], marks[-1]
+    in_bag = sum(1 for t in stamps if s_a < t <= s_b)
+    assert in_bag == n_b - n_a, f"the simulator published {n_b - n_a} states between its statuses, the bag holds {in_bag}"
+    return in_bag
+
+
 def fifo_allowed() -> bool:
     """Whether the launch scripts' ``--rt auto`` grants SCHED_FIFO here (their own test)."""
     runtime = Path("/proc/sys/kernel/sched_rt_runtime_us")

@@ -34,6 +34,10 @@ N_DIAG = 3
 
 
 @pytest.fixture(scope="module")
+#: the launch scripts send SIGINT to every node and SIGKILL to those still running this long after
+#: (launch/common.sh, csmc_stop_all): a recorder must have closed its bag by then (s)
+STOP_GRACE_S = 5.0
+
 def offline_trace() -> Trace:
     _, tr = run_scenario(ScenarioConfig(record=True))
     assert tr is not None
@@ -181,7 +185,7 @@ def test_recorder_writes_what_was_published(domain_id: int, node_env, tmp_path: 
         rc = rec.wait(timeout=10.0)
         stop_s = time.monotonic() - t0
         assert rc == 0, rec.output()
-        assert stop_s < 1.0, f"recorder took {stop_s:.2f} s to stop"
+        assert stop_s < STOP_GRACE_S, f"recorder took {stop_s:.2f} s to stop"
     finally:
         if rec is not None:
             rec.close()
@@ -234,7 +238,7 @@ def test_recorder_sigterm_finalizes_an_empty_bag(domain_id: int, node_env, tmp_p
         t0 = time.monotonic()
         rec.send(signal.SIGTERM)
         assert rec.wait(timeout=10.0) == 0, rec.output()
-        assert time.monotonic() - t0 < 1.0
+        assert time.monotonic() - t0 < STOP_GRACE_S
     finally:
         if rec is not None:
             rec.close()
