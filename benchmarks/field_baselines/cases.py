@@ -17,7 +17,9 @@ Cases (:func:`standard_cases`):
   ``max(0.3 |qdot_j|, 0.3 b)`` (``b`` the funnel floor, so no bound is 0), held 1 s, then cleared;
   the bound in force is the smaller of it and the funnel.  No method can slow down in zero time, so
   every method is over this bound right after the cut: ``time_over_s`` measures the recovery;
-* ``asymmetric``: the lower bound (negative direction) is half the funnel, the upper the funnel;
+* ``asymmetric``: the lower bound (negative direction) is half the funnel but not below the funnel's
+  floor ``b``, the upper the funnel (a bound below ``b`` leaves ``l - margin`` under this controller's
+  ``eta_min`` on the paper's robot, outside the assumptions of eqs. 10-12);
 * ``unannounced``: the plant carries the payload, the model is not told (arms only: the paper's
   nominal model never knows its payload, so its ``base`` already is this case);
 * ``delay2ms``: every torque reaches the plant 2 ms late; this controller predicts over the delay

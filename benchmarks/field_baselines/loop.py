@@ -5,13 +5,14 @@ metrics of issue 21 measured at every plant step.
 Per control period (as :func:`sim_node.loops.paper.run_scenario` and :func:`sim_node.loops.arm.run_arm`):
 the sequencer switches waypoints (and the payload is picked up), the funnel of eq. (61) goes to the
 ``BoundArbiter`` (source ``velocity_bounds``, 4N layout with its rates; the lower half times the case's
-fraction), a monitor's cut goes to source ``monitor``, the controller gets the effective bounds and
-returns the torque, which the plant holds for the period (or receives late, with a delay).  With
-``smc`` and the ``base`` case this loop gives the metrics of ``run_scenario`` / ``run_arm`` exactly.
+fraction ``f``, not below the funnel's floor ``b``), a monitor's cut goes to source ``monitor``, the
+controller gets the effective bounds and returns the torque, which the plant holds for the period
+(or receives late, with a delay).  With ``smc`` and the ``base`` case this loop gives the metrics of
+``run_scenario`` / ``run_arm`` exactly.
 
 The bound in force, checked at every plant step: ``l_u,j = min(l_j, limit_j, cut_j)`` and
-``l_l,j = min(f l_j, limit_j, cut_j)`` with ``l_j`` the funnel of the active waypoint at that step's
-state, ``limit_j`` the URDF's velocity limit, ``cut_j`` the monitor's bound while it is held; a step is
+``l_l,j = min(max(f l_j, b), limit_j, cut_j)`` with ``l_j`` the funnel of the active waypoint at that
+step's state, ``limit_j`` the URDF's velocity limit, ``cut_j`` the monitor's bound while it is held; a step is
 over when ``qdot_j >= l_u,j`` or ``-qdot_j >= l_l,j`` for some joint.
 
 Metrics (one dict per run): ``states_over`` (plant steps over), ``time_over_s`` (their duration),
@@ -74,7 +75,8 @@ def run_case(rig: Rig, case: Case, make_controller: Callable[[Rig, Case], object
     cut = [inf] * n
     cut_at = case.cut_at_s if case.cut_at_s is not None else (2.5 if rig.robot == "paper" else 1.5)
     cut_state = 0 if case.bound_cut is not None else 2  # 0: before, 1: held, 2: cleared or none
-    cut_floor = (case.bound_cut or 0.0) * funnel_floor_rad_s(rig)
+    floor = funnel_floor_rad_s(rig)  # b of eq. (61): the asymmetric lower bound stays above it
+    cut_floor = (case.bound_cut or 0.0) * floor
     ratio = 0.0
     over = 0
     peak = [0.0] * n
@@ -100,7 +102,9 @@ def run_case(rig: Rig, case: Case, make_controller: Callable[[Rig, Case], object
         if lf == 1.0:
             arb.update("velocity_bounds", t, bounds + bounds + rates + rates)
         else:
-            arb.update("velocity_bounds", t, bounds + [lf * b for b in bounds] + rates + [lf * r for r in rates])
+            low = [lf * b if lf * b > floor else floor for b in bounds]
+            arb.update("velocity_bounds", t, bounds + low + rates
+                       + [lf * r if lf * b > floor else 0.0 for b, r in zip(bounds, rates)])
         if cut_state == 0 and t >= cut_at - 1e-12:
             cut = [max(case.bound_cut * abs(v), cut_floor) for v in qd]
             arb.update("monitor", t, cut + cut)  # one message, every bound
@@ -132,7 +136,7 @@ def run_case(rig: Rig, case: Case, make_controller: Callable[[Rig, Case], object
             trace.qd.append(list(qd))
             trace.upper.append([min((a_c * (wj - x) ** 2 + b_c) * DEG, lj, cj)
                                 for wj, x, lj, cj in zip(w, q, limits, cut)])
-            trace.lower.append([min(lf * (a_c * (wj - x) ** 2 + b_c) * DEG, lj, cj)
+            trace.lower.append([min(max(lf * (a_c * (wj - x) ** 2 + b_c) * DEG, floor), lj, cj)
                                 for wj, x, lj, cj in zip(w, q, limits, cut)])
         if actuation is None:
             runs = ((tau, n_sub),)
@@ -149,6 +153,8 @@ def run_case(rig: Rig, case: Case, make_controller: Callable[[Rig, Case], object
                     lim = (a_c * e * e + b_c) * DEG  # eq. (61), the active waypoint
                     lu = lim if lim < lj else lj
                     ll = lf * lim
+                    if ll < floor:
+                        ll = floor
                     if ll > lj:
                         ll = lj
                     if cj < lu:

@@ -6,7 +6,7 @@ acceleration).  On a segment from ``q_a`` to ``q_b``, ``q(s) = q_a + s (q_b - q_
 
 * velocity: ``-l_l,j(s) <= qdot_j <= l_u,j(s)`` with the funnel of eq. (61) of the distance to the
   segment's goal, ``l_j(s) = (a (q_b,j - q_j(s))^2 + b) deg/s`` (``toppra.constraint.
-  JointVelocityConstraintVarying``), ``l_u = min(l, ceiling_j)``, ``l_l = min(f l, ceiling_j)`` with ``f``
+  JointVelocityConstraintVarying``), ``l_u = min(l, ceiling_j)``, ``l_l = min(max(f l, b), ceiling_j)`` with ``f``
   the case's lower-bound fraction;
 * torque: ``|M(q) qddot + C(q, qdot) qdot + g(q)|_j <= E_j`` through the nominal model's
   :meth:`computed_torque` (``toppra.constraint.JointTorqueConstraint``), skipped where ``E_j`` is inf.
@@ -58,7 +58,8 @@ def segment_time(inverse_dynamics: Callable[[np.ndarray, np.ndarray, np.ndarray]
     def vlim(s: float) -> np.ndarray:
         e = (1.0 - s) * d
         lim = (funnel_a * e * e + funnel_b) * DEG  # eq. (61)
-        return np.column_stack([-np.minimum(lower_fraction * lim, cap), np.minimum(lim, cap)])
+        low = np.maximum(lower_fraction * lim, funnel_b * DEG)
+        return np.column_stack([-np.minimum(low, cap), np.minimum(lim, cap)])
 
     constraints = [toppra.constraint.JointVelocityConstraintVarying(vlim)]
     effort = np.asarray(effort_limits, dtype=float)
