@@ -106,12 +106,13 @@ COLUMNS = ("states_over", "time_over_s", "max_velocity_ratio", "t_finish_s", "t_
 
 def markdown(rows: Sequence[Dict[str, object]]) -> List[str]:
     """The rows as a Markdown table (T_TOPPRA in the case column)."""
-    out = ["| case (T_TOPPRA s) | method | " + " | ".join(COLUMNS) + " |",
-           "|---|---|" + "---:|" * len(COLUMNS)]
+    out = ["| case (T_TOPPRA s) | method | holds the bound | " + " | ".join(COLUMNS) + " |",
+           "|---|---|---|" + "---:|" * len(COLUMNS)]
     for r in rows:
         cells = ["not reached" if c == "t_finish_s" and r[c] is None else "-" if r[c] is None else str(r[c])
                  for c in COLUMNS]
-        out.append(f"| {r['case']} ({r['t_toppra_s']}) | {r['method']} | " + " | ".join(cells) + " |")
+        holds = "yes" if r["states_over"] == 0 else "no"
+        out.append(f"| {r['case']} ({r['t_toppra_s']}) | {r['method']} | {holds} | " + " | ".join(cells) + " |")
     return out
 
 
@@ -164,7 +165,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--methods", help=f"comma-separated, default all: {','.join(METHODS)}")
     ap.add_argument("--all-cases", action="store_true", help="every case of the robot")
     ap.add_argument("--duration-s", type=float, default=30.0, help="cap on simulated time (s)")
-    ap.add_argument("--plot", metavar="FILE", help="the figure of the (last) case, one panel per method")
+    ap.add_argument("--plot", metavar="FILE", help="the figure of one case, one panel per method")
+    ap.add_argument("--plot-case", metavar="NAME", help="the case of --plot (default the last one)")
     ap.add_argument("--json", action="store_true", help="print the rows as one JSON line (last line)")
     return ap
 
@@ -178,14 +180,14 @@ def main(argv: Optional[List[str]] = None) -> int:
         print("error: --robot paper takes none of the arm flags (its payload is never announced)", file=sys.stderr)
         return 2
     try:
-        cases = cases_of(args)
-        rows, traces = compare(args, cases[-1].name if args.plot else None)
+        plot_case = args.plot_case or cases_of(args)[-1].name
+        rows, traces = compare(args, plot_case if args.plot else None)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print("\n".join(markdown(rows)))
     if args.plot:
-        plot(traces, rows, cases[-1].name, args.plot, f"{rows[0]['robot']}, case {cases[-1].name}")
+        plot(traces, rows, plot_case, args.plot, f"{rows[0]['robot']}, case {plot_case}")
     if args.json:
         print(json.dumps(rows, sort_keys=True))
     return 0

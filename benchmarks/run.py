@@ -66,6 +66,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from benchmarks import (  # noqa: E402
     section_arm,
     section_baselines,
+    section_compare,
     section_control_law,
     section_delay,
     section_host_floor,
@@ -92,6 +93,7 @@ SECTIONS: List[Tuple[Union[int, str], Callable[[RunOptions], Section]]] = [
         section_latency,
         section_time_to_finish,
         section_baselines,
+        section_compare,
         section_robustness,
         section_arm,
         section_scenario_cpu,

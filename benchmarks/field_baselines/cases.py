@@ -104,12 +104,13 @@ class Rig:
     payload_announced: Callable[[bool], None] = field(default=lambda on: None)
 
 
-def paper_rig(duration_s: float = 30.0) -> Rig:
-    """The two-link scenario of :func:`sim_node.loops.paper.run_scenario` with its defaults."""
+def paper_rig(duration_s: float = 30.0, cfg: "object | None" = None) -> Rig:
+    """The two-link scenario of :func:`sim_node.loops.paper.run_scenario`: its defaults, or ``cfg``
+    (a ``ScenarioConfig``, e.g. another parameter set; its ``duration_s`` is replaced)."""
     from sim_node.loops.paper import ScenarioConfig
     from sim_node.plants.two_link import FrictionParams, TwoLinkPlant
 
-    cfg = ScenarioConfig(duration_s=duration_s)
+    cfg = replace(cfg, duration_s=duration_s) if cfg is not None else ScenarioConfig(duration_s=duration_s)
     n_sub = cfg.validate()
     params = TwoLinkParams()
     waypoints = make_waypoints(cfg.waypoints, params)

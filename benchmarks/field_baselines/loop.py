@@ -20,7 +20,7 @@ Metrics (one dict per run): ``states_over`` (plant steps over), ``time_over_s`` 
 ``t_finish_s`` (when the last waypoint was reached; None: not reached), ``peak_torque_ratio``
 (max ``|tau_j| / E_j`` of the commanded torque), ``torque_variation_per_s`` (``sum_k sum_j |tau_j(k) -
 tau_j(k-1)| / E_j`` over the run, per second of it: chattering, 1/s), ``us_per_cycle_median``/``_p99``
-(the controller's ``step`` alone, ``perf_counter_ns``), ``reached``.
+(the controller's ``step``, with its prediction over a delay, ``perf_counter_ns``), ``reached``.
 """
 
 from __future__ import annotations
@@ -121,7 +121,7 @@ def run_case(rig: Rig, case: Case, make_controller: Callable[[Rig, Case], object
             pq, pv = predictor.predict(q, qd, t, t)
             tau = ctrl.step(pq, pv, w, up, lo, upd, lod)
             predictor.record(t, tau)
-        costs.append((clock() - c0) * 1e-3)
+        costs.append((clock() - c0) * 1e-3)  # the step, and the prediction where there is one
         if not math.isfinite(math.fsum(tau)):
             raise FloatingPointError(f"non-finite torque at t={t:.4f} s: {tau}")
         for j in range(n):
