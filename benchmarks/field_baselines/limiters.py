@@ -21,10 +21,13 @@ The limiters take one ``max_velocity``; here the bound in force is the velocity 
 upper bound for ``max_velocity`` and, for asymmetric bounds, the lower one for ``-min`` (the same
 expressions with the two magnitudes; equal bounds give the source's rule exactly).
 
-``k_velocity`` (N m s/rad), the URDF's ``<safety_controller k_velocity>``: this package chooses
-``k_velocity_j = effort_limit_j / b`` with ``b`` the funnel's floor (eq. 61: the smallest bound the task
-gives, rad/s).  The full effort is then available until the velocity is within ``b`` of the bound,
-and the allowed effort falls linearly to 0 at the bound (negative, braking, beyond it).
+``k_velocity`` (N m s/rad), the URDF's ``<safety_controller k_velocity>``: the comparison chooses
+``k_velocity_j = min(E_j / b, m_j / period)`` (:func:`benchmarks.field_baselines.methods.
+soft_k_velocity`) with ``E_j`` the effort limit and ``b`` the funnel's floor (eq. 61: the smallest bound
+the task gives, rad/s).  The full effort is then available until the velocity is within ``b`` of the
+bound, and the allowed effort falls linearly to 0 at the bound (negative, braking, beyond it); the
+cap is the deadbeat gain of the sampled loop (``m_j = min_q 1 / (M^-1)_jj``, the joint's inertia with
+the others free), above which the band's braking overshoots.
 """
 
 from __future__ import annotations

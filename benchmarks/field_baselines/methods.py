@@ -5,13 +5,16 @@
 * ``ruckig_ct``: :class:`.ruckig_ct.RuckigComputedTorque` (acceleration rule over the start and the
   waypoints);
 * ``cbf_qp``: :class:`.cbf_qp.CbfQpFilter`;
-* ``soft_limiter``: :class:`.limiters.LimitedSetpointController` with ``k_velocity_j = E_j / b``;
+* ``soft_limiter``: :class:`.limiters.LimitedSetpointController` with the ``k_velocity`` of
+  :func:`soft_k_velocity`;
 * ``saturation_limiter``: :class:`.limiters.LimitedSetpointController` without ``k_velocity``.
 """
 
 from __future__ import annotations
 
 from typing import Callable, Dict, List
+
+import numpy as np
 
 from benchmarks.field_baselines.cases import Case, Rig, funnel_floor_rad_s
 from benchmarks.field_baselines.cbf_qp import CbfQpFilter
@@ -33,9 +36,17 @@ def _cbf(rig: Rig, case: Case) -> object:
 
 
 def soft_k_velocity(rig: Rig) -> List[float]:
-    """``k_velocity_j = E_j / b`` (N m s/rad), ``b`` the funnel's floor (rad/s)."""
+    """``k_velocity_j = min(E_j / b, m_j / period)`` (N m s/rad): the full effort until the velocity is
+    within ``b`` (the funnel's floor, rad/s) of the bound, but no more than the deadbeat gain of the
+    sampled loop.  ``m_j = min_q 1 / (M(q)^-1)_jj`` is joint ``j``'s inertia with the other joints free
+    (kg m^2, over the start and the waypoints): ``k period / m_j = 1`` removes an excess velocity in one
+    period on the nominal model; above 2 the band itself oscillates."""
     b = funnel_floor_rad_s(rig)
-    return [e / b for e in rig.effort_limits]
+    inertia = [float("inf")] * rig.n
+    for q in rig.waypoints_q:
+        minv = np.linalg.inv(np.asarray(rig.model.mass_matrix(q)))
+        inertia = [min(m, 1.0 / minv[j, j]) for j, m in enumerate(inertia)]
+    return [float(min(e / b, m / rig.period_s)) for e, m in zip(rig.effort_limits, inertia)]
 
 
 def _soft(rig: Rig, case: Case) -> object:

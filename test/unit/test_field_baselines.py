@@ -12,7 +12,7 @@ import pytest
 from benchmarks.field_baselines.cases import Case, paper_rig
 from benchmarks.field_baselines.limiters import clamp, saturation_effort_limits, soft_effort_limits
 from benchmarks.field_baselines.loop import run_case
-from benchmarks.field_baselines.methods import METHODS
+from benchmarks.field_baselines.methods import METHODS, soft_k_velocity
 from benchmarks.field_baselines.toppra_limit import bang_bang_time, segment_time
 from constrained_smc_ros.core.waypoints import DEG
 from sim_node.loops.paper import ScenarioConfig, run_scenario
@@ -143,3 +143,12 @@ def test_smc_holds_the_bound_in_the_cases(case):
     assert metrics["reached"]
     assert metrics["states_over"] == 0
     assert metrics["max_velocity_ratio"] < 1.0
+
+
+def test_soft_k_velocity_is_the_effort_over_the_funnel_floor_below_the_deadbeat_gain():
+    rig = paper_rig(SHORT_S)
+    b = rig.funnel_b * DEG
+    minv = [np.linalg.inv(np.asarray(rig.model.mass_matrix(q))) for q in rig.waypoints_q]
+    for j, k in enumerate(soft_k_velocity(rig)):
+        deadbeat = min(1.0 / m[j, j] for m in minv) / rig.period_s
+        assert k == pytest.approx(min(rig.effort_limits[j] / b, deadbeat))
