@@ -6,8 +6,11 @@ with the mismatch flags of ``sim_node.offline_arm``, ``--bound-cut FRACTION``, `
 ``--delay-ms MS``, ``--unannounced-payload``, ``--methods LIST`` (default all) or ``--all-cases``
 (:func:`benchmarks.field_baselines.cases.standard_cases`); ``--json`` prints a list of rows (case,
 method and the metrics of :mod:`benchmarks.field_baselines.loop`, plus ``t_toppra_s`` and
-``t_over_t_toppra``) as the last line.  ``--plot FILE`` draws each method's most loaded joint against
-its bound (one panel per method; the most loaded joint: the largest peak ``|tau_j| / E_j`` under ``smc``).
+``t_over_t_toppra``) as the last line.  With an unannounced payload on an arm, the row
+``smc (uncertainty.payload_kg)`` is this controller told that the payload may go unannounced (or
+``refused``: the reason its robustness check gives for not starting).  ``--plot FILE`` draws each
+method's most loaded joint against its bound (one panel per method; the most loaded joint: the
+largest peak ``|tau_j| / E_j`` under ``smc``).
 """
 
 from __future__ import annotations
@@ -30,13 +33,18 @@ from benchmarks.field_baselines.toppra_limit import path_time  # noqa: E402
 ROBOTS = ("paper", "panda", "ur5")
 
 
-def make_rig(args: argparse.Namespace) -> Rig:
+#: the extra row of an unannounced payload: this controller told (``uncertainty.payload_kg``) that
+#: the task's payload may go unannounced, so that its gains cover it
+DECLARED = "smc (uncertainty.payload_kg)"
+
+
+def make_rig(args: argparse.Namespace, declare_payload: bool = False) -> Rig:
     """A fresh rig of the command line's robot."""
     if args.robot == "paper":
         return paper_rig(args.duration_s)
     argv = arm_argv(args.robot, args.urdf, args.waypoints, args.mass_scale, args.joint_friction_nm,
                     args.joint_damping, args.payload_kg)
-    return arm_rig(argv, args.duration_s, args.robot or "urdf")
+    return arm_rig(argv, args.duration_s, args.robot or "urdf", declare_payload)
 
 
 def toppra_time(rig: Rig, case: Case) -> Optional[float]:
@@ -87,10 +95,20 @@ def compare(args: argparse.Namespace, record_case: Optional[str] = None
             raise ValueError(f"unknown method {m!r}; choose from {', '.join(METHODS)}")
     for case in cases_of(args):
         t_toppra = toppra_time(make_rig(args), case)
-        for m in methods:
-            rig = make_rig(args)
-            record = case.name == record_case
-            metrics, trace = run_case(rig, case, METHODS[m], predict=m in PREDICTS, record=record)
+        runs = list(methods)
+        if case.unannounced and "smc" in methods and args.robot != "paper":
+            runs.insert(runs.index("smc") + 1, DECLARED)
+        for m in runs:
+            try:
+                rig = make_rig(args, declare_payload=m == DECLARED)
+            except ValueError as exc:  # the controller refuses gains that cannot hold the bound
+                if m != DECLARED:
+                    raise
+                rows.append({"robot": args.robot or "urdf", "case": case.name, "method": m, "refused": str(exc)})
+                continue
+            record = case.name == record_case and m != DECLARED
+            method = "smc" if m == DECLARED else m
+            metrics, trace = run_case(rig, case, METHODS[method], predict=method in PREDICTS, record=record)
             if trace is not None:
                 traces[m] = trace
             t_fin = metrics["t_finish_s"]
@@ -109,6 +127,9 @@ def markdown(rows: Sequence[Dict[str, object]]) -> List[str]:
     out = ["| case (T_TOPPRA s) | method | holds the bound | " + " | ".join(COLUMNS) + " |",
            "|---|---|---|" + "---:|" * len(COLUMNS)]
     for r in rows:
+        if "refused" in r:
+            out.append(f"| {r['case']} | {r['method']} | refused to start: {r['refused'][:160]} ... |")
+            continue
         cells = ["not reached" if c == "t_finish_s" and r[c] is None else "-" if r[c] is None else str(r[c])
                  for c in COLUMNS]
         holds = "yes" if r["states_over"] == 0 else "no"

@@ -158,13 +158,18 @@ def arm_argv(robot: Optional[str], urdf: Optional[str] = None, waypoints: Option
     return argv
 
 
-def arm_rig(argv: Sequence[str], duration_s: float = 30.0, name: str = "arm") -> Rig:
+def arm_rig(argv: Sequence[str], duration_s: float = 30.0, name: str = "arm",
+            declare_payload: bool = False) -> Rig:
     """An arm scenario of :mod:`sim_node.loops.arm` from its command line (the plant, model and
-    gains exactly as :func:`run_arm` builds them)."""
+    gains exactly as :func:`run_arm` builds them).  ``declare_payload``: the controller's parameter
+    ``uncertainty.payload_kg`` is the task's payload mass (the gains then cover it unannounced)."""
     from sim_node.loops import arm
 
     sc = arm.scenario_from_args(arm.build_parser().parse_args(list(argv) + ["--duration-s", repr(duration_s)]))
     sc = replace(sc, record=False)
+    if declare_payload and sc.task.payload is not None:
+        sc.controller["uncertainty.payload_kg"] = sc.task.payload.mass_kg
+        sc.controller.setdefault("uncertainty.payload_link", sc.task.payload.link)
     plant = arm.build_plant(sc)
     locked = {name: q for name, q in zip(plant.joint_names, plant.positions()) if name not in sc.task.joints}
     model, smc, ceiling, _ = arm.build_controller(sc, locked)
