@@ -4,6 +4,7 @@ controller holds the bound in the comparison's loop exactly as in the offline lo
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -152,3 +153,18 @@ def test_soft_k_velocity_is_the_effort_over_the_funnel_floor_below_the_deadbeat_
     for j, k in enumerate(soft_k_velocity(rig)):
         deadbeat = min(1.0 / m[j, j] for m in minv) / rig.period_s
         assert k == pytest.approx(min(rig.effort_limits[j] / b, deadbeat))
+
+
+def test_compare_command_prints_one_row_per_method(capsys):
+    from benchmarks import compare
+
+    assert compare.main(["--robot", "paper", "--methods", "smc,saturation_limiter", "--duration-s", "0.3",
+                         "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert [(r["case"], r["method"]) for r in rows] == [("base", "smc"), ("base", "saturation_limiter")]
+    for r in rows:
+        assert r["reached"] is False and r["t_finish_s"] is None and r["t_over_t_toppra"] is None
+        assert r["t_toppra_s"] > 0.0 and r["us_per_cycle_p99"] >= r["us_per_cycle_median"] > 0.0
+        for key in ("states_over", "time_over_s", "max_velocity_ratio", "peak_torque_ratio",
+                    "torque_variation_per_s"):
+            assert r[key] >= 0.0
