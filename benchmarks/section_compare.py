@@ -55,14 +55,15 @@ def run(opts: RunOptions) -> Section:
     s = Section(NUMBER, KEY, TITLE)
     s.data = {"rows": rows, "figure": None if opts.quick else "docs/figures/compare_panda_cut30.png"}
     smc = {(r["robot"], r["case"]): r for r in rows if r["method"] == "smc"}
-    held = all(r["states_over"] == 0 for (rb, c), r in smc.items() if c != "cut30")
+    over = [f"{rb} {c} ({r['states_over']} steps)" for (rb, c), r in smc.items() if c != "cut30" and r["states_over"]]
     L = ["`benchmarks/compare.py --all-cases` per robot (the cases and rules: `benchmarks/field_baselines/`). "
          "Over = plant steps where |qdot_j| reaches the bound in force; T_TOPPRA: TOPP-RA's time on the "
          "straight joint-space segments under the same bounds and the effort limits (nominal model). "
          "In `cut30` every method is over the bound right after the cut: there `time_over_s` is the recovery.", ""]
     for robot in dict.fromkeys(r["robot"] for r in rows):
         L += [f"**{robot}**", ""] + markdown([r for r in rows if r["robot"] == robot]) + [""]
-    L.append(f"This controller: 0 steps over in every case but the cut: **{'yes' if held else 'no'}**.")
+    L.append("This controller, 0 steps over in every case but the cut: "
+             + ("**yes**." if not over else f"**no**: {', '.join(over)}."))
     if not opts.quick:
         L += ["", "![monitor's cut on the Panda](../docs/figures/compare_panda_cut30.png)"]
     s.lines = L
