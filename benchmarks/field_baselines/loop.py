@@ -31,7 +31,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional
 
-from benchmarks.field_baselines.cases import Case, Rig, funnel_floor_rad_s
+from benchmarks.field_baselines.cases import CUT_AT_S, Case, Rig, funnel_floor_rad_s
 from constrained_smc_ros.core.waypoints import DEG
 from sim_node.loops.delay import DelayedActuation, DelaySettings
 
@@ -57,10 +57,7 @@ def run_case(rig: Rig, case: Case, make_controller: Callable[[Rig, Case], object
     """Run one method on one case; ``predict``: the controller predicts over the delay (this
     controller's compensation).  Returns the metrics and, if ``record``, the trace."""
     ctrl = make_controller(rig, case)
-    if not case.unannounced:
-        announce = True
-    else:
-        announce = False
+    announce = not case.unannounced
     n, h, n_sub, period = rig.n, rig.plant_step_s, rig.n_sub, rig.period_s
     settings = DelaySettings(delay_s=case.delay_ms * 1e-3)
     actuation = DelayedActuation(settings, h) if settings.active else None
@@ -73,7 +70,7 @@ def run_case(rig: Rig, case: Case, make_controller: Callable[[Rig, Case], object
     effort = rig.effort_limits
     inf = math.inf
     cut = [inf] * n
-    cut_at = case.cut_at_s if case.cut_at_s is not None else (2.5 if rig.robot == "paper" else 1.5)
+    cut_at = case.cut_at_s if case.cut_at_s is not None else CUT_AT_S["paper" if rig.robot == "paper" else "arm"]
     cut_state = 0 if case.bound_cut is not None else 2  # 0: before, 1: held, 2: cleared or none
     floor = funnel_floor_rad_s(rig)  # b of eq. (61): the asymmetric lower bound stays above it
     cut_floor = (case.bound_cut or 0.0) * floor

@@ -16,7 +16,7 @@ period, so the reference never leads the robot and noise enters the plan.
 
 Acceleration and jerk limits (the stated rule, :func:`acceleration_limits`):
 ``a_max_j = 0.5 min_q (E_j - |g_j(q)|) / M_jj(q)`` over the start and the waypoints, ``E_j`` the effort
-limit, ``g`` and ``M`` the nominal model's (with the announced payload where there is one); half the
+limit, ``g`` and ``M`` the nominal model's (without a payload); half the
 effort left after gravity, so coupling, Coriolis and the PD's correction have the other half.
 ``j_max_j = 10 a_max_j`` per second (full acceleration in 0.1 s).  ``min_acceleration = -a_max``.
 """
