@@ -17,7 +17,7 @@ subclassed only to timestamp (no change to what a tick computes or publishes):
 
 It spins with the executor asked for (``single``: SingleThreadedExecutor, ``events``:
 rclpy.experimental.EventsExecutor, both ``spin_once(timeout_sec=0.1)`` loops as
-``node_common.run_node``), waits until it is actually controlling (state and reference received,
+``spin.run_node``), waits until it is actually controlling (state and reference received,
 commands going out), warms up, then records for ``--duration`` seconds. CPU: its own
 ``time.process_time`` over the window (all threads) and ``/proc/<pid>/stat`` utime + stime of
 the ``--peer-pids`` (simulator, manager) over the same window.
@@ -27,7 +27,7 @@ least N subscriptions in the graph (e.g. a recorder's) before it warms up and re
 carries ``window_wall_ns`` = ``time_ns`` at the start and end of the recording window.
 
 ``sim`` (section 3b): the real :class:`sim_node.ros.two_link_sim_node.TwoLinkSimNode` under
-``node_common.run_node``, subclassed only to log ``time_ns`` and the header stamp of every
+``spin.run_node``, subclassed only to log ``time_ns`` and the header stamp of every
 ``joint_states`` it publishes; runs until SIGINT/SIGTERM, then writes that log.
 
 ``probe``: a node publishing ``joint_states`` with wall-clock stamps (``time.time_ns()`` taken
@@ -186,7 +186,7 @@ def run_controller(args: argparse.Namespace) -> Dict[str, Any]:
         def subscribed() -> bool:
             return all(node.count_subscribers(t) >= n for t, n in waits)
 
-        ok = _spin_until(ex, lambda: node._q is not None and node._w is not None and node.n_pub > 10
+        ok = _spin_until(ex, lambda: node._inp.q is not None and node._inp.w is not None and node.n_pub > 10
                          and subscribed(), args.wait_timeout)
         out["controlling"] = ok
         if not ok:
@@ -199,7 +199,7 @@ def run_controller(args: argparse.Namespace) -> Dict[str, Any]:
         t_end = time.monotonic() + args.warmup
         while time.monotonic() < t_end:
             ex.spin_once(timeout_sec=0.1)
-        q0 = node._q
+        q0 = node._inp.q
         peers0 = {p: proc_cpu_s(p) for p in args.peer_pids}
         n_pub0 = node.n_pub
         c0 = time.process_time()
@@ -215,7 +215,7 @@ def run_controller(args: argparse.Namespace) -> Dict[str, Any]:
         cpu = time.process_time() - c0
         peers1 = {p: proc_cpu_s(p) for p in args.peer_pids}
         out.update({
-            "window_s": wall, "cpu_s": cpu, "window_wall_ns": [wall0_ns, wall1_ns], "q_start": list(q0), "q_end": list(node._q),
+            "window_s": wall, "cpu_s": cpu, "window_wall_ns": [wall0_ns, wall1_ns], "q_start": list(q0), "q_end": list(node._inp.q),
             "commands_published": node.n_pub - n_pub0,
             "peer_cpu_s": {str(p): (peers1[p] - peers0[p]) if peers0[p] is not None and peers1[p] is not None
                            else None for p in args.peer_pids},
@@ -238,7 +238,7 @@ def run_controller(args: argparse.Namespace) -> Dict[str, Any]:
 
 
 def run_sim(args: argparse.Namespace) -> Dict[str, Any]:
-    from constrained_smc_ros.ros.node_common import run_node
+    from constrained_smc_ros.ros.spin import run_node
     from sim_node.ros.two_link_sim_node import TwoLinkSimNode
 
     pub_wall = array("q")   # time_ns just before each joint_states publish
@@ -280,7 +280,7 @@ def run_probe(args: argparse.Namespace) -> Dict[str, Any]:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from constrained_smc_ros.ros.node_common import QOS_COMMAND, QOS_LATCHED, QOS_STREAM
+    from constrained_smc_ros.ros.qos import QOS_COMMAND, QOS_LATCHED, QOS_STREAM
     from constrained_smc_ros.models.two_link_equations import TwoLinkParams
     from constrained_smc_ros.core.waypoints import PAPER_WAYPOINTS, make_waypoints
 

@@ -366,7 +366,7 @@ def micro_child(argv: List[str]) -> int:
     """One side of an executor experiment of ``micro``: ``send`` (a 1 kHz timer on the
     EventsExecutor, publishing ``--type`` none | fm (Float64MultiArray of 8) | js (JointState of
     2 joints), ``--raw``: pre-serialized bytes) or ``recv`` (a subscription, ``--raw``: raw bytes),
-    each spun as ``node_common.run_node`` spins (``spin_once(timeout_sec=0.05)``); process CPU over
+    each spun as ``spin.run_node`` spins (``spin_once(timeout_sec=0.05)``); process CPU over
     ``--duration`` s after the traffic started, as JSON in ``--out``."""
     ap = argparse.ArgumentParser()
     ap.add_argument("role", choices=("send", "recv", "idle"))
@@ -384,7 +384,7 @@ def micro_child(argv: List[str]) -> int:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from constrained_smc_ros.ros.node_common import QOS_ANY, QOS_STREAM
+    from constrained_smc_ros.ros.qos import QOS_ANY, QOS_STREAM
 
     rclpy.init()
     node = Node("micro_" + a.role)
@@ -533,7 +533,7 @@ def floor_child(argv: List[str]) -> int:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from constrained_smc_ros.ros.node_common import QOS_COMMAND, QOS_STREAM
+    from constrained_smc_ros.ros.qos import QOS_COMMAND, QOS_STREAM
 
     types = {"joint_states": JointState, "effort_controller/commands": Float64MultiArray}
     qos = {"joint_states": QOS_STREAM, "effort_controller/commands": QOS_COMMAND}
@@ -626,7 +626,7 @@ _RULES: List[Tuple[str, Any]] = [
                        or "get_node_names" in n))
      or (f.endswith("rclpy/node.py")
          and ("info_by_topic" in n or n.startswith("count_") or n.startswith("_get_info")))),
-    ("spin loop (Python: run_node, rclpy.ok)", lambda f, n: (f.endswith("node_common.py") and n == "run_node")
+    ("spin loop (Python: run_node, rclpy.ok)", lambda f, n: (f.endswith("spin.py") and n == "run_node")
      or f.endswith("rclpy/utilities.py") or f.endswith("rclpy/context.py")),
     ("rclpy other (Python)", lambda f, n: "/rclpy/" in f),
     ("bag writing (rosbags, Python)", lambda f, n: "/rosbags/" in f or "/mcap" in f or "zstandard" in f),
@@ -738,7 +738,7 @@ def _short(key: Tuple[str, int, str]) -> str:
 #: the callbacks whose per-call cost the report shows: (file suffix, function)
 CALLBACKS = [("controller_node.py", "_on_state"), ("controller_node.py", "_tick"), ("controller_node.py", "_control"),
              ("controller_node.py", "_on_bounds"), ("controller_node.py", "_poll_graph"),
-             ("controller_node.py", "_publish_diagnostics"), ("node_common.py", "on_message"),
+             ("controller_node.py", "_publish_diagnostics"), ("inputs.py", "on_message"),
              ("drive_ros.py", "_tick"), ("drive_ros.py", "_on_command"), ("drive.py", "tick"),
              ("plant.py", "advance_steps"), ("manager_node.py", "_on_state"), ("manager_node.py", "_select"),
              ("manager_node.py", "_monitor"), ("waypoints.py", "funnel"), ("waypoints.py", "update"),

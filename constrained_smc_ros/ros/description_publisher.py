@@ -20,7 +20,11 @@ from typing import List, Optional
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from constrained_smc_ros.ros.node_common import QOS_LATCHED, ParameterError, declare, run_node
+from constrained_smc_ros.parameters.checks import ParameterError
+from constrained_smc_ros.parameters.recorder import DESCRIPTION_PUBLISHER
+from constrained_smc_ros.ros.params import declare_params
+from constrained_smc_ros.ros.qos import QOS_LATCHED
+from constrained_smc_ros.ros.spin import run_node
 
 
 def read_urdf(path: str) -> "tuple[str, str]":
@@ -44,7 +48,7 @@ class DescriptionPublisher(Node):
 
     def __init__(self) -> None:
         super().__init__("robot_description_publisher")
-        path = str(declare(self, "urdf_file", "", "URDF file to publish on robot_description (required)", True))
+        path = str(declare_params(self, DESCRIPTION_PUBLISHER.params)["urdf_file"])
         if not path:
             raise ParameterError("parameter 'urdf_file' is required (the URDF to publish)")
         text, robot = read_urdf(path)

@@ -8,10 +8,8 @@ URDF, is recorded too when a node publishes it).  Each message is stamped
 with its receive time (system clock, ns), as ``ros2 bag record`` does.  The bag is finalized
 (MCAP summary and ``metadata.yaml``) on SIGINT or SIGTERM.
 
-Parameters:
-    bag_path (string): output directory, must not exist yet (empty: ``run_<date>-<time>`` in the
-        working directory).
-    stats_period_s (double, default 1.0): period of the ``~/stats`` message (0 disables it).
+Parameters (docs/parameters.md): ``bag_path`` (the output directory, new), ``stats_period_s``
+(period of ``~/stats``, 0 disables it) and ``wait_for_topics``.
 
 Publishes ``~/stats`` (std_msgs/String, reliable, transient local, depth 1): JSON
 ``{"bag_path": str, "counts": {topic: n}, "total": n, "publishers": {topic: n}}``.
@@ -36,6 +34,9 @@ from rosbags.interfaces import Connection, Qos, QosDurability, QosHistory, QosLi
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import String
+
+from constrained_smc_ros.parameters.recorder import RECORDER
+from constrained_smc_ros.ros.params import declare_params
 
 
 class RecordedTopic(NamedTuple):
@@ -99,8 +100,9 @@ class RunRecorder(Node):
 
     def __init__(self) -> None:
         super().__init__("run_recorder")
-        bag_path = self.declare_parameter("bag_path", "").value
-        period = float(self.declare_parameter("stats_period_s", 1.0).value)
+        params = declare_params(self, RECORDER.params)
+        bag_path = params["bag_path"]
+        period = float(params["stats_period_s"])
         if not bag_path:
             bag_path = time.strftime("run_%Y%m%d-%H%M%S")
         self.bag_path = os.path.abspath(bag_path)
@@ -126,7 +128,7 @@ class RunRecorder(Node):
             self.create_timer(period, self.publish_stats)
         # wait_for_topics: log one line once each of these topics has a matched publisher, so a
         # launcher can start the motion only when the bag will hold it from its first sample
-        wait_for = [str(t) for t in self.declare_parameter("wait_for_topics", [""]).value if t]
+        wait_for = [str(t) for t in params["wait_for_topics"] if t]
         by_name = {t.name: sub for t, sub in zip(RECORDED_TOPICS, self._subs)}
         unknown = [t for t in wait_for if t not in by_name]
         if unknown:

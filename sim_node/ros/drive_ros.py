@@ -22,18 +22,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, String
 
 from constrained_smc_ros.formats.cdr import MalformedMessage, read_float64_multi_array
-from constrained_smc_ros.ros.node_common import (
-    QOS_LATCHED,
-    QOS_STREAM,
-    VALID_FOR_PREFIX,
-    InputTopic,
-    ParameterError,
-    QosIncidents,
-    check_non_negative,
-    check_positive,
-    declare,
-)
-from sim_node.drive.drive import SYNC_MODES, Drive, DriveParams, DrivePlant
+from constrained_smc_ros.parameters.checks import ParameterError
+from constrained_smc_ros.parameters.drive import DRIVE_PARAMS
+from constrained_smc_ros.parameters.spec import checked
+from constrained_smc_ros.ros.inputs import InputTopic
+from constrained_smc_ros.ros.params import declare_params
+from constrained_smc_ros.ros.qos import QOS_LATCHED, QOS_STREAM, VALID_FOR_PREFIX, QosIncidents
+from sim_node.drive.drive import Drive, DriveParams, DrivePlant
 
 #: how often ``sim_status`` is published (s, wall clock)
 STATUS_PERIOD_S = 0.1
@@ -72,36 +67,15 @@ def declare_drive_parameters(node: Node) -> DriveConfig:
     ``command_timeout``, ``max_command_hold``, ``brake_deceleration``, ``sync``,
     ``actuation_delay_s``, ``actuation_jitter_s``, ``sensor_delay_s``, ``command_validity`` and
     ``realtime_max_catch_up`` (read-only; a bad value raises :class:`ParameterError` naming it)."""
-    executor = declare(node, "executor", "events", "events or single", True)
-    rate = check_positive("publish_rate_hz", declare(node, "publish_rate_hz", 1000.0, "joint_states rate (Hz)", True))
-    catch_up = check_positive("max_catch_up", declare(
-        node, "max_catch_up", 0.003, "longest wall-clock gap integrated at once (s); the rest is dropped", True))
-    timeout = check_positive("command_timeout", declare(
-        node, "command_timeout", 0.5, "watchdog: brake after this long without a command (s, wall clock)", True))
-    hold = check_non_negative("max_command_hold", declare(
-        node, "max_command_hold", 0.0,
-        "longest simulated time one command is held, then a late controller pauses the world "
-        "(s); 0 = one joint-state period", True))
-    brake = check_positive("brake_deceleration", declare(node, "brake_deceleration", 20.0,
-                                                         "holding brake deceleration (rad/s^2)", True))
-    sync = declare(node, "sync", "lockstep", "lockstep: a late controller pauses the simulated world; realtime: "
-                                             "the world runs on the wall clock and never waits", True)
-    if sync not in SYNC_MODES:
-        raise ParameterError(f"parameter 'sync' must be one of {', '.join(SYNC_MODES)}, got {sync!r}")
-    delays = [check_non_negative(name, declare(node, name, 0.0, text, True)) for name, text in (
-        ("actuation_delay_s", "emulated fieldbus: a command takes effect this long after it arrives (s)"),
-        ("actuation_jitter_s", "emulated fieldbus: a further random delay, uniform in 0..this (s), in order"),
-        ("sensor_delay_s", "emulated fieldbus: a joint state is published this long after it is sampled, "
-                           "stamped with its sample time (s)"))]
-    validity = check_positive("command_validity", declare(
-        node, "command_validity", 0.01, "realtime: a command expires this long past the time it would act had the "
-                                        "controller answered at once (s); then the brake engages", True))
+    v = checked(DRIVE_PARAMS, declare_params(node, DRIVE_PARAMS))  # each value checked (docs/parameters.md)
+    executor, rate, catch_up = v["executor"], v["publish_rate_hz"], v["max_catch_up"]
+    timeout, hold, brake, sync = v["command_timeout"], v["max_command_hold"], v["brake_deceleration"], v["sync"]
+    delays = [v[name] for name in ("actuation_delay_s", "actuation_jitter_s", "sensor_delay_s")]
+    validity = v["command_validity"]
     if sync == "realtime" and validity <= 1.0 / rate:
         raise ParameterError(f"parameter 'command_validity' must exceed one joint-state period ({1.0 / rate:g} s), "
                              f"else every command expires before the next one; got {validity!r}")
-    rt_cap = check_positive("realtime_max_catch_up", declare(
-        node, "realtime_max_catch_up", 1.0, "realtime: longest wall-clock gap integrated at once (s); "
-                                            "the rest is dropped and counted", True))
+    rt_cap = v["realtime_max_catch_up"]
     period = 1.0 / rate
     timing = DriveParams(step_s=period, publish_period_s=period, command_timeout_s=timeout, max_command_hold_s=hold,
                          max_catch_up_s=catch_up, sync=sync, actuation_delay_s=delays[0], actuation_jitter_s=delays[1],

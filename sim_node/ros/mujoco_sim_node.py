@@ -24,17 +24,21 @@ from __future__ import annotations
 
 import math
 import sys
-from typing import Any, List, Optional
+from typing import List, Optional
 
 import mujoco
 from geometry_msgs.msg import Wrench
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from constrained_smc_ros.ros.node_common import InputTopic, ParameterError, QosIncidents, check_joints, declare, run_node
+from constrained_smc_ros.parameters.checks import ParameterError, check_joints
+from constrained_smc_ros.parameters.mujoco_sim import MUJOCO_SIM_PARAMS
+from constrained_smc_ros.ros.inputs import InputTopic
+from constrained_smc_ros.ros.params import declare_params
+from constrained_smc_ros.ros.qos import QosIncidents
+from constrained_smc_ros.ros.spin import run_node
 from sim_node.ros.drive_ros import DriveTopics, declare_drive_parameters
-from sim_node.plants.mujoco_arm import INTEGRATORS, MAX_TIMESTEP_S, Mismatch, MujocoPlant, PlantConfigError, check_settings
+from sim_node.plants.mujoco_arm import Mismatch, MujocoPlant, PlantConfigError, check_settings
 
 
 def _fmt(values) -> str:
@@ -46,13 +50,13 @@ class MujocoSimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("mujoco_sim")
-        urdf = declare(self, "robot_description", "", "URDF (string); empty: the latched robot_description topic", True)
-        self._mjcf = declare(self, "mjcf_file", "", "MJCF file, instead of a URDF", True)
-        joints = self._declare_unset("command_joints", "joints the commands drive, in command order (required)")
+        v = declare_params(self, MUJOCO_SIM_PARAMS)
+        urdf = v["robot_description"]
+        self._mjcf = v["mjcf_file"]
+        joints = v["command_joints"]
         self.command_joints = check_joints("command_joints", [joints] if isinstance(joints, str) else joints or [])
         n = len(self.command_joints)
-        q0 = self._declare_unset("initial_positions", "initial positions of command_joints (rad); "
-                                                      "empty: 0, or the middle of the joint range")
+        q0 = v["initial_positions"]
         try:
             self._q0 = [float(v) for v in (q0 or [])]
         except (TypeError, ValueError):
@@ -60,15 +64,10 @@ class MujocoSimNode(Node):
         if self._q0 and (len(self._q0) != n or not all(math.isfinite(v) for v in self._q0)):
             raise ParameterError(f"parameter 'initial_positions' must be {n} finite numbers (one per command "
                                  f"joint), got {self._q0}")
-        timestep = declare(self, "timestep", MAX_TIMESTEP_S, f"MuJoCo timestep (s), <= {MAX_TIMESTEP_S}", True)
-        integrator = declare(self, "integrator", "rk4", "MuJoCo integrator: " + ", ".join(INTEGRATORS), True)
-        armature = declare(self, "armature", [0.0], "rotor inertia per command joint (kg m^2), known to the "
-                                                    "controller's model too; one value for all", True)
-        damping = declare(self, "mismatch.damping", [0.0], "extra joint damping (N m s/rad); one value for all", True)
-        friction = declare(self, "mismatch.friction_loss", [0.0], "joint dry friction (N m); one value for all", True)
-        arm_error = declare(self, "mismatch.armature", [0.0], "extra armature (kg m^2); one value for all", True)
-        scale = declare(self, "mismatch.mass_scale", 1.0, "every link's mass and inertia times this", True)
-        self._payload_link = declare(self, "payload_link", "", "link whose origin the payload wrench acts at", True)
+        timestep, integrator, armature = v["timestep"], v["integrator"], v["armature"]
+        damping, friction = v["mismatch.damping"], v["mismatch.friction_loss"]
+        arm_error, scale = v["mismatch.armature"], v["mismatch.mass_scale"]
+        self._payload_link = v["payload_link"]
         self._drive_cfg = declare_drive_parameters(self)
         self.executor_kind = self._drive_cfg.executor
         self._plant_args = dict(timestep=timestep, integrator=integrator, armature=armature,
@@ -96,12 +95,6 @@ class MujocoSimNode(Node):
             InputTopic(self, String, "robot_description", self._on_description, latched=True, reliable=True,
                        incidents=self._incidents)
             self.get_logger().info(f"waiting for the URDF on {self.resolve_topic_name('robot_description')}")
-
-    def _declare_unset(self, name: str, description: str) -> Any:
-        """A parameter without a default (any type); None when not given."""
-        self.declare_parameter(name, None, ParameterDescriptor(description=description, read_only=True,
-                                                               dynamic_typing=True))
-        return self.get_parameter_or(name).value
 
     # -- the model -------------------------------------------------------------------------------
     def _build(self, urdf: str) -> None:

@@ -33,23 +33,14 @@ from typing import List, Optional
 from geometry_msgs.msg import Wrench
 from rclpy.node import Node
 
-from constrained_smc_ros.ros.node_common import (
-    InputTopic,
-    ParameterError,
-    check_array,
-    check_joints,
-    check_non_negative,
-    check_positive,
-    declare,
-    run_node,
-)
+from constrained_smc_ros.parameters.checks import ParameterError, check_array, check_joints
 from constrained_smc_ros.parameters.shared import MODEL_DEFAULTS, model_from_values
-from constrained_smc_ros.core.waypoints import PAPER_WAYPOINTS, make_waypoints
-from constrained_smc_ros.models.two_link_equations import TwoLinkParams
+from constrained_smc_ros.parameters.two_link_sim import MAX_PLANT_STEP_S, TWO_LINK_SIM, TWO_LINK_SIM_PARAMS
+from constrained_smc_ros.ros.inputs import InputTopic
+from constrained_smc_ros.ros.params import declare_params
+from constrained_smc_ros.ros.spin import run_node
 from sim_node.ros.drive_ros import DriveTopics, declare_drive_parameters
 from sim_node.plants.two_link import FrictionParams, TwoLinkPlant
-
-_WP_A = make_waypoints(PAPER_WAYPOINTS, TwoLinkParams())[0].q
 
 
 class TwoLinkSimNode(Node):
@@ -57,23 +48,19 @@ class TwoLinkSimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("two_link_sim")
-        joints = check_joints("joints", declare(self, "joints", ["joint1", "joint2"], "joint names", True), 2)
-        q0 = check_array("initial_positions", declare(self, "initial_positions", list(_WP_A),
-                                                      "initial joint angles (rad); default WP-A", True),
-                         2, positive=False)
-        fv = check_non_negative("friction.f_v", declare(self, "friction.f_v", 0.2, "viscous friction (N m s/rad), eq. (67)", True))
-        fs = check_non_negative("friction.f_s", declare(self, "friction.f_s", 0.4, "static friction (N m), eq. (67)", True))
-        h = check_positive("plant_step", declare(self, "plant_step", 1e-4, "RK4 step (s), <= 1e-4", True))
-        if h > 1e-4 + 1e-15:
+        v = TWO_LINK_SIM.checked(declare_params(self, TWO_LINK_SIM_PARAMS))
+        joints = check_joints("joints", v["joints"], 2)
+        q0 = check_array("initial_positions", v["initial_positions"], 2, positive=False)
+        fv, fs, h = v["friction.f_v"], v["friction.f_s"], v["plant_step"]
+        if h > MAX_PLANT_STEP_S + 1e-15:
             raise ParameterError(f"parameter 'plant_step' must be <= 1e-4 s, got {h}")
         drive = declare_drive_parameters(self)
         self.executor_kind = drive.executor
-        sign = declare(self, "payload_sign", 1.0, "+1: eq. (71) as printed (F_y up), -1: down", True)
+        sign = v["payload_sign"]
         if sign not in (1.0, -1.0):
             raise ParameterError(f"parameter 'payload_sign' must be 1.0 or -1.0, got {sign}")
-        values = {k: declare(self, "model." + k, v, f"true model {k}, Table II", True) for k, v in MODEL_DEFAULTS.items()}
         try:
-            model = model_from_values(values)
+            model = model_from_values({k: v["model." + k] for k in MODEL_DEFAULTS})
         except ValueError as exc:
             raise ParameterError(f"parameter 'model.{str(exc).split()[0]}': {exc}") from None
         self.plant = TwoLinkPlant((q0[0], q0[1]), model, FrictionParams(fv, fs), drive.brake_deceleration, sign)

@@ -26,7 +26,7 @@ from constrained_smc_ros.core.controller import ConstrainedController
 from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
 from constrained_smc_ros.core.waypoints import PAPER_MARGIN_RAD_S
 from constrained_smc_ros.models.two_link import TwoLinkModel
-from constrained_smc_ros.ros.node_common import VALID_FOR_PREFIX
+from constrained_smc_ros.ros.qos import VALID_FOR_PREFIX
 
 pytestmark = pytest.mark.ros
 

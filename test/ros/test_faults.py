@@ -21,7 +21,7 @@ from std_msgs.msg import Bool, Float64MultiArray
 from system_util import funnel_ratios, joint_state_row, read_summary, start_system
 
 from constrained_smc_ros.models.two_link_equations import gravity
-from constrained_smc_ros.ros.node_common import QOS_COMMAND, QOS_LATCHED
+from constrained_smc_ros.ros.qos import QOS_COMMAND, QOS_LATCHED
 
 sys.path.insert(0, str(REPO / "benchmarks"))
 

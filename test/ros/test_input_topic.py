@@ -1,4 +1,4 @@
-"""constrained_smc_ros.ros.node_common.InputTopic: publishers of every usual QoS profile are heard,
+"""constrained_smc_ros.ros.inputs.InputTopic: publishers of every usual QoS profile are heard,
 each message is passed on exactly once, a latched value reaches a late subscriber, and
 incidents are counted and logged once.  Real rclpy, two contexts (two DDS participants) in the
 test process, one domain per test."""
@@ -13,7 +13,8 @@ import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from std_msgs.msg import Float64MultiArray
 
-from constrained_smc_ros.ros.node_common import InputTopic, QosIncidents
+from constrained_smc_ros.ros.inputs import InputTopic
+from constrained_smc_ros.ros.qos import QosIncidents
 from rosutil import Probe, wait_for
 
 pytestmark = pytest.mark.ros

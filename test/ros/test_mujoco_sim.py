@@ -15,7 +15,7 @@ from rosutil import NodeProcess, Probe, wait_for
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, String
 
-from constrained_smc_ros.ros.node_common import QOS_COMMAND, QOS_LATCHED
+from constrained_smc_ros.ros.qos import QOS_COMMAND, QOS_LATCHED
 
 pin = pytest.importorskip("pinocchio")
 from arm_models import PANDA, PANDA_ARM, PANDA_Q0, pin_model, pin_q, pin_v_index  # noqa: E402

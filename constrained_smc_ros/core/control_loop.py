@@ -1,0 +1,145 @@
+"""The controller node's core between its ROS callbacks (no rclpy): one control step from the
+newest accepted inputs, and the model, gains and bounds it runs on.
+
+:class:`ControlLoop` holds what configure builds (:mod:`constrained_smc_ros.core.build`): the
+bound arbiter at once, the nominal model, the controller and the state predictor once a model is
+installed.  :meth:`ControlLoop.step` is the hot path: prediction to the instant the torque acts
+(docs/timing.md), the effective bounds, Algorithm 1 with computed torque (eq. 62) and the
+command's validity (command_validity.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import TYPE_CHECKING, List, Optional, Sequence, Tuple
+
+from constrained_smc_ros.core.build import (GainDerivation, LogLine, apply_runtime, build_arbiter, build_controller,
+                                            lock_uncontrolled)
+from constrained_smc_ros.core.command_validity import command_hold_s
+from constrained_smc_ros.core.controller import ConstrainedController
+from constrained_smc_ros.core.delay_compensation import StatePredictor
+from constrained_smc_ros.core.joint_inputs import JointInputs
+from constrained_smc_ros.models import RobotModel
+from constrained_smc_ros.parameters.shared import velocity_ceiling
+
+if TYPE_CHECKING:
+    from constrained_smc_ros.parameters.controller import ControllerConfig
+
+
+class ControlLoop:
+    """A configured controller: ``cfg``, the inputs it reads, its arbiter, and (after
+    :meth:`install_model`) ``model``, ``ctrl`` and ``predictor`` (None without delay compensation)."""
+
+    def __init__(self, cfg: "ControllerConfig", inputs: JointInputs) -> None:
+        self.cfg = cfg
+        self.inputs = inputs
+        self.arbiter = build_arbiter(cfg)
+        self.model: Optional[RobotModel] = None
+        self.ctrl: Optional[ConstrainedController] = None
+        self.predictor: Optional[StatePredictor] = None
+        self.gains = GainDerivation()
+        self.psi: Tuple[float, ...] = ()  # psi_max per joint (rad/s^2), for the commands' validity
+        self.eff = None  # newest effective (upper, lower, upper_dot, lower_dot)
+        self.valid_us = 0  # the validity of the newest command (us past its state's sample time)
+        self.locks_pending = False  # lock the uncontrolled joints at their first measured positions
+        self.pending_payload: Optional[Tuple[float, float, float]] = None  # a payload before the model
+
+    def install_model(self, model: RobotModel) -> List[LogLine]:
+        """Derive and check the gains on ``model``, build the controller and its predictor; the
+        lines to log.  ``ValueError`` if the robustness check refuses the gains."""
+        self.gains.reset()
+        smc, checks = self.gains.gains(self.cfg, model, self.inputs.q)
+        cfg = replace(self.cfg, smc=tuple(smc))
+        parts = build_controller(cfg, model, smc, checks)
+        self.model, self.ctrl, self.predictor = model, parts.controller, parts.predictor
+        self.apply(cfg)
+        self.locks_pending = bool(getattr(model, "locked_joint_names", ()))
+        if self.pending_payload is not None and cfg.payload_link:
+            model.set_payload(cfg.payload_link, self.pending_payload)
+        ceiling, names = velocity_ceiling(cfg.maxv, model)
+        return parts.log + [("info", (
+            f"model {cfg.kind}: joints {list(cfg.joints)}, velocity ceiling {[round(c, 4) for c in ceiling]} rad/s "
+            f"({', '.join(sorted(set(names)))}), effort limits {[round(x, 3) for x in model.effort_limits]} N m"))]
+
+    def runtime_config(self, cfg: "ControllerConfig") -> "ControllerConfig":
+        """``cfg`` with the gains derived and checked as at start-up (once a model is installed);
+        ``ValueError`` if the check refuses them."""
+        if self.model is None:
+            return cfg
+        return replace(cfg, smc=tuple(self.gains.gains(cfg, self.model, self.inputs.q)[0]))
+
+    def apply(self, cfg: "ControllerConfig") -> None:
+        """Make ``cfg`` the configuration; its runtime values act from the next step."""
+        self.psi = apply_runtime(cfg, self.ctrl, self.arbiter, self.model)
+        self.cfg = cfg
+
+    def lock_joints(self, names: Sequence[str], positions: Sequence[float]) -> LogLine:
+        """Once: lock the uncontrolled joints at the positions of the first joint state."""
+        self.locks_pending = False
+        return lock_uncontrolled(self.model, names, positions)
+
+    def set_payload(self, force_n: Tuple[float, float, float]) -> bool:
+        """An announced payload force (world frame, N) at ``payload_link``; False if it waits for
+        the model.  ``ValueError`` if the model refuses it."""
+        if self.model is None:
+            self.pending_payload = force_n
+            return False
+        self.model.set_payload(self.cfg.payload_link, force_n)
+        return True
+
+    def safe_torque(self) -> Optional[List[float]]:
+        """Gravity compensation ``g(q)`` (N m) at the last valid pose; None without a state or model."""
+        if self.inputs.q is None or self.ctrl is None:
+            return None
+        return self.model.gravity(self.inputs.q)
+
+    def step(self, now: float, t_wall: float) -> List[float]:
+        """One control step at monotonic time ``now`` and system time ``t_wall`` (s): the torque
+        (N m, possibly non-finite: the caller checks), with :attr:`eff` and :attr:`valid_us` set."""
+        ctrl, pred, inp = self.ctrl, self.predictor, self.inputs
+        stamp, q_sampled, qd_sampled = inp.stamp_state, inp.q, inp.qd
+        if pred is None:
+            q, qd = q_sampled, qd_sampled
+            t_bound = stamp
+        else:
+            q, qd = pred.predict(q_sampled, qd_sampled, stamp, t_wall)
+            # the bound at the instant the law's state is predicted for: a falling bound is
+            # followed along its rate that far (only ever lowers it)
+            t_bound = stamp + pred.last_horizon_s
+        eff = self.arbiter.effective(now, t_bound)
+        self.eff = eff
+        up, lo, upd, lod = eff
+        tau = ctrl.step(q, qd, inp.w, up, lo, upd, lod)
+        # its validity, from its state's sample time: the earliest it can act (age +
+        # actuation_delay_min) plus how long it may act from there before a joint could reach its
+        # bound, from the nearer of the sampled and the predicted velocity (at most to the instant
+        # the law's state is for + one period + command_validity_margin); then the drive brakes
+        age = t_wall - stamp
+        cfg = self.cfg
+        if pred is not None and age > pred.max_horizon_s:
+            # a state older than the prediction horizon says nothing about the arm now (a starved
+            # host, unsynchronised clocks): its command is sent expired, the drive keeps braking
+            self.valid_us = 0
+        else:
+            end = command_hold_s(qd, ctrl.last_nu, up, lo, upd, lod, self.psi,
+                                 pred.last_horizon_s if pred is not None else 0.0, cfg.validity_cap,
+                                 qd_sampled if qd is not qd_sampled else None)
+            self.valid_us = int(((age if age > 0.0 else 0.0) + cfg.actuation_delay_min + end) * 1e6)
+        return tau
+
+    def record(self, t_wall: float, tau: Sequence[float]) -> None:
+        """A torque sent at system time ``t_wall`` (s): the predictor accounts for it in flight."""
+        if self.predictor is not None:
+            self.predictor.record(t_wall, tau)
+
+    def pack_state(self, buf: List[float], tau: Sequence[float]) -> None:
+        """The newest step as ``controller_state`` rows (core/controller_state.py STATE_FIELDS)."""
+        ctrl = self.ctrl
+        up, lo = self.eff[0], self.eff[1]
+        e = ctrl.last_eta
+        k = 0
+        for j, r in enumerate(ctrl.last):
+            buf[k:k + 10] = (float(r.mode), r.sigma_r, r.sigma_c1, r.sigma_c2, up[j], lo[j], e[2 * j], e[2 * j + 1],
+                             r.u, tau[j])
+            k += 10
+

@@ -1,0 +1,138 @@
+"""Input subscriptions that take a publisher of any usual QoS profile.
+
+A publisher on an input topic may use rclpy's default (reliable, volatile), sensor data (best
+effort) or latched (reliable, transient local); a DDS reader matches a writer only if it requests
+no more than the writer offers, so one reader cannot take all three and still get a latched
+publisher's last message.  Each input therefore has a best-effort volatile reader that every
+publisher matches, plus, where the topic carries a state rather than a stream, a reliable
+volatile reader (reliable delivery from reliable publishers) and a transient-local reader (a
+latched value reaches a node that starts later).  A message that reaches several of them is
+passed on once.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.serialization import serialize_message
+
+from constrained_smc_ros.ros.qos import QOS_ANY, QOS_COMMAND, QOS_LATCHED, QosIncidents
+
+def _ignore_event(_event) -> None:
+    """The companion readers (reliable, transient local) are incompatible with some publishers by
+    design; the catch-all reader takes those, so their events are not incidents."""
+
+
+class InputTopic:
+    """The subscriptions of one input topic; ``callback(msg)`` once per message (``raw``: the
+    message's serialized bytes, a stream's single reader only).
+
+    ``latched``: the topic carries a state (a set-point, a bound, the brake): add a
+    transient-local reader so that a latched publisher's last message reaches a node started
+    later.  ``reliable``: add a reliable volatile reader, so that a reliable volatile publisher's
+    single message (an override) is delivered reliably rather than best effort.  A stream
+    (joint states, torques) has only the catch-all reader.  Every reader keeps the newest message.
+
+    With several readers a message matched by more than one arrives more than once: a message
+    equal to one that another reader passed on within ``dedup_window_s``, and that this reader
+    has not delivered yet, is that message's copy and is dropped.  (A value that comes back later
+    through the same reader, A B A, is passed on again.)  The window is long because a copy can
+    come late: a transient-local reader that the writer has matched but that has not yet matched
+    the writer gets the sample as history once it does, seconds later on a loaded host.
+    """
+
+    def __init__(self, node: Node, msg_type, topic: str, callback: Callable[[Any], None], *,
+                 latched: bool = False, reliable: bool = False, raw: bool = False,
+                 incidents: Optional[QosIncidents] = None, dedup_window_s: float = 10.0) -> None:
+        self.topic = topic
+        self.msg_type = msg_type
+        on_qos = incidents.qos_event(topic) if incidents is not None else None
+        profiles = [QOS_ANY]
+        if reliable:
+            profiles.append(QOS_COMMAND)  # reliable, volatile, keep last 1
+        if latched:
+            profiles.append(QOS_LATCHED)
+        self.subscriptions = []
+        self.copies_dropped = 0  # copies of a message passed on through another reader
+        if len(profiles) == 1:
+            events = SubscriptionEventCallbacks(incompatible_qos=on_qos) if on_qos else None
+            self.subscriptions.append(node.create_subscription(msg_type, topic, callback, profiles[0],
+                                                               event_callbacks=events, raw=raw))
+            return
+        if raw:
+            raise ValueError(f"{topic}: a raw (serialized) input has one reader: not latched or reliable")
+        # messages passed on: [message, monotonic time, readers that delivered it, its CDR bytes]
+        recent: deque = deque(maxlen=16)
+        window = float(dedup_window_s)
+
+        def reader(k: int) -> Callable[[Any], None]:
+            def on_message(msg) -> None:
+                now = time.monotonic()
+                raw = None
+                for entry in recent:
+                    if k in entry[2] or now - entry[1] >= window:
+                        continue
+                    if entry[0] != msg:  # NaN != NaN: compare the serialized bytes as well
+                        if raw is None:
+                            raw = serialize_message(msg)
+                        if entry[3] is None:
+                            entry[3] = serialize_message(entry[0])
+                        if entry[3] != raw:
+                            continue
+                    entry[2].add(k)  # this reader's copy of a sample already passed on
+                    self.copies_dropped += 1
+                    return
+                recent.append([msg, now, {k}, raw])
+                callback(msg)
+            return on_message
+
+        for k, qos in enumerate(profiles):
+            events = SubscriptionEventCallbacks(incompatible_qos=(on_qos if k == 0 and on_qos else _ignore_event))
+            self.subscriptions.append(node.create_subscription(msg_type, topic, reader(k), qos,
+                                                               event_callbacks=events))
+
+    def publishers(self, node: Node) -> Tuple[int, List[str]]:
+        """From the ROS graph: the number of publishers of this topic's type, and the types of
+        the others (a publisher of another type cannot deliver)."""
+        want = _type_name(self.msg_type)
+        count, wrong = 0, set()
+        for info in node.get_publishers_info_by_topic(node.resolve_topic_name(self.topic)):
+            if info.topic_type == want:
+                count += 1
+            else:
+                wrong.add(info.topic_type)
+        return count, sorted(wrong)
+
+
+def subscriber_nodes(node: Node, topic: str) -> int:
+    """Nodes (not readers: an :class:`InputTopic` has up to three) subscribed to ``topic``."""
+    return len({(i.node_namespace, i.node_name)
+                for i in node.get_subscriptions_info_by_topic(node.resolve_topic_name(topic))})
+
+
+def _type_name(msg_type) -> str:
+    """``pkg/msg/Type`` of a message class."""
+    module = msg_type.__module__.split(".")
+    return f"{module[0]}/msg/{msg_type.__name__}"
+
+
+class Rejections:
+    """Rejected input messages, counted per topic; at most one WARN line per second per topic
+    (rclpy's own throttling is per call site, so one topic's burst would hide another's)."""
+
+    def __init__(self, logger, topics: Sequence[str]) -> None:
+        self._logger = logger
+        self.counts: Dict[str, int] = {t: 0 for t in topics}
+        self._logged: Dict[str, float] = {}
+
+    def __call__(self, topic: str, why: str) -> None:
+        self.counts[topic] += 1
+        now = time.monotonic()
+        if now - self._logged.get(topic, -math.inf) >= 1.0:
+            self._logged[topic] = now
+            self._logger.warn(f"rejected {topic}: {why} ({self.counts[topic]} so far)")

@@ -1,0 +1,150 @@
+"""The parameter specs (constrained_smc_ros/parameters/): checks, the controller's and the
+manager's checked configuration, the runtime-change check, and docs/parameters.md."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from constrained_smc_ros.parameters import docs
+from constrained_smc_ros.parameters.checks import (NON_NEGATIVE, POSITIVE, ParameterError, check_joints,
+                                                   check_per_joint, choice)
+from constrained_smc_ros.parameters.controller import CONTROLLER, GAINS, PER_JOINT, ControllerConfig, controller_config
+from constrained_smc_ros.parameters.manager import (MANAGER, PAPER, check_velocity_limits, manager_config,
+                                                    manager_sequencer)
+from constrained_smc_ros.parameters.shared import SMC_DEFAULTS
+from constrained_smc_ros.parameters.spec import NodeSpec, Param
+
+
+def defaults(spec: NodeSpec, only=None) -> dict:
+    return {p.name: p.default for p in spec.params if only is None or p.only in only}
+
+
+def test_checks_name_the_parameter_and_convert():
+    assert POSITIVE("rate_hz", 500) == 500.0 and isinstance(POSITIVE("rate_hz", 500), float)
+    assert NON_NEGATIVE("t", 0) == 0.0
+    for check, bad in ((POSITIVE, 0.0), (POSITIVE, math.nan), (POSITIVE, "x"), (NON_NEGATIVE, -1e-9)):
+        with pytest.raises(ParameterError, match="parameter 'p'"):
+            check("p", bad)
+    trigger = choice("'timer' or 'state'", "timer", "state")
+    assert trigger("trigger", "state") == "state"
+    with pytest.raises(ParameterError, match="parameter 'trigger' must be 'timer' or 'state', got 'x'"):
+        trigger("trigger", "x")
+    with pytest.raises(ParameterError, match="duplicate"):
+        check_joints("joints", ["a", "a"])
+    assert check_per_joint("max_velocity", [2.0], 3) == [2.0, 2.0, 2.0]
+
+
+def test_param_descriptor_rules():
+    assert Param("x", "double", 1.0, "d").dynamic_typing and Param("x", "double", 1.0, "d").is_read_only
+    assert not Param("n", "integer", 1, "d").dynamic_typing
+    assert not Param("x", "double", 1.0, "d", runtime=True).is_read_only
+    assert not Param("x", "double", 1.0, "d", read_only=False, dynamic=False).dynamic_typing
+    with pytest.raises(ValueError):
+        Param("x", "float", 1.0, "d")
+    with pytest.raises(ValueError):
+        Param("x", "double", 1.0, "d", runtime=True, read_only=True)
+    with pytest.raises(ValueError, match="twice"):
+        NodeSpec("n", "m", (Param("x", "bool", True, "d"), Param("x", "bool", True, "d")))
+
+
+def test_controller_defaults_give_the_paper_configuration():
+    cfg = controller_config(defaults(CONTROLLER))
+    assert isinstance(cfg, ControllerConfig)
+    assert cfg.kind == "two_link" and cfg.joints == ("joint1", "joint2") and cfg.rate == 1000.0
+    assert len(cfg.smc) == 2 and cfg.smc[0].mu_r == SMC_DEFAULTS["mu_r"]
+    assert cfg.timer_period == 1e-3 and cfg.stale_steps == 50 and not cfg.trigger_state
+    assert cfg.limits == (0.0, 0.0) and cfg.required == ("velocity_bounds",)
+    assert cfg.validity_cap == pytest.approx(0.0 + 1e-3 + 0.001)
+    with pytest.raises(Exception):
+        cfg.rate = 2.0  # frozen
+
+
+def test_controller_state_trigger_runs_the_watchdog_at_5_ms():
+    cfg = controller_config({**defaults(CONTROLLER), "trigger": "state"})
+    assert cfg.trigger_state and cfg.timer_period == 0.005 and cfg.stale_steps == 10
+
+
+@pytest.mark.parametrize("name,value,word", [
+    ("mu_r", -1.0, "mu_r"), ("mu_c", "abc", "mu_c"), ("gamma_min", 3.0, "gamma_min"), ("a0", 10.0, "a0"),
+    ("rate_hz", 0.0, "rate_hz"), ("state_timeout", -0.5, "state_timeout"), ("joints", ["a", "b", "c"], "joints"),
+    ("max_velocity", [1.0, -2.0], "max_velocity"), ("model", "pinocchio", "model"), ("armature", [0.5], "armature"),
+    ("effort_limits", "urdf", "effort_limits"), ("effort_limits", [50.0, 0.0], "effort_limits"),
+    ("trigger", "sometimes", "trigger"), ("state_publish_divider", 0, "state_publish_divider"),
+    ("required_bound_sources", ["bounds"], "required_bound_sources"), ("actuation_delay", 0.5, "actuation_delay"),
+    ("actuation_delay_min", 0.01, "actuation_delay_min"), ("uncertainty.samples", 0, "uncertainty.samples"),
+    ("robustness_check", "maybe", "robustness_check"), ("model.b1", -1.0, "model.b1"),
+])
+def test_controller_config_names_the_bad_parameter(name, value, word):
+    with pytest.raises(ParameterError) as err:
+        controller_config({**defaults(CONTROLLER), name: value})
+    assert f"'{word}" in str(err.value)
+
+
+def test_gain_overrides_are_per_joint_and_named():
+    over = GAINS.expand(["gains.joint2.psi_max", "other.x"], ["joint1", "joint2"])
+    assert [(p.name, p.default, p.runtime) for p in over] == [("gains.joint2.psi_max", 1.0, True)]
+    with pytest.raises(ParameterError, match=r"parameter 'gains.joint3.psi_max': per-joint overrides"):
+        GAINS.expand(["gains.joint3.psi_max"], ["joint1", "joint2"])
+    with pytest.raises(ParameterError, match="gains.joint1.mu_x"):
+        GAINS.expand(["gains.joint1.mu_x"], ["joint1", "joint2"])
+    values = {**defaults(CONTROLLER), "gains.joint2.psi_max": 2.5, "gains.joint1.bound_margin": 0.1}
+    cfg = controller_config(values, ["gains.joint2.psi_max", "gains.joint1.bound_margin"])
+    assert [p.psi_max for p in cfg.smc] == [1.0, 2.5] and cfg.margin[0] == 0.1
+    assert cfg.overridden == {("joint2", "psi_max"), ("joint1", "bound_margin")}
+    with pytest.raises(ParameterError, match=r"parameter 'psi_max' \(joint joint2\)"):
+        controller_config({**values, "gains.joint2.psi_max": -1.0}, ["gains.joint2.psi_max"])
+
+
+def test_runtime_changes_only_of_runtime_parameters():
+    runtime = {p.name for p in CONTROLLER.params if p.runtime}
+    assert runtime == set(PER_JOINT) | {"max_velocity", "fallback_velocity_bound"}
+    assert CONTROLLER.runtime_problem(["mu_r", "max_velocity"]) is None
+    assert CONTROLLER.runtime_problem(["gains.joint1.mu_r"], ["gains.joint1.mu_r"]) is None
+    assert CONTROLLER.runtime_problem(["rate_hz", "mu_r"]) == "parameter(s) ['rate_hz'] can only be set at start-up"
+    assert all(not p.runtime and p.is_read_only for p in CONTROLLER.params if p.name not in runtime)
+
+
+def test_manager_config_table_i_and_file():
+    cfg = manager_config(defaults(MANAGER))
+    joints, seq = manager_sequencer(cfg)
+    assert joints == ["joint1", "joint2"] and [w.name for w in seq.waypoints] == ["A", "B", "C"]
+    with pytest.raises(ParameterError, match="'switch_distance'"):
+        manager_config({**defaults(MANAGER), "switch_distance": 0.0})
+    with pytest.raises(ParameterError, match="'waypoint_names'"):
+        manager_config({**defaults(MANAGER), "waypoint_names": ["A"]})
+    with pytest.raises(ParameterError, match="'bounds_"):
+        manager_config({**defaults(MANAGER), "bounds_latency_s": 0.1})
+    cfg = manager_config({**defaults(MANAGER, ("",)), "waypoints_file": "config/panda_waypoints.yaml"})
+    assert cfg.paper is None
+    joints, seq = manager_sequencer(cfg)
+    assert len(joints) == 7
+    with pytest.raises(ParameterError, match="'joints'"):
+        manager_sequencer(manager_config({**defaults(MANAGER, ("",)), "waypoints_file": "config/panda_waypoints.yaml",
+                                          "joints": ["a"]}))
+    assert {p.only for p in MANAGER.params} == {"", PAPER}
+
+
+def test_velocity_limits_zero_is_none():
+    assert check_velocity_limits(None, 2) is None and check_velocity_limits([], 2) is None
+    assert check_velocity_limits([1, 0], 2) == [1.0, math.inf]
+    with pytest.raises(ParameterError, match="'velocity_limits'"):
+        check_velocity_limits([1.0], 2)
+
+
+def test_docs_parameters_md_is_the_generated_text():
+    assert docs.DOC.read_text() == docs.render(), "run: python -m constrained_smc_ros.parameters.docs"
+    text = docs.render()
+    for spec in docs.all_specs():
+        assert f"## {spec.node}" in text
+        for p in spec.params:
+            assert f"| `{p.name}` |" in text
+
+
+def test_docs_check_reports_a_difference(tmp_path, capsys):
+    path = tmp_path / "parameters.md"
+    assert docs.main(["--path", str(path)]) == 0 and docs.main(["--check", "--path", str(path)]) == 0
+    path.write_text(path.read_text().replace("| `rate_hz` |", "| `rate` |"))
+    assert docs.main(["--check", "--path", str(path)]) == 1
+    assert "differs" in capsys.readouterr().out
