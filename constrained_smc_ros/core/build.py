@@ -76,7 +76,8 @@ class ControllerParts:
     log: List[LogLine] = field(default_factory=list)
 
 
-def build_controller(cfg: "ControllerConfig", model: RobotModel, smc: Sequence[SmcParams], checks=()) -> ControllerParts:
+def build_controller(cfg: "ControllerConfig", model: RobotModel, smc: Sequence[SmcParams],
+                     checks=()) -> ControllerParts:
     """The controller on ``model`` with the gains ``smc`` and the effort saturation of
     ``effort_limits``; the predictor of the state at the instant the torque acts (docs/timing.md)."""
     log: List[LogLine] = [("error" if c.level == "error" else "warn", c.message) for c in checks if c.level != "ok"]

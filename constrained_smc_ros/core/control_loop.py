@@ -13,12 +13,21 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import TYPE_CHECKING, List, Optional, Sequence, Tuple
 
-from constrained_smc_ros.core.build import (GainDerivation, LogLine, apply_runtime, build_arbiter, build_controller,
-                                            lock_uncontrolled)
+from constrained_smc_ros.core import compiled
+from constrained_smc_ros.core.build import (
+    GainDerivation,
+    LogLine,
+    apply_runtime,
+    build_arbiter,
+    build_controller,
+    lock_uncontrolled,
+)
 from constrained_smc_ros.core.command_validity import command_hold_s
 from constrained_smc_ros.core.controller import ConstrainedController
+from constrained_smc_ros.core.controller_health import LawHealth, PredictionHealth, SourceHealth
 from constrained_smc_ros.core.delay_compensation import StatePredictor
 from constrained_smc_ros.core.joint_inputs import JointInputs
+from constrained_smc_ros.core.smc import MODE_NAMES
 from constrained_smc_ros.models import RobotModel
 from constrained_smc_ros.parameters.shared import velocity_ceiling
 
@@ -61,6 +70,15 @@ class ControlLoop:
             f"model {cfg.kind}: joints {list(cfg.joints)}, velocity ceiling {[round(c, 4) for c in ceiling]} rad/s "
             f"({', '.join(sorted(set(names)))}), effort limits {[round(x, 3) for x in model.effort_limits]} N m"))]
 
+    def describe(self) -> str:
+        """One line: joints, rate, a0, margin, how Algorithm 1 runs, and whether the model waits."""
+        cfg = self.cfg
+        return (f"joints {list(cfg.joints)}, {cfg.rate:g} Hz, a0 = {', '.join(f'{p.a0:.4g}' for p in cfg.smc[:1])} "
+                f"1/s, margin {', '.join(f'{m:.4f}' for m in sorted(set(cfg.margin)))} rad/s; Algorithm 1 "
+                + ("compiled" if compiled.ALGORITHM1 is not None else
+                   "in its Python reference (constrained_smc_ros/core/_algorithm1.c not built: see compiled.py)")
+                + ("" if self.model is not None else "; waiting for robot_description"))
+
     def runtime_config(self, cfg: "ControllerConfig") -> "ControllerConfig":
         """``cfg`` with the gains derived and checked as at start-up (once a model is installed);
         ``ValueError`` if the check refuses them."""
@@ -88,7 +106,10 @@ class ControlLoop:
         return True
 
     def safe_torque(self) -> Optional[List[float]]:
-        """Gravity compensation ``g(q)`` (N m) at the last valid pose; None without a state or model."""
+        """Gravity compensation ``g(q)`` (N m) of the nominal model at the last valid pose; None
+        without a state or model.  Without feedback no velocity can be controlled; zero torque
+        would let the arm fall; a held gravity torque keeps it where it is (up to the unknown
+        payload and friction) while the drive's brake or command timeout engages."""
         if self.inputs.q is None or self.ctrl is None:
             return None
         return self.model.gravity(self.inputs.q)
@@ -131,6 +152,27 @@ class ControlLoop:
         """A torque sent at system time ``t_wall`` (s): the predictor accounts for it in flight."""
         if self.predictor is not None:
             self.predictor.record(t_wall, tau)
+
+    def law_health(self) -> Optional[LawHealth]:
+        """The law's part of the health status; None without a controller."""
+        ctrl = self.ctrl
+        if ctrl is None:
+            return None
+        return LawHealth(tuple(MODE_NAMES[r.mode] for r in ctrl.last), tuple(ctrl.peak_torque),
+                         tuple(self.model.effort_limits), self.eff, tuple(ctrl.last_eta), tuple(self.arbiter.limiting))
+
+    def prediction_health(self, stale_logged: int) -> Optional[PredictionHealth]:
+        """The delay compensation's part of the health status; None without it."""
+        p = self.predictor
+        if p is None:
+            return None
+        return PredictionHealth(p.stale_age_count, stale_logged, p.max_horizon_s, p.last_age_s, p.age_stats(),
+                                p.last_horizon_s, p.actuation_delay_s)
+
+    def source_health(self, sources: Sequence[str], now: float) -> Tuple[SourceHealth, ...]:
+        """Each bound topic's state at monotonic time ``now`` (s)."""
+        a = self.arbiter
+        return tuple(SourceHealth(n, a.waiting(n), a.timed_out(n, now), a.age_s(n, now)) for n in sources)
 
     def pack_state(self, buf: List[float], tau: Sequence[float]) -> None:
         """The newest step as ``controller_state`` rows (core/controller_state.py STATE_FIELDS)."""

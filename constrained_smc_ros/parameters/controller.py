@@ -15,10 +15,24 @@ from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S
 from constrained_smc_ros.core.robustness import Uncertainty
 from constrained_smc_ros.core.smc import SmcParams
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
-from constrained_smc_ros.parameters.checks import (AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, ParameterError,
-                                                   check_joints, check_per_joint, choice)
-from constrained_smc_ros.parameters.shared import (ARM_DEFAULTS, MODEL_DEFAULTS, SMC_DEFAULTS, SMC_DESCRIPTIONS,
-                                                   model_from_values, smc_from_values, uncertainty_from_values)
+from constrained_smc_ros.parameters.checks import (
+    AT_LEAST_ONE,
+    NON_NEGATIVE,
+    POSITIVE,
+    ParameterError,
+    check_joints,
+    check_per_joint,
+    choice,
+)
+from constrained_smc_ros.parameters.shared import (
+    ARM_DEFAULTS,
+    MODEL_DEFAULTS,
+    SMC_DEFAULTS,
+    SMC_DESCRIPTIONS,
+    model_from_values,
+    smc_from_values,
+    uncertainty_from_values,
+)
 from constrained_smc_ros.parameters.spec import NodeSpec, Param, ParamPattern
 
 #: the bound topics the controller reads
@@ -68,7 +82,8 @@ CONTROLLER = NodeSpec("constrained_smc_controller", "constrained_smc_ros.control
           check=AT_LEAST_ONE),
     Param("robustness_check", "string", ARM_DEFAULTS["robustness_check"],
           "start-up check of k_r T against the margin and of the peak torque against the effort limits: "
-          "refuse (an error stops the start), warn, or off", check=choice("refuse, warn or off", "refuse", "warn", "off")),
+          "refuse (an error stops the start), warn, or off",
+          check=choice("refuse, warn or off", "refuse", "warn", "off")),
     Param("rate_hz", "double", ARM_DEFAULTS["rate_hz"], "control rate (Hz), > 0", unit="Hz", check=POSITIVE),
     Param("executor", "string", "events", "events (EventsExecutor) or single", rule="events or single"),
     Param("autostart", "bool", True, "configure and activate at start-up"),

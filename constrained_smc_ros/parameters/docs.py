@@ -66,8 +66,8 @@ def render(specs: Optional[Sequence[NodeSpec]] = None) -> str:
                   "|---|---|---|---|---|---|---|"]
         lines += [_row(p) for p in spec.params]
         for pat in spec.patterns:
-            lines.append(f"| `{pat.pattern}` | {pat.type} | the shared value | {_cell(pat.unit)} | as the shared value | "
-                         f"{'yes' if pat.runtime else 'no'} | "
+            lines.append(f"| `{pat.pattern}` | {pat.type} | the shared value | {_cell(pat.unit)} | "
+                         f"as the shared value | {'yes' if pat.runtime else 'no'} | "
                          + _cell(pat.description.format(group=f"<{pat.group}>", name="<name>")) + " |")
         if spec.notes:
             lines += ["", spec.notes]

@@ -7,12 +7,22 @@ from dataclasses import dataclass
 from typing import Any, List, Mapping, Optional, Sequence, Tuple
 
 from constrained_smc_ros.core.bound_sender import SendOnDeltaParams
-from constrained_smc_ros.core.waypoints import (JointSpaceSequencer, Sequencer, WaypointSequencer,
-                                                load_joint_waypoints, make_waypoints)
-from constrained_smc_ros.core.paper import (PAPER_FUNNEL_A_C, PAPER_FUNNEL_B_C, PAPER_PAYLOAD_FORCE_N,
-                                            PAPER_SWITCH_DISTANCE_M, PAPER_WAYPOINTS)
+from constrained_smc_ros.core.paper import (
+    PAPER_FUNNEL_A_C,
+    PAPER_FUNNEL_B_C,
+    PAPER_PAYLOAD_FORCE_N,
+    PAPER_SWITCH_DISTANCE_M,
+    PAPER_WAYPOINTS,
+)
+from constrained_smc_ros.core.waypoints import (
+    JointSpaceSequencer,
+    Sequencer,
+    WaypointSequencer,
+    load_joint_waypoints,
+    make_waypoints,
+)
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
-from constrained_smc_ros.parameters.checks import (FINITE, NON_NEGATIVE, POSITIVE, ParameterError, check_joints)
+from constrained_smc_ros.parameters.checks import FINITE, NON_NEGATIVE, POSITIVE, ParameterError, check_joints
 from constrained_smc_ros.parameters.shared import MODEL_DEFAULTS, model_from_values
 from constrained_smc_ros.parameters.spec import NodeSpec, Param
 

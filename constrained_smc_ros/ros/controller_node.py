@@ -26,9 +26,7 @@ Lifecycle: configure reads and checks the parameters, activate starts commanding
 sends the safe command and stops; ``autostart`` (default true) goes to active by itself.
 
 Safe command (deactivate, shutdown, no valid state for ``state_timeout``): gravity compensation
-``tau = g(q_last)`` of the nominal model at the last valid pose.  Without feedback no velocity
-can be controlled; zero torque would let the arm fall; a held gravity torque keeps it where it
-is (up to the unknown payload and friction) while the drive's brake or command timeout engages.
+at the last valid pose (:meth:`~constrained_smc_ros.core.control_loop.ControlLoop.safe_torque`).
 """
 
 from __future__ import annotations
@@ -36,6 +34,7 @@ from __future__ import annotations
 import math
 import time
 from array import array
+from functools import partial
 from typing import Dict, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -45,22 +44,26 @@ from rclpy.duration import Duration
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import State, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from std_msgs.msg import Float64MultiArray, String
 
-from constrained_smc_ros.core import compiled
 from constrained_smc_ros.core.build import build_model
 from constrained_smc_ros.core.control_loop import ControlLoop
-from constrained_smc_ros.core.controller_health import (HealthSnapshot, LawHealth, PredictionHealth, SourceHealth,
-                                                        controller_health, loop_periods)
+from constrained_smc_ros.core.controller_health import HealthSnapshot, controller_health, loop_periods
 from constrained_smc_ros.core.controller_state import STATE_FIELDS
 from constrained_smc_ros.core.joint_inputs import JointInputs
-from constrained_smc_ros.core.smc import MODE_NAMES
 from constrained_smc_ros.formats.cdr import JointStateReader, MalformedMessage
 from constrained_smc_ros.parameters.checks import ParameterError
 from constrained_smc_ros.parameters.controller import CONTROLLER, GAINS, SOURCES, ControllerConfig, controller_config
-from constrained_smc_ros.ros.inputs import InputTopic, Rejections
+from constrained_smc_ros.ros.inputs import InputTopic, Rejections, WrongTypes, destroy_entities, log_lines
 from constrained_smc_ros.ros.params import declare_params, parameter_overrides
-from constrained_smc_ros.ros.qos import QOS_COMMAND, QOS_STREAM, VALID_FOR_PREFIX, QosIncidents
+from constrained_smc_ros.ros.qos import (
+    QOS_COMMAND,
+    QOS_STREAM,
+    VALID_FOR_PREFIX,
+    QosIncidents,
+    command_message,
+    rows_message,
+)
 from constrained_smc_ros.ros.spin import run_node
 
 #: how often the ROS graph is read for bound publishers and wrong-typed publishers (s)
@@ -79,8 +82,6 @@ class ConstrainedSmcController(LifecycleNode):
         self._override_names: List[str] = [p.name for p in overrides]
         self.executor_kind = str(d["executor"])
         self._trigger_state = CONTROLLER.check("trigger", d["trigger"]) == "state"
-        self.stop_requested = False
-        self.exit_code = 0
         self.joints = joints
         self.loop: Optional[ControlLoop] = None  # what configure builds
         self._model_error = ""  # why the urdf model is not built yet (diagnostics)
@@ -94,8 +95,7 @@ class ConstrainedSmcController(LifecycleNode):
         self.rejected = self._reject.counts
         self._inputs: Dict[str, InputTopic] = {}
         self._first_pending = False  # the first command of an activation: read the graph, log the bounds
-        self._wrong_types: Dict[str, List[str]] = {}  # input topic -> its wrong-typed publishers, now
-        self._wrong_types_logged = set()
+        self._wrong_types = WrongTypes(self.get_logger())  # wrong-typed publishers of the inputs, now
         self._stale = False
         self._steps_without_state = 0
         self._tick_count = 0
@@ -138,15 +138,7 @@ class ConstrainedSmcController(LifecycleNode):
         return TransitionCallbackReturn.FAILURE
 
     def _log(self, lines) -> None:
-        """Log (level, text) lines (rclpy wants one severity per call site)."""
-        log = self.get_logger()
-        for level, text in lines:
-            if level == "error":
-                log.error(text)
-            elif level == "warn":
-                log.warn(text)
-            else:
-                log.info(text)
+        log_lines(self.get_logger(), lines)
 
     def _install_model(self, model) -> None:
         """``ValueError`` if the robustness check refuses the gains on ``model``."""
@@ -176,46 +168,29 @@ class ConstrainedSmcController(LifecycleNode):
         self._state_pub = self.create_publisher(Float64MultiArray, "controller_state", QOS_STREAM)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", QOS_STREAM)
         # inputs take publishers of any usual QoS (docs/topics.md); a latched one reaches us late too
+        state = dict(latched=True, reliable=True, incidents=inc)
         self._inputs = {
             # the 1 kHz stream read from its bytes (cdr.py: no message objects built)
             "joint_states": InputTopic(self, JointState, "joint_states", self._on_state, raw=True, incidents=inc),
-            "joint_reference": InputTopic(self, JointState, "joint_reference", self._on_reference,
-                                          latched=True, reliable=True, incidents=inc),
+            "joint_reference": InputTopic(self, JointState, "joint_reference", self._on_reference, **state),
             # best effort: a lost message of the manager's send-on-delta stream is replaced by
             # its next heartbeat (20 ms)
             "velocity_bounds": InputTopic(self, Float64MultiArray, "velocity_bounds",
-                                          lambda m: self._on_bounds("velocity_bounds", m),
-                                          latched=True, incidents=inc),
+                                          partial(self._on_bounds, "velocity_bounds"), latched=True, incidents=inc),
             "velocity_bounds_override": InputTopic(self, Float64MultiArray, "velocity_bounds_override",
-                                                   lambda m: self._on_bounds("velocity_bounds_override", m),
-                                                   latched=True, reliable=True, incidents=inc),
+                                                   partial(self._on_bounds, "velocity_bounds_override"), **state),
         }
         if loop.model is None:
             self._inputs["robot_description"] = InputTopic(self, String, "robot_description", self._on_description,
-                                                           latched=True, reliable=True, incidents=inc)
+                                                           **state)
         if cfg.payload_link:
-            self._inputs["payload"] = InputTopic(self, Wrench, "payload", self._on_payload,
-                                                 latched=True, reliable=True, incidents=inc)
-        self._io = [self._cmd_pub, self._state_pub, self._diag_pub]
-        for topic in self._inputs.values():
-            self._io += topic.subscriptions
-        self._cmd = Float64MultiArray()
-        # the command's validity travels in its layout: ros2_control's forward controllers read only data
-        self._valid_dim = MultiArrayDimension(label=VALID_FOR_PREFIX + "0", size=n, stride=n)
-        self._cmd.layout.dim = [self._valid_dim]
-        self._state_msg = Float64MultiArray()
-        k = len(STATE_FIELDS)
-        self._state_msg.layout.dim = [MultiArrayDimension(label="joint", size=n, stride=n * k),
-                                      MultiArrayDimension(label=",".join(STATE_FIELDS), size=k, stride=1)]
-        self._state_buf = [0.0] * (n * k)
-        cfg = loop.cfg
-        self.get_logger().info(
-            f"configured: joints {self.joints}, {cfg.rate:g} Hz, a0 = "
-            f"{', '.join(f'{p.a0:.4g}' for p in cfg.smc[:1])} 1/s, margin "
-            f"{', '.join(f'{m:.4f}' for m in sorted(set(cfg.margin)))} rad/s; Algorithm 1 "
-            + ("compiled" if compiled.ALGORITHM1 is not None else
-               "in its Python reference (constrained_smc_ros/core/_algorithm1.c not built: see compiled.py)")
-            + ("" if loop.model is not None else "; waiting for robot_description"))
+            self._inputs["payload"] = InputTopic(self, Wrench, "payload", self._on_payload, **state)
+        self._io = [self._cmd_pub, self._state_pub, self._diag_pub] + [
+            s for topic in self._inputs.values() for s in topic.subscriptions]
+        self._cmd, self._valid_dim = command_message(n)  # the command's validity travels in its layout
+        self._state_msg = rows_message(n, STATE_FIELDS)
+        self._state_buf = [0.0] * (n * len(STATE_FIELDS))
+        self.get_logger().info("configured: " + loop.describe())
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: State) -> TransitionCallbackReturn:
@@ -239,11 +214,7 @@ class ConstrainedSmcController(LifecycleNode):
 
     def on_cleanup(self, state: State) -> TransitionCallbackReturn:
         """Forget the configuration: destroy the I/O and the core objects (configure builds them again)."""
-        for entity in self._io:
-            if hasattr(entity, "publish"):
-                self.destroy_publisher(entity)
-            else:
-                self.destroy_subscription(entity)
+        destroy_entities(self, self._io)
         self._io = []
         self._inputs = {}
         self.loop = None
@@ -414,36 +385,23 @@ class ConstrainedSmcController(LifecycleNode):
             count, wrong = inp.publishers(self)
             if topic in SOURCES:
                 self.loop.arbiter.expect(topic, topic in required or count > 0)
-            texts = [f"{topic}: publisher of type {t}, not {inp.msg_type.__name__}" for t in wrong]
-            for text in texts:
-                if text not in self._wrong_types_logged:  # once per topic and type
-                    self._wrong_types_logged.add(text)
-                    self.get_logger().error(text + ": its messages are not received")
-            self._wrong_types[topic] = texts
+            self._wrong_types.update(topic, inp.msg_type, wrong)
 
     # -- diagnostics --------------------------------------------------------------------------
-    def _health_snapshot(self, now: float) -> HealthSnapshot:
-        loop = self.loop
-        ctrl, pred, a = loop.ctrl, loop.predictor, loop.arbiter
-        law = None if ctrl is None else LawHealth(
-            tuple(MODE_NAMES[r.mode] for r in ctrl.last), tuple(ctrl.peak_torque), tuple(loop.model.effort_limits),
-            loop.eff, tuple(ctrl.last_eta), tuple(a.limiting))
-        prediction = None if pred is None else PredictionHealth(
-            pred.stale_age_count, self._stale_ages_logged, pred.max_horizon_s, pred.last_age_s, pred.age_stats(),
-            pred.last_horizon_s, pred.actuation_delay_s)
-        return HealthSnapshot(
+    def _publish_diagnostics(self) -> None:
+        """The status of :func:`~constrained_smc_ros.core.controller_health.controller_health` on /diagnostics."""
+        self._poll_graph(everything=True)
+        now, loop = time.monotonic(), self.loop
+        ctrl = loop.ctrl
+        snap = HealthSnapshot(
             joints=tuple(self.joints), state_received=self._inp.q is not None, stale=self._stale,
             reference_received=self._inp.w is not None, state_age_s=now - self._t_state,
-            sources=tuple(SourceHealth(n, a.waiting(n), a.timed_out(n, now), a.age_s(n, now)) for n in SOURCES),
-            fallback=a.fallback, incidents=tuple(t for texts in self._wrong_types.values() for t in texts)
-            + tuple(self.incidents.summary()), model_error=self._model_error, law=law, ticks=self._tick_count,
-            saturations=ctrl.saturation_count if ctrl else 0, clamps=ctrl.clamp_count if ctrl else 0,
-            prev=self._diag_prev, loop=loop_periods(self._ticks, self._tick_count), prediction=prediction,
-            rejected=tuple(self.rejected.items()))
-
-    def _publish_diagnostics(self) -> None:
-        self._poll_graph(everything=True)
-        snap = self._health_snapshot(time.monotonic())
+            sources=loop.source_health(SOURCES, now), fallback=loop.arbiter.fallback,
+            incidents=self._wrong_types.texts() + tuple(self.incidents.summary()), model_error=self._model_error,
+            law=loop.law_health(), ticks=self._tick_count, saturations=ctrl.saturation_count if ctrl else 0,
+            clamps=ctrl.clamp_count if ctrl else 0, prev=self._diag_prev,
+            loop=loop_periods(self._ticks, self._tick_count),
+            prediction=loop.prediction_health(self._stale_ages_logged), rejected=tuple(self.rejected.items()))
         health = controller_health(snap)
         self._diag_prev = (snap.ticks, snap.saturations, snap.clamps)
         if snap.prediction is not None:

@@ -23,6 +23,7 @@ from rclpy.serialization import serialize_message
 
 from constrained_smc_ros.ros.qos import QOS_ANY, QOS_COMMAND, QOS_LATCHED, QosIncidents
 
+
 def _ignore_event(_event) -> None:
     """The companion readers (reliable, transient local) are incompatible with some publishers by
     design; the catch-all reader takes those, so their events are not incidents."""
@@ -136,3 +137,45 @@ class Rejections:
         if now - self._logged.get(topic, -math.inf) >= 1.0:
             self._logged[topic] = now
             self._logger.warn(f"rejected {topic}: {why} ({self.counts[topic]} so far)")
+
+
+class WrongTypes:
+    """Publishers of another message type on the input topics (they cannot deliver): the texts
+    per topic as the graph shows them now, each logged once as an error."""
+
+    def __init__(self, logger) -> None:
+        self._logger = logger
+        self.by_topic: Dict[str, List[str]] = {}
+        self._logged = set()
+
+    def update(self, topic: str, msg_type, types: Sequence[str]) -> None:
+        texts = [f"{topic}: publisher of type {t}, not {msg_type.__name__}" for t in types]
+        for text in texts:
+            if text not in self._logged:  # once per topic and type
+                self._logged.add(text)
+                self._logger.error(text + ": its messages are not received")
+        self.by_topic[topic] = texts
+
+    def texts(self) -> Tuple[str, ...]:
+        return tuple(t for texts in self.by_topic.values() for t in texts)
+
+
+def log_lines(logger, lines: Sequence[Tuple[str, str]]) -> None:
+    """Log (level, text) lines, level ``info``, ``warn`` or ``error`` (rclpy wants one severity
+    per call site)."""
+    for level, text in lines:
+        if level == "error":
+            logger.error(text)
+        elif level == "warn":
+            logger.warn(text)
+        else:
+            logger.info(text)
+
+
+def destroy_entities(node: Node, entities: Sequence[Any]) -> None:
+    """Destroy the publishers and subscriptions ``entities`` of ``node``."""
+    for entity in entities:
+        if hasattr(entity, "publish"):
+            node.destroy_publisher(entity)
+        else:
+            node.destroy_subscription(entity)

@@ -17,8 +17,9 @@ lower, their rates) when the controller's view of it needs it
 (:class:`~constrained_smc_ros.core.bound_sender.FunnelStream`: right before the first set-point, on a
 new waypoint, before the view could rise above the funnel, when it falls
 ``bounds_tolerance_rad_s`` below it, and every ``bounds_heartbeat_s``; ``bounds_send_on_delta:
-false``: the analytic rate on every accepted joint state); each message's ``layout.data_offset`` is the tag of the joint state it was computed from
-(low 32 bits of its stamp in us, as the controller's commands carry it); publishes the payload
+false``: the analytic rate on every accepted joint state); each message's ``layout.data_offset``
+is the tag of the joint state it was computed from (low 32 bits of its stamp in us, as the
+controller's commands carry it); publishes the payload
 (``payload``, Wrench, latched) when its waypoint is reached; logs one line per waypoint.
 ``joint_states`` may carry other joints too; a message in which a controlled joint is missing,
 named twice, or has a non-finite position or velocity is rejected (counted in the status, one
@@ -30,7 +31,8 @@ waypoint is reached it publishes the final status on ``manager_status``, writes 
 
 Parameters: docs/parameters.md (spec: :mod:`constrained_smc_ros.parameters.manager`).
 
-Status document (``manager_status`` and the summary, :func:`~constrained_smc_ros.core.run_monitor.status_document`), units s, m, rad, rad/s, N m:
+Status document (``manager_status`` and the summary,
+:func:`~constrained_smc_ros.core.run_monitor.status_document`), units s, m, rad, rad/s, N m:
 ``state`` (waiting, running, done), ``active``, ``reached`` ({name: t}), ``waypoints`` (the
 goals), ``distance_m`` (Cartesian; None in joint space), ``distance_rad`` (joint space; None in
 Cartesian), ``max_velocity_ratio`` (per joint, max |qdot_j| / l_j, with l_j lowered to
@@ -65,8 +67,13 @@ from constrained_smc_ros.core.run_monitor import RunMonitor, start_offset, statu
 from constrained_smc_ros.core.waypoints import Sequencer, joint_indices
 from constrained_smc_ros.formats.cdr import JointState as CdrJointState
 from constrained_smc_ros.formats.cdr import JointStateReader, MalformedMessage
-from constrained_smc_ros.parameters.manager import (MANAGER, PAPER, check_velocity_limits, manager_config,
-                                                    manager_sequencer)
+from constrained_smc_ros.parameters.manager import (
+    MANAGER,
+    PAPER,
+    check_velocity_limits,
+    manager_config,
+    manager_sequencer,
+)
 from constrained_smc_ros.ros.inputs import InputTopic, Rejections, subscriber_nodes
 from constrained_smc_ros.ros.params import declare_params
 from constrained_smc_ros.ros.qos import QOS_LATCHED, QOS_STREAM, QosIncidents, volatile_publisher_events

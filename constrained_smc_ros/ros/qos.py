@@ -1,12 +1,13 @@
-"""QoS profiles of this package's topics, the commands' validity label, and the incidents of
-input topics whose publishers cannot deliver (docs/topics.md)."""
+"""QoS profiles and message layouts of this package's topics (the commands' validity label), and
+the incidents of input topics whose publishers cannot deliver (docs/topics.md)."""
 
 from __future__ import annotations
 
-from typing import Dict, List, Tuple
+from typing import Dict, List, Sequence, Tuple
 
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 #: joint_states, velocity_bounds, controller_state: reliable, keep last 10
 QOS_STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -71,3 +72,21 @@ def volatile_publisher_events(logger) -> PublisherEventCallbacks:
         if policy != "DURABILITY":
             logger.warn(f"a subscription requests QoS this publisher does not offer, policy {policy}")
     return PublisherEventCallbacks(incompatible_qos=on_incompatible)
+
+
+def command_message(n: int) -> Tuple[Float64MultiArray, MultiArrayDimension]:
+    """A torque command for ``n`` joints and its first layout dimension, whose label carries the
+    validity (:data:`VALID_FOR_PREFIX`): ros2_control's forward controllers read only ``data``."""
+    msg = Float64MultiArray()
+    dim = MultiArrayDimension(label=VALID_FOR_PREFIX + "0", size=n, stride=n)
+    msg.layout.dim = [dim]
+    return msg, dim
+
+
+def rows_message(n: int, fields: Sequence[str]) -> Float64MultiArray:
+    """A Float64MultiArray of ``n`` rows (label ``joint``) of ``fields`` (label: the names, comma-separated)."""
+    msg = Float64MultiArray()
+    k = len(fields)
+    msg.layout.dim = [MultiArrayDimension(label="joint", size=n, stride=n * k),
+                      MultiArrayDimension(label=",".join(fields), size=k, stride=1)]
+    return msg

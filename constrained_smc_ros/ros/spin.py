@@ -19,9 +19,10 @@ from rclpy.node import Node
 
 from constrained_smc_ros.parameters.checks import ParameterError
 
+
 def make_executor(kind: str):
-    """``events`` (rclpy.experimental.EventsExecutor, the default: fewer missed periods and
-    a third of the CPU, see benchmarks/REPORT.md) or ``single`` (SingleThreadedExecutor)."""
+    """``events`` (rclpy.experimental.EventsExecutor, the default: fewer missed periods and less
+    CPU, benchmarks/REPORT.md) or ``single`` (SingleThreadedExecutor)."""
     if kind == "events":
         from rclpy.experimental import EventsExecutor
 
@@ -63,8 +64,8 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
         executor = make_executor(getattr(node, "executor_kind", "events"))
         executor.add_node(node)
         # rclpy's own signal handlers are off, so only this function shuts the context down: no
-        # rclpy.ok() per event (a lock and a lookup, 4 us, on every message); spin_once raises
-        # if the context goes away all the same
+        # rclpy.ok() per event (a lock and a lookup on every message); spin_once raises if the
+        # context goes away all the same
         spin = executor.spin_once
         has_stop = hasattr(node, "stop_requested")
         while stop["signal"] is None and not (has_stop and node.stop_requested):

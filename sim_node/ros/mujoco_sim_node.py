@@ -37,8 +37,8 @@ from constrained_smc_ros.ros.inputs import InputTopic
 from constrained_smc_ros.ros.params import declare_params
 from constrained_smc_ros.ros.qos import QosIncidents
 from constrained_smc_ros.ros.spin import run_node
-from sim_node.ros.drive_ros import DriveTopics, declare_drive_parameters
 from sim_node.plants.mujoco_arm import Mismatch, MujocoPlant, PlantConfigError, check_settings
+from sim_node.ros.drive_ros import DriveTopics, declare_drive_parameters
 
 
 def _fmt(values) -> str:

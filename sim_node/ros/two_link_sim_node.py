@@ -39,8 +39,8 @@ from constrained_smc_ros.parameters.two_link_sim import MAX_PLANT_STEP_S, TWO_LI
 from constrained_smc_ros.ros.inputs import InputTopic
 from constrained_smc_ros.ros.params import declare_params
 from constrained_smc_ros.ros.spin import run_node
-from sim_node.ros.drive_ros import DriveTopics, declare_drive_parameters
 from sim_node.plants.two_link import FrictionParams, TwoLinkPlant
+from sim_node.ros.drive_ros import DriveTopics, declare_drive_parameters
 
 
 class TwoLinkSimNode(Node):

@@ -7,8 +7,17 @@ from array import array
 
 import pytest
 
-from constrained_smc_ros.core.controller_health import (ERROR, OK, WARN, HealthSnapshot, LawHealth, PredictionHealth,
-                                                        SourceHealth, controller_health, loop_periods)
+from constrained_smc_ros.core.controller_health import (
+    ERROR,
+    OK,
+    WARN,
+    HealthSnapshot,
+    LawHealth,
+    PredictionHealth,
+    SourceHealth,
+    controller_health,
+    loop_periods,
+)
 
 JOINTS = ("joint1", "joint2")
 

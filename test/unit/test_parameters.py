@@ -8,11 +8,22 @@ import math
 import pytest
 
 from constrained_smc_ros.parameters import docs
-from constrained_smc_ros.parameters.checks import (NON_NEGATIVE, POSITIVE, ParameterError, check_joints,
-                                                   check_per_joint, choice)
+from constrained_smc_ros.parameters.checks import (
+    NON_NEGATIVE,
+    POSITIVE,
+    ParameterError,
+    check_joints,
+    check_per_joint,
+    choice,
+)
 from constrained_smc_ros.parameters.controller import CONTROLLER, GAINS, PER_JOINT, ControllerConfig, controller_config
-from constrained_smc_ros.parameters.manager import (MANAGER, PAPER, check_velocity_limits, manager_config,
-                                                    manager_sequencer)
+from constrained_smc_ros.parameters.manager import (
+    MANAGER,
+    PAPER,
+    check_velocity_limits,
+    manager_config,
+    manager_sequencer,
+)
 from constrained_smc_ros.parameters.shared import SMC_DEFAULTS
 from constrained_smc_ros.parameters.spec import NodeSpec, Param
 
