@@ -222,7 +222,7 @@ def run_controller(args: argparse.Namespace) -> Dict[str, Any]:
             "tick_pc_ns": list(node.tick_pc), "tick_wall_ns": list(node.tick_wall),
             "tick_stamp_ns": list(node.tick_stamp), "pub_wall_ns": list(node.pub_wall),
             "pub_tau": node.pub_tau, "cb_wall_ns": list(node.cb_wall), "cb_stamp_ns": list(node.cb_stamp),
-            "stale": bool(node._stale), "rejected": dict(node.rejected),
+            "stale": bool(node._watchdog.stale), "rejected": dict(node.rejected),
         })
         return out
     finally:

@@ -52,6 +52,7 @@ class ControlLoop:
         self.valid_us = 0  # the validity of the newest command (us past its state's sample time)
         self.locks_pending = False  # lock the uncontrolled joints at their first measured positions
         self.pending_payload: Optional[Tuple[float, float, float]] = None  # a payload before the model
+        self.stale_logged = 0  # the predictor's stale stamps already reported
 
     def install_model(self, model: RobotModel) -> List[LogLine]:
         """Derive and check the gains on ``model``, build the controller and its predictor; the
@@ -61,6 +62,7 @@ class ControlLoop:
         cfg = replace(self.cfg, smc=tuple(smc))
         parts = build_controller(cfg, model, smc, checks)
         self.model, self.ctrl, self.predictor = model, parts.controller, parts.predictor
+        self.stale_logged = 0
         self.apply(cfg)
         self.locks_pending = bool(getattr(model, "locked_joint_names", ()))
         if self.pending_payload is not None and cfg.payload_link:
@@ -78,6 +80,17 @@ class ControlLoop:
                 + ("compiled" if compiled.ALGORITHM1 is not None else
                    "in its Python reference (constrained_smc_ros/core/_algorithm1.c not built: see compiled.py)")
                 + ("" if self.model is not None else "; waiting for robot_description"))
+
+    def describe_bounds(self) -> str:
+        """The newest effective bounds (rad/s) and what set them."""
+        up, lo = self.eff[0], self.eff[1]
+        return (f"bounds upper {[round(v, 4) for v in up]}, lower {[round(v, 4) for v in lo]} rad/s, "
+                f"set by {self.arbiter.limiting}")
+
+    def activate(self) -> None:
+        """Commanding starts (again): no command is in flight (the drive braked meanwhile)."""
+        if self.predictor is not None:
+            self.predictor.reset()
 
     def runtime_config(self, cfg: "ControllerConfig") -> "ControllerConfig":
         """``cfg`` with the gains derived and checked as at start-up (once a model is installed);
@@ -161,12 +174,12 @@ class ControlLoop:
         return LawHealth(tuple(MODE_NAMES[r.mode] for r in ctrl.last), tuple(ctrl.peak_torque),
                          tuple(self.model.effort_limits), self.eff, tuple(ctrl.last_eta), tuple(self.arbiter.limiting))
 
-    def prediction_health(self, stale_logged: int) -> Optional[PredictionHealth]:
+    def prediction_health(self) -> Optional[PredictionHealth]:
         """The delay compensation's part of the health status; None without it."""
         p = self.predictor
         if p is None:
             return None
-        return PredictionHealth(p.stale_age_count, stale_logged, p.max_horizon_s, p.last_age_s, p.age_stats(),
+        return PredictionHealth(p.stale_age_count, self.stale_logged, p.max_horizon_s, p.last_age_s, p.age_stats(),
                                 p.last_horizon_s, p.actuation_delay_s)
 
     def source_health(self, sources: Sequence[str], now: float) -> Tuple[SourceHealth, ...]:

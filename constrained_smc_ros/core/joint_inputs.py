@@ -87,3 +87,33 @@ class JointInputs:
         self.stamp_ref = stamp
         self.w = w
         return ""
+
+
+class StateWatchdog:
+    """Control-timer ticks since the last accepted joint state; the state is stale after more than
+    ``limit`` of them.  Ticks, not wall time: a pause of the whole machine (which also pauses the
+    publisher) is not mistaken for lost feedback."""
+
+    def __init__(self) -> None:
+        self.steps = 0
+        self.stale = False
+
+    def fed(self) -> None:
+        """A joint state was accepted."""
+        self.steps = 0
+
+    def tick(self, limit: int) -> Optional[bool]:
+        """One timer tick: True when the state has just become stale, False when it has just come
+        back, None when nothing changed."""
+        self.steps += 1
+        if self.steps > limit:
+            if self.stale:
+                return None
+            self.stale = True
+            return True
+        return False if self.resume() else None
+
+    def resume(self) -> bool:
+        """Not stale any more; True if it was."""
+        was, self.stale = self.stale, False
+        return was

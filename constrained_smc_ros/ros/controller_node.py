@@ -6,15 +6,11 @@ Node name ``constrained_smc_controller``.  Subscribes ``joint_states``, ``joint_
 forward controllers expect) from a timer at ``rate_hz`` using the newest state, its internal
 state on ``controller_state`` and health on ``/diagnostics``.
 
-Joints: ``joints`` (any number, the command order).  ``joint_states`` is read by name, so it
-may carry other joints too (a gripper's); a controlled joint that is missing, non-finite or
-named twice rejects the message.  Model: ``model: two_link`` (Appendix I, ``model.*``
-parameters) or ``model: urdf`` (Pinocchio, from the ``robot_description`` parameter or, when it
-is empty, the latched ``robot_description`` topic); joints that are not controlled are locked in
-the model at their first measured positions.  A URDF's ``<limit velocity>`` is a ceiling always
-obeyed (with ``max_velocity`` and the bound topics, by min); ``<limit effort>`` is checked
-(peak commanded torque in diagnostics) and, with ``effort_limits: urdf``, saturates.  Parameters:
-docs/parameters.md (spec: :mod:`constrained_smc_ros.parameters.controller`).
+Joints: ``joints`` (any number, the command order), read by name from ``joint_states``
+(:mod:`~constrained_smc_ros.core.joint_inputs`).  Model: ``two_link`` (Appendix I) or ``urdf``
+(Pinocchio, from the ``robot_description`` parameter or the latched topic; uncontrolled joints
+locked at their first measured positions; ``<limit velocity>`` always obeyed, ``<limit effort>``
+checked, and with ``effort_limits: urdf`` saturating).  Parameters: docs/parameters.md.
 
 Inputs take publishers of any usual QoS (:class:`~constrained_smc_ros.ros.inputs.InputTopic`).
 A bound topic named in ``required_bound_sources``, or with a publisher (the graph is read every
@@ -50,7 +46,7 @@ from constrained_smc_ros.core.build import build_model
 from constrained_smc_ros.core.control_loop import ControlLoop
 from constrained_smc_ros.core.controller_health import HealthSnapshot, controller_health, loop_periods
 from constrained_smc_ros.core.controller_state import STATE_FIELDS
-from constrained_smc_ros.core.joint_inputs import JointInputs
+from constrained_smc_ros.core.joint_inputs import JointInputs, StateWatchdog
 from constrained_smc_ros.formats.cdr import JointStateReader, MalformedMessage
 from constrained_smc_ros.parameters.checks import ParameterError
 from constrained_smc_ros.parameters.controller import CONTROLLER, GAINS, SOURCES, ControllerConfig, controller_config
@@ -96,12 +92,10 @@ class ConstrainedSmcController(LifecycleNode):
         self._inputs: Dict[str, InputTopic] = {}
         self._first_pending = False  # the first command of an activation: read the graph, log the bounds
         self._wrong_types = WrongTypes(self.get_logger())  # wrong-typed publishers of the inputs, now
-        self._stale = False
-        self._steps_without_state = 0
+        self._watchdog = StateWatchdog()  # no valid joint state for state_timeout: safe hold
         self._tick_count = 0
         self._ticks = array("d", [0.0] * 4096)
         self._pending_params: Optional[ControllerConfig] = None
-        self._stale_ages_logged = 0
         self._diag_prev = (0, 0, 0)  # (tick, saturation, clamp) counts at the previous report
         self._io = []  # publishers and subscriptions made by configure, destroyed by cleanup
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -137,14 +131,6 @@ class ConstrainedSmcController(LifecycleNode):
             self.get_logger().error(text)
         return TransitionCallbackReturn.FAILURE
 
-    def _log(self, lines) -> None:
-        log_lines(self.get_logger(), lines)
-
-    def _install_model(self, model) -> None:
-        """``ValueError`` if the robustness check refuses the gains on ``model``."""
-        self._log(self.loop.install_model(model))
-        self._stale_ages_logged = 0
-
     # -- lifecycle ----------------------------------------------------------------------------
     def on_configure(self, state: State) -> TransitionCallbackReturn:
         """Read and check every parameter; build the controller, the bound arbiter and the I/O."""
@@ -157,7 +143,7 @@ class ConstrainedSmcController(LifecycleNode):
         self._model_error = ""
         if cfg.kind == "two_link" or cfg.description:
             try:
-                self._install_model(build_model(cfg, cfg.description))
+                log_lines(self.get_logger(), loop.install_model(build_model(cfg, cfg.description)))
             except (ValueError, ImportError) as exc:
                 self.loop = None
                 return self._fail(f"model {cfg.kind}: {exc}")
@@ -197,8 +183,7 @@ class ConstrainedSmcController(LifecycleNode):
         """Start the control timer and diagnostics."""
         self._active = True
         self._first_pending = True
-        if self.loop.predictor is not None:  # the drive braked meanwhile: no command is in flight
-            self.loop.predictor.reset()
+        self.loop.activate()
         self._timer = self.create_timer(self.loop.cfg.timer_period, self._tick)
         self._diag_timer = self.create_timer(self.loop.cfg.diag_period, self._publish_diagnostics)
         self._graph_timer = self.create_timer(GRAPH_PERIOD_S, self._poll_graph)
@@ -220,8 +205,7 @@ class ConstrainedSmcController(LifecycleNode):
         self.loop = None
         self._inp.reset()
         self._t_state = -math.inf
-        self._stale = False
-        self._steps_without_state = 0
+        self._watchdog = StateWatchdog()
         self.get_logger().info("unconfigured")
         return TransitionCallbackReturn.SUCCESS
 
@@ -262,12 +246,11 @@ class ConstrainedSmcController(LifecycleNode):
         if why:
             return self._reject("joint_states", why)
         if self.loop is not None and self.loop.locks_pending:
-            self._log((self.loop.lock_joints(msg.name, msg.position),))
+            log_lines(self.get_logger(), (self.loop.lock_joints(msg.name, msg.position),))
         self._t_state = time.monotonic()
-        self._steps_without_state = 0
+        self._watchdog.fed()
         if self._trigger_state and self._active and self._inp.w is not None:
-            if self._stale:
-                self._stale = False
+            if self._watchdog.resume():
                 self.get_logger().info("joint states are back: control resumed")
             self._control(self._t_state)
 
@@ -290,7 +273,7 @@ class ConstrainedSmcController(LifecycleNode):
                                        throttle_duration_sec=10.0)
             return
         try:
-            self._install_model(build_model(self.loop.cfg, msg.data))
+            log_lines(self.get_logger(), self.loop.install_model(build_model(self.loop.cfg, msg.data)))
         except (ValueError, ImportError) as exc:
             self._model_error = f"robot_description rejected: {exc}"
             return self._reject("robot_description", str(exc))
@@ -323,18 +306,14 @@ class ConstrainedSmcController(LifecycleNode):
             self._pending_params = None
         if self._inp.q is None or self._inp.w is None or loop.ctrl is None:
             return
-        # Staleness counts timer ticks, so a pause of the whole machine (which also pauses the
-        # publisher) is not mistaken for lost feedback.
-        self._steps_without_state += 1
-        if self._steps_without_state > loop.cfg.stale_steps:
-            if not self._stale:
-                self._stale = True
+        change = self._watchdog.tick(loop.cfg.stale_steps)
+        if self._watchdog.stale:
+            if change:
                 self.get_logger().error(
                     f"no valid joint state for {loop.cfg.state_timeout} s: holding gravity compensation")
             self.send_safe_command()
             return
-        if self._stale:
-            self._stale = False
+        if change is False:
             self.get_logger().info("joint states are back: control resumed")
         if not self._trigger_state:
             self._control(now)
@@ -353,10 +332,7 @@ class ConstrainedSmcController(LifecycleNode):
         t_wall = time.time()  # ROS time of the stamps: the system clock (synchronised across hosts)
         tau = loop.step(now, t_wall)
         if first:
-            up, lo = loop.eff[0], loop.eff[1]
-            self.get_logger().info(
-                f"first command: bounds upper {[round(v, 4) for v in up]}, lower {[round(v, 4) for v in lo]} "
-                f"rad/s, set by {loop.arbiter.limiting}")
+            self.get_logger().info("first command: " + loop.describe_bounds())
         if not math.isfinite(math.fsum(tau)):  # cannot happen with finite inputs
             self.get_logger().error("non-finite torque computed: safe command instead", throttle_duration_sec=1.0)
             self.send_safe_command()
@@ -372,10 +348,8 @@ class ConstrainedSmcController(LifecycleNode):
             self._state_pub.publish(self._state_msg)
 
     def _poll_graph(self, everything: bool = False) -> None:
-        """Who publishes on the bound topics (every GRAPH_PERIOD_S, and before the first command;
-        on every input with ``everything``, at the diagnostics rate): a bound topic with a
-        publisher is expected (its fallback until its first bound arrives), and a publisher of
-        the wrong message type is an incident."""
+        """Who publishes on the bound topics (on every input with ``everything``): a bound topic with
+        a publisher is expected (its fallback until its first bound), a wrong-typed one is an incident."""
         if self.loop is None:
             return
         required = self.loop.cfg.required
@@ -394,19 +368,19 @@ class ConstrainedSmcController(LifecycleNode):
         now, loop = time.monotonic(), self.loop
         ctrl = loop.ctrl
         snap = HealthSnapshot(
-            joints=tuple(self.joints), state_received=self._inp.q is not None, stale=self._stale,
+            joints=tuple(self.joints), state_received=self._inp.q is not None, stale=self._watchdog.stale,
             reference_received=self._inp.w is not None, state_age_s=now - self._t_state,
             sources=loop.source_health(SOURCES, now), fallback=loop.arbiter.fallback,
             incidents=self._wrong_types.texts() + tuple(self.incidents.summary()), model_error=self._model_error,
             law=loop.law_health(), ticks=self._tick_count, saturations=ctrl.saturation_count if ctrl else 0,
             clamps=ctrl.clamp_count if ctrl else 0, prev=self._diag_prev,
             loop=loop_periods(self._ticks, self._tick_count),
-            prediction=loop.prediction_health(self._stale_ages_logged), rejected=tuple(self.rejected.items()))
+            prediction=loop.prediction_health(), rejected=tuple(self.rejected.items()))
         health = controller_health(snap)
         self._diag_prev = (snap.ticks, snap.saturations, snap.clamps)
         if snap.prediction is not None:
-            self._stale_ages_logged = snap.prediction.stale_age_count
-        self._log(health.log)
+            loop.stale_logged = snap.prediction.stale_age_count
+        log_lines(self.get_logger(), health.log)
         status = DiagnosticStatus(level=bytes([health.level]), name=f"{self.get_name()}: constrained SMC",
                                   hardware_id=self.get_namespace(), message=health.message,
                                   values=[KeyValue(key=k, value=v) for k, v in health.values])

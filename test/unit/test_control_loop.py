@@ -104,3 +104,16 @@ def test_lock_uncontrolled_reports_the_locked_positions():
     m = Model()
     level, text = lock_uncontrolled(m, ["finger", "joint1"], [0.01, 1.0])
     assert level == "info" and m.locked == {"finger": 0.01} and "locked at 0: ['wrist']" in text
+
+
+def test_state_watchdog_counts_ticks_since_the_last_state():
+    from constrained_smc_ros.core.joint_inputs import StateWatchdog
+
+    w = StateWatchdog()
+    assert [w.tick(2) for _ in range(4)] == [None, None, True, None] and w.stale
+    w.fed()
+    assert w.stale and w.tick(2) is False and not w.stale  # back at the next tick
+    w.steps = 5
+    w.stale = True
+    w.fed()
+    assert w.resume() and not w.resume()
