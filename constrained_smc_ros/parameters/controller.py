@@ -27,6 +27,7 @@ from constrained_smc_ros.parameters.checks import (
 from constrained_smc_ros.parameters.shared import (
     ARM_DEFAULTS,
     MODEL_DEFAULTS,
+    MODEL_RULES,
     SMC_DEFAULTS,
     SMC_DESCRIPTIONS,
     model_from_values,
@@ -43,7 +44,7 @@ MODELS = ("two_link", "urdf")
 
 _SMC_UNITS = {"psi_max": "rad/s^2", "eta_dot_max": "rad/s^2", "eta_min": "rad/s", "mu_a": "1/s", "a0": "1/s",
               "mu_r": "1/s", "mu_c": "1/s"}
-_SMC_RULES = {"psi_max": ">= 0", "gamma_max": ">= gamma_min", "a0": "0 or >= eta_dot_max/eta_min + mu_a",
+_SMC_RULES = {"psi_max": ">= 0", "gamma_max": "> 0, >= gamma_min", "a0": "0 or >= eta_dot_max/eta_min + mu_a",
               "eps_r": ">= 0", "eps_b": ">= 0", "eps_c": ">= 0", "eps_q": ">= 0"}
 _PER_JOINT_RULE = "one value or one per joint"
 
@@ -133,8 +134,8 @@ CONTROLLER = NodeSpec("constrained_smc_controller", "constrained_smc_ros.control
           "torque saturation (N m): one value or one per joint, 0 = none; or 'urdf' for the URDF's "
           "<limit effort>", unit="N m", rule=_PER_JOINT_RULE + ", all > 0 or all 0; or 'urdf' with model urdf"),
     Param("state_publish_divider", "integer", 10, "publish controller_state every n-th step", check=AT_LEAST_ONE),
-    *(Param("model." + name, "double", default, f"nominal model {name}, Table II", rule="model two_link: > 0")
-      for name, default in MODEL_DEFAULTS.items()),
+    *(Param("model." + name, "double", default, f"nominal model {name}, Table II",
+            rule="model two_link: " + MODEL_RULES[name]) for name, default in MODEL_DEFAULTS.items()),
 ), patterns=(
     ParamPattern("gains", "joint", "double", {**SMC_DEFAULTS, "bound_margin": PAPER_MARGIN_RAD_S},
                  "{name} of joint {group} (overrides {name})", runtime=True),

@@ -23,7 +23,7 @@ from constrained_smc_ros.core.waypoints import (
 )
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 from constrained_smc_ros.parameters.checks import FINITE, NON_NEGATIVE, POSITIVE, ParameterError, check_joints
-from constrained_smc_ros.parameters.shared import MODEL_DEFAULTS, model_from_values
+from constrained_smc_ros.parameters.shared import MODEL_DEFAULTS, MODEL_RULES, model_from_values
 from constrained_smc_ros.parameters.spec import NodeSpec, Param
 
 #: the joints of the paper's arm (the default of ``joints`` without ``waypoints_file``)
@@ -51,7 +51,7 @@ MANAGER = NodeSpec("waypoint_manager", "constrained_smc_ros.manager_node", (
           only=PAPER),
     Param("payload_at", "string", "B", "waypoint where the payload is picked up ('' = none)", only=PAPER),
     Param("payload_force", "double", PAPER_PAYLOAD_FORCE_N, "F_y (N) of eq. (71)", unit="N", check=FINITE, only=PAPER),
-    *(Param("model." + k, "double", v, f"model {k}, Table II", rule="> 0", only=PAPER)
+    *(Param("model." + k, "double", v, f"model {k}, Table II", rule=MODEL_RULES[k], only=PAPER)
       for k, v in MODEL_DEFAULTS.items()),
     Param("velocity_limits", "any", None,
           "per joint (rad/s), e.g. the URDF's <limit velocity>; the velocity ratio is taken against "

@@ -49,6 +49,13 @@ MODEL_DEFAULTS: Dict[str, float] = {
     name: getattr(TwoLinkParams(), name) for name in ("b1", "b2", "b3", "b4", "b5", "c1", "g1", "g2", "d1", "d2")
 }
 
+#: what TwoLinkParams accepts for each ``model.*`` value (docs/parameters.md)
+MODEL_RULES: Dict[str, str] = {
+    name: ("> 0" if name in ("b1", "b5", "d1", "d2") else "finite")
+    + ("; B(q) positive definite (eq. 68)" if name in ("b1", "b2", "b3", "b4", "b5") else "")
+    for name in MODEL_DEFAULTS
+}
+
 
 def smc_from_values(values: Mapping[str, Any]) -> SmcParams:
     """Build :class:`SmcParams` from parameter values; ``ValueError`` names the bad one."""

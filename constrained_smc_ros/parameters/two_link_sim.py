@@ -6,7 +6,7 @@ from constrained_smc_ros.core.waypoints import PAPER_WAYPOINTS, make_waypoints
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 from constrained_smc_ros.parameters.checks import NON_NEGATIVE, POSITIVE
 from constrained_smc_ros.parameters.drive import DRIVE_PARAMS
-from constrained_smc_ros.parameters.shared import MODEL_DEFAULTS
+from constrained_smc_ros.parameters.shared import MODEL_DEFAULTS, MODEL_RULES
 from constrained_smc_ros.parameters.spec import NodeSpec, Param
 
 #: the largest RK4 step of the plant (s)
@@ -24,7 +24,8 @@ TWO_LINK_SIM_PARAMS = (
     Param("plant_step", "double", MAX_PLANT_STEP_S, "RK4 step (s), <= 1e-4", unit="s", check=POSITIVE,
           rule="> 0, <= 1e-4"),
     Param("payload_sign", "double", 1.0, "+1: eq. (71) as printed (F_y up), -1: down", rule="1.0 or -1.0"),
-    *(Param("model." + k, "double", v, f"true model {k}, Table II", rule="> 0") for k, v in MODEL_DEFAULTS.items()),
+    *(Param("model." + k, "double", v, f"true model {k}, Table II", rule=MODEL_RULES[k])
+      for k, v in MODEL_DEFAULTS.items()),
 )
 
 TWO_LINK_SIM = NodeSpec("two_link_sim", "sim_node.two_link_sim_node", TWO_LINK_SIM_PARAMS + DRIVE_PARAMS)
