@@ -3,6 +3,10 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Any, Mapping, Tuple
+
+from constrained_smc_ros.parameters.checks import ParameterError
 from constrained_smc_ros.parameters.spec import NodeSpec, Param
 
 RECORDER = NodeSpec("run_recorder", "constrained_smc_ros.recorder_node", (
@@ -20,3 +24,26 @@ DESCRIPTION_PUBLISHER = NodeSpec("robot_description_publisher", "constrained_smc
     Param("urdf_file", "string", "", "URDF file to publish on robot_description (required)",
           rule="required; a readable URDF (root <robot>)"),
 ))
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """The recorder's parameters: the bag directory ('' = a dated name), the ``~/stats`` period
+    (s, 0 = none) and the recorded topics to wait for."""
+
+    bag_path: str
+    stats_period_s: float
+    wait_for_topics: Tuple[str, ...]
+
+
+def recorder_config(v: Mapping[str, Any]) -> RecorderConfig:
+    return RecorderConfig(str(v["bag_path"]), float(v["stats_period_s"]),
+                          tuple(str(t) for t in v["wait_for_topics"] if t))
+
+
+def description_urdf_file(v: Mapping[str, Any]) -> str:
+    """The description publisher's ``urdf_file``; :class:`ParameterError` if it is not given."""
+    path = str(v["urdf_file"])
+    if not path:
+        raise ParameterError("parameter 'urdf_file' is required (the URDF to publish)")
+    return path

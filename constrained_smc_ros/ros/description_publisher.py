@@ -21,7 +21,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from constrained_smc_ros.parameters.checks import ParameterError
-from constrained_smc_ros.parameters.recorder import DESCRIPTION_PUBLISHER
+from constrained_smc_ros.parameters.recorder import DESCRIPTION_PUBLISHER, description_urdf_file
 from constrained_smc_ros.ros.params import declare_params
 from constrained_smc_ros.ros.qos import QOS_LATCHED
 from constrained_smc_ros.ros.spin import run_node
@@ -48,9 +48,7 @@ class DescriptionPublisher(Node):
 
     def __init__(self) -> None:
         super().__init__("robot_description_publisher")
-        path = str(declare_params(self, DESCRIPTION_PUBLISHER.params)["urdf_file"])
-        if not path:
-            raise ParameterError("parameter 'urdf_file' is required (the URDF to publish)")
+        path = description_urdf_file(declare_params(self, DESCRIPTION_PUBLISHER.params))
         text, robot = read_urdf(path)
         self._pub = self.create_publisher(String, "robot_description", QOS_LATCHED)
         self._pub.publish(String(data=text))

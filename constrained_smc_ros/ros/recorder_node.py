@@ -35,7 +35,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import String
 
-from constrained_smc_ros.parameters.recorder import RECORDER
+from constrained_smc_ros.parameters.recorder import RECORDER, recorder_config
 from constrained_smc_ros.ros.params import declare_params
 
 
@@ -100,9 +100,8 @@ class RunRecorder(Node):
 
     def __init__(self) -> None:
         super().__init__("run_recorder")
-        params = declare_params(self, RECORDER.params)
-        bag_path = params["bag_path"]
-        period = float(params["stats_period_s"])
+        cfg = recorder_config(declare_params(self, RECORDER.params))
+        bag_path, period = cfg.bag_path, cfg.stats_period_s
         if not bag_path:
             bag_path = time.strftime("run_%Y%m%d-%H%M%S")
         self.bag_path = os.path.abspath(bag_path)
@@ -128,7 +127,7 @@ class RunRecorder(Node):
             self.create_timer(period, self.publish_stats)
         # wait_for_topics: log one line once each of these topics has a matched publisher, so a
         # launcher can start the motion only when the bag will hold it from its first sample
-        wait_for = [str(t) for t in params["wait_for_topics"] if t]
+        wait_for = list(cfg.wait_for_topics)
         by_name = {t.name: sub for t, sub in zip(RECORDED_TOPICS, self._subs)}
         unknown = [t for t in wait_for if t not in by_name]
         if unknown:

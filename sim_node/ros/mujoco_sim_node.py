@@ -31,8 +31,8 @@ from geometry_msgs.msg import Wrench
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from constrained_smc_ros.parameters.checks import ParameterError, check_joints
-from constrained_smc_ros.parameters.mujoco_sim import MUJOCO_SIM_PARAMS
+from constrained_smc_ros.parameters.checks import ParameterError
+from constrained_smc_ros.parameters.mujoco_sim import MUJOCO_SIM_PARAMS, mujoco_sim_config
 from constrained_smc_ros.ros.inputs import InputTopic
 from constrained_smc_ros.ros.params import declare_params
 from constrained_smc_ros.ros.qos import QosIncidents
@@ -50,24 +50,14 @@ class MujocoSimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("mujoco_sim")
-        v = declare_params(self, MUJOCO_SIM_PARAMS)
-        urdf = v["robot_description"]
-        self._mjcf = v["mjcf_file"]
-        joints = v["command_joints"]
-        self.command_joints = check_joints("command_joints", [joints] if isinstance(joints, str) else joints or [])
+        cfg = mujoco_sim_config(declare_params(self, MUJOCO_SIM_PARAMS))
+        urdf = cfg.robot_description
+        self._mjcf = cfg.mjcf_file
+        self.command_joints = list(cfg.command_joints)
         n = len(self.command_joints)
-        q0 = v["initial_positions"]
-        try:
-            self._q0 = [float(v) for v in (q0 or [])]
-        except (TypeError, ValueError):
-            raise ParameterError(f"parameter 'initial_positions' must be numbers, got {q0!r}") from None
-        if self._q0 and (len(self._q0) != n or not all(math.isfinite(v) for v in self._q0)):
-            raise ParameterError(f"parameter 'initial_positions' must be {n} finite numbers (one per command "
-                                 f"joint), got {self._q0}")
-        timestep, integrator, armature = v["timestep"], v["integrator"], v["armature"]
-        damping, friction = v["mismatch.damping"], v["mismatch.friction_loss"]
-        arm_error, scale = v["mismatch.armature"], v["mismatch.mass_scale"]
-        self._payload_link = v["payload_link"]
+        self._q0 = list(cfg.q0)
+        timestep, integrator, armature = cfg.timestep, cfg.integrator, cfg.armature
+        self._payload_link = cfg.payload_link
         self._drive_cfg = declare_drive_parameters(self)
         self.executor_kind = self._drive_cfg.executor
         self._plant_args = dict(timestep=timestep, integrator=integrator, armature=armature,
@@ -76,11 +66,10 @@ class MujocoSimNode(Node):
         # what can be checked without the model, at once
         try:
             _, self._mismatch = check_settings(n, timestep, integrator, armature, Mismatch(
-                damping=damping, friction_loss=friction, armature=arm_error, mass_scale=scale))
+                damping=cfg.damping, friction_loss=cfg.friction_loss, armature=cfg.armature_error,
+                mass_scale=cfg.mass_scale))
         except PlantConfigError as exc:
             raise ParameterError(f"parameter '{exc.field}': {exc.reason}") from None
-        if urdf and self._mjcf:
-            raise ParameterError("parameters 'robot_description' and 'mjcf_file': give one, not both")
         self.plant: Optional[MujocoPlant] = None
         self.io: Optional[DriveTopics] = None
         self.stop_requested = False

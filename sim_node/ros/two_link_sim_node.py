@@ -33,9 +33,7 @@ from typing import List, Optional
 from geometry_msgs.msg import Wrench
 from rclpy.node import Node
 
-from constrained_smc_ros.parameters.checks import ParameterError, check_array, check_joints
-from constrained_smc_ros.parameters.shared import MODEL_DEFAULTS, model_from_values
-from constrained_smc_ros.parameters.two_link_sim import MAX_PLANT_STEP_S, TWO_LINK_SIM, TWO_LINK_SIM_PARAMS
+from constrained_smc_ros.parameters.two_link_sim import TWO_LINK_SIM_PARAMS, two_link_sim_config
 from constrained_smc_ros.ros.inputs import InputTopic
 from constrained_smc_ros.ros.params import declare_params
 from constrained_smc_ros.ros.spin import run_node
@@ -48,24 +46,14 @@ class TwoLinkSimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("two_link_sim")
-        v = TWO_LINK_SIM.checked(declare_params(self, TWO_LINK_SIM_PARAMS))
-        joints = check_joints("joints", v["joints"], 2)
-        q0 = check_array("initial_positions", v["initial_positions"], 2, positive=False)
-        fv, fs, h = v["friction.f_v"], v["friction.f_s"], v["plant_step"]
-        if h > MAX_PLANT_STEP_S + 1e-15:
-            raise ParameterError(f"parameter 'plant_step' must be <= 1e-4 s, got {h}")
+        cfg = two_link_sim_config(declare_params(self, TWO_LINK_SIM_PARAMS))
         drive = declare_drive_parameters(self)
         self.executor_kind = drive.executor
-        sign = v["payload_sign"]
-        if sign not in (1.0, -1.0):
-            raise ParameterError(f"parameter 'payload_sign' must be 1.0 or -1.0, got {sign}")
-        try:
-            model = model_from_values({k: v["model." + k] for k in MODEL_DEFAULTS})
-        except ValueError as exc:
-            raise ParameterError(f"parameter 'model.{str(exc).split()[0]}': {exc}") from None
-        self.plant = TwoLinkPlant((q0[0], q0[1]), model, FrictionParams(fv, fs), drive.brake_deceleration, sign)
-        self.joints = joints
-        self.io = DriveTopics(self, self.plant, joints, 2, drive, h)
+        q0, h = cfg.q0, cfg.plant_step
+        self.plant = TwoLinkPlant(q0, cfg.model, FrictionParams(cfg.friction_viscous, cfg.friction_static),
+                                  drive.brake_deceleration, cfg.payload_sign)
+        self.joints = list(cfg.joints)
+        self.io = DriveTopics(self, self.plant, self.joints, 2, drive, h)
         InputTopic(self, Wrench, "payload", self._on_payload, latched=True, reliable=True, incidents=self.io.incidents)
         self.get_logger().info(f"simulating from q = ({q0[0]:.4f}, {q0[1]:.4f}) rad, step {h:g} s, "
                                f"brake engaged until the first command")

@@ -159,3 +159,41 @@ def test_docs_check_reports_a_difference(tmp_path, capsys):
     path.write_text(path.read_text().replace("| `rate_hz` |", "| `rate` |"))
     assert docs.main(["--check", "--path", str(path)]) == 1
     assert "differs" in capsys.readouterr().out
+
+
+def test_simulator_recorder_and_description_configs():
+    from constrained_smc_ros.parameters.recorder import (
+        DESCRIPTION_PUBLISHER,
+        RECORDER,
+        description_urdf_file,
+        recorder_config,
+    )
+    from constrained_smc_ros.parameters.two_link_sim import TWO_LINK_SIM_PARAMS, two_link_sim_config
+
+    own = {p.name: p.default for p in TWO_LINK_SIM_PARAMS}
+    cfg = two_link_sim_config(own)
+    assert cfg.joints == ("joint1", "joint2") and cfg.plant_step == 1e-4 and cfg.payload_sign == 1.0
+    assert cfg.friction_viscous == 0.2 and cfg.friction_static == 0.4
+    for name, value in (("plant_step", 2e-4), ("payload_sign", 2.0), ("friction.f_v", -1.0), ("joints", ["j", "j"]),
+                        ("initial_positions", [0.0]), ("model.b1", 0.0)):
+        with pytest.raises(ParameterError, match=f"'{name}"):
+            two_link_sim_config({**own, name: value})
+    rec = recorder_config({p.name: p.default for p in RECORDER.params})
+    assert rec.bag_path == "" and rec.stats_period_s == 1.0 and rec.wait_for_topics == ()
+    with pytest.raises(ParameterError, match="'urdf_file' is required"):
+        description_urdf_file({p.name: p.default for p in DESCRIPTION_PUBLISHER.params})
+
+
+def test_mujoco_sim_config_checks_what_needs_no_model():
+    pytest.importorskip("mujoco")
+    from constrained_smc_ros.parameters.mujoco_sim import MUJOCO_SIM_PARAMS, mujoco_sim_config
+
+    own = {**{p.name: p.default for p in MUJOCO_SIM_PARAMS}, "command_joints": ["a", "b"]}
+    cfg = mujoco_sim_config(own)
+    assert cfg.command_joints == ("a", "b") and cfg.q0 == () and cfg.timestep == 1e-3
+    assert mujoco_sim_config({**own, "command_joints": "a", "initial_positions": [0.5]}).q0 == (0.5,)
+    for changes, word in (({"command_joints": None}, "command_joints"), ({"initial_positions": [1.0]}, "initial_"),
+                          ({"initial_positions": ["x", 1]}, "initial_"),
+                          ({"robot_description": "<robot/>", "mjcf_file": "m.xml"}, "robot_description")):
+        with pytest.raises(ParameterError, match=f"'{word}"):
+            mujoco_sim_config({**own, **changes})
