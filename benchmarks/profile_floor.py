@@ -52,7 +52,7 @@ def floor_child(argv: List[str]) -> int:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from constrained_smc_ros.ros.node_common import QOS_COMMAND, QOS_STREAM
+    from constrained_smc_ros.ros.qos import QOS_COMMAND, QOS_STREAM
 
     types = {"joint_states": JointState, "effort_controller/commands": Float64MultiArray}
     qos = {"joint_states": QOS_STREAM, "effort_controller/commands": QOS_COMMAND}

@@ -128,7 +128,7 @@ def micro_child(argv: List[str]) -> int:
     """One side of an executor experiment of ``micro``: ``send`` (a 1 kHz timer on the
     EventsExecutor, publishing ``--type`` none | fm (Float64MultiArray of 8) | js (JointState of
     2 joints), ``--raw``: pre-serialized bytes) or ``recv`` (a subscription, ``--raw``: raw bytes),
-    each spun as ``node_common.run_node`` spins (``spin_once(timeout_sec=0.05)``); process CPU over
+    each spun as ``ros.spin.run_node`` spins (``spin_once(timeout_sec=0.05)``); process CPU over
     ``--duration`` s after the traffic started, as JSON in ``--out``."""
     ap = argparse.ArgumentParser()
     ap.add_argument("role", choices=("send", "recv", "idle"))
@@ -146,7 +146,7 @@ def micro_child(argv: List[str]) -> int:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from constrained_smc_ros.ros.node_common import QOS_ANY, QOS_STREAM
+    from constrained_smc_ros.ros.qos import QOS_ANY, QOS_STREAM
 
     rclpy.init()
     node = Node("micro_" + a.role)

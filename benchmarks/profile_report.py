@@ -39,7 +39,7 @@ _RULES: List[Tuple[str, Any]] = [
                        or "get_node_names" in n))
      or (f.endswith("rclpy/node.py")
          and ("info_by_topic" in n or n.startswith("count_") or n.startswith("_get_info")))),
-    ("spin loop (Python: run_node, rclpy.ok)", lambda f, n: (f.endswith("node_common.py") and n == "run_node")
+    ("spin loop (Python: run_node, rclpy.ok)", lambda f, n: (f.endswith("ros/spin.py") and n == "run_node")
      or f.endswith("rclpy/utilities.py") or f.endswith("rclpy/context.py")),
     ("rclpy other (Python)", lambda f, n: "/rclpy/" in f),
     ("bag writing (rosbags, Python)", lambda f, n: "/rosbags/" in f or "/mcap" in f or "zstandard" in f),
@@ -151,7 +151,7 @@ def _short(key: Tuple[str, int, str]) -> str:
 #: the callbacks whose per-call cost the report shows: (file suffix, function)
 CALLBACKS = [("controller_node.py", "_on_state"), ("controller_node.py", "_tick"), ("controller_node.py", "_control"),
              ("controller_node.py", "_on_bounds"), ("controller_node.py", "_poll_graph"),
-             ("controller_node.py", "_publish_diagnostics"), ("node_common.py", "on_message"),
+             ("controller_node.py", "_publish_diagnostics"), ("ros/inputs.py", "on_message"),
              ("drive_ros.py", "_tick"), ("drive_ros.py", "_on_command"), ("lockstep.py", "tick"),
              ("realtime.py", "tick"), ("plants/two_link.py", "advance_steps"), ("manager_node.py", "_on_state"),
              ("manager_node.py", "_select"), ("manager_node.py", "_monitor"), ("waypoints.py", "funnel"), ("waypoints.py", "update"),

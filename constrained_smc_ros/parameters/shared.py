@@ -9,11 +9,11 @@ from __future__ import annotations
 import math
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
-from constrained_smc_ros.models import RobotModel
 from constrained_smc_ros.core.robustness import Uncertainty
 from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
-from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 from constrained_smc_ros.core.waypoints import PAPER_MARGIN_RAD_S
+from constrained_smc_ros.models import RobotModel
+from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 
 #: Algorithm 1 parameters (Section IV values) and the boundary layers of docs/eps_sweep.md.
 SMC_DEFAULTS: Dict[str, float] = {
@@ -47,6 +47,13 @@ SMC_DESCRIPTIONS: Dict[str, str] = {
 
 MODEL_DEFAULTS: Dict[str, float] = {
     name: getattr(TwoLinkParams(), name) for name in ("b1", "b2", "b3", "b4", "b5", "c1", "g1", "g2", "d1", "d2")
+}
+
+#: what TwoLinkParams accepts for each ``model.*`` value (docs/parameters.md)
+MODEL_RULES: Dict[str, str] = {
+    name: ("> 0" if name in ("b1", "b5", "d1", "d2") else "finite")
+    + ("; B(q) positive definite (eq. 68)" if name in ("b1", "b2", "b3", "b4", "b5") else "")
+    for name in MODEL_DEFAULTS
 }
 
 

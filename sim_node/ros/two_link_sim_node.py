@@ -33,23 +33,12 @@ from typing import List, Optional
 from geometry_msgs.msg import Wrench
 from rclpy.node import Node
 
-from constrained_smc_ros.ros.node_common import (
-    InputTopic,
-    ParameterError,
-    check_array,
-    check_joints,
-    check_non_negative,
-    check_positive,
-    declare,
-    run_node,
-)
-from constrained_smc_ros.parameters.shared import MODEL_DEFAULTS, model_from_values
-from constrained_smc_ros.core.waypoints import PAPER_WAYPOINTS, make_waypoints
-from constrained_smc_ros.models.two_link_equations import TwoLinkParams
-from sim_node.ros.drive_ros import DriveTopics, declare_drive_parameters
+from constrained_smc_ros.parameters.two_link_sim import TWO_LINK_SIM_PARAMS, two_link_sim_config
+from constrained_smc_ros.ros.inputs import InputTopic
+from constrained_smc_ros.ros.params import declare_params
+from constrained_smc_ros.ros.spin import run_node
 from sim_node.plants.two_link import FrictionParams, TwoLinkPlant
-
-_WP_A = make_waypoints(PAPER_WAYPOINTS, TwoLinkParams())[0].q
+from sim_node.ros.drive_ros import DriveTopics, declare_drive_parameters
 
 
 class TwoLinkSimNode(Node):
@@ -57,28 +46,14 @@ class TwoLinkSimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("two_link_sim")
-        joints = check_joints("joints", declare(self, "joints", ["joint1", "joint2"], "joint names", True), 2)
-        q0 = check_array("initial_positions", declare(self, "initial_positions", list(_WP_A),
-                                                      "initial joint angles (rad); default WP-A", True),
-                         2, positive=False)
-        fv = check_non_negative("friction.f_v", declare(self, "friction.f_v", 0.2, "viscous friction (N m s/rad), eq. (67)", True))
-        fs = check_non_negative("friction.f_s", declare(self, "friction.f_s", 0.4, "static friction (N m), eq. (67)", True))
-        h = check_positive("plant_step", declare(self, "plant_step", 1e-4, "RK4 step (s), <= 1e-4", True))
-        if h > 1e-4 + 1e-15:
-            raise ParameterError(f"parameter 'plant_step' must be <= 1e-4 s, got {h}")
+        cfg = two_link_sim_config(declare_params(self, TWO_LINK_SIM_PARAMS))
         drive = declare_drive_parameters(self)
         self.executor_kind = drive.executor
-        sign = declare(self, "payload_sign", 1.0, "+1: eq. (71) as printed (F_y up), -1: down", True)
-        if sign not in (1.0, -1.0):
-            raise ParameterError(f"parameter 'payload_sign' must be 1.0 or -1.0, got {sign}")
-        values = {k: declare(self, "model." + k, v, f"true model {k}, Table II", True) for k, v in MODEL_DEFAULTS.items()}
-        try:
-            model = model_from_values(values)
-        except ValueError as exc:
-            raise ParameterError(f"parameter 'model.{str(exc).split()[0]}': {exc}") from None
-        self.plant = TwoLinkPlant((q0[0], q0[1]), model, FrictionParams(fv, fs), drive.brake_deceleration, sign)
-        self.joints = joints
-        self.io = DriveTopics(self, self.plant, joints, 2, drive, h)
+        q0, h = cfg.q0, cfg.plant_step
+        self.plant = TwoLinkPlant(q0, cfg.model, FrictionParams(cfg.friction_viscous, cfg.friction_static),
+                                  drive.brake_deceleration, cfg.payload_sign)
+        self.joints = list(cfg.joints)
+        self.io = DriveTopics(self, self.plant, self.joints, 2, drive, h)
         InputTopic(self, Wrench, "payload", self._on_payload, latched=True, reliable=True, incidents=self.io.incidents)
         self.get_logger().info(f"simulating from q = ({q0[0]:.4f}, {q0[1]:.4f}) rad, step {h:g} s, "
                                f"brake engaged until the first command")

@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 
 from constrained_smc_ros.models.two_link_equations import gravity
-from constrained_smc_ros.ros.node_common import QOS_COMMAND, QOS_LATCHED
+from constrained_smc_ros.ros.qos import QOS_COMMAND, QOS_LATCHED
 from rosutil import REPO, NodeProcess, Probe, wait_for
 from system_util import funnel_ratios, joint_state_row, read_summary, start_system
 

@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, String
 
 from arm_models import PANDA, PANDA_ARM, PANDA_Q0, pin_model, pin_q, pin_v_index  # noqa: E402
-from constrained_smc_ros.ros.node_common import QOS_COMMAND, QOS_LATCHED
+from constrained_smc_ros.ros.qos import QOS_COMMAND, QOS_LATCHED
 from rosutil import NodeProcess, Probe, wait_for
 
 pytestmark = pytest.mark.ros

@@ -28,16 +28,15 @@ N_JS = 300  # joint_states sent
 CS_EVERY = 4  # one controller_state per 4 joint_states
 N_CS = N_JS // CS_EVERY
 N_DIAG = 3
+#: the launch scripts send SIGINT to every node and SIGKILL to those still running this long after
+#: (launch/common.sh, csmc_stop_all): a recorder must have closed its bag by then (s)
+STOP_GRACE_S = 5.0
 
 
 # ---------------------------------------------------------------- bag_io without ROS
 
 
 @pytest.fixture(scope="module")
-#: the launch scripts send SIGINT to every node and SIGKILL to those still running this long after
-#: (launch/common.sh, csmc_stop_all): a recorder must have closed its bag by then (s)
-STOP_GRACE_S = 5.0
-
 def offline_trace() -> Trace:
     _, tr = run_scenario(ScenarioConfig(record=True))
     assert tr is not None
