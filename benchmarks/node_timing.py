@@ -282,7 +282,8 @@ def run_probe(args: argparse.Namespace) -> Dict[str, Any]:
 
     from constrained_smc_ros.ros.node_common import QOS_COMMAND, QOS_LATCHED, QOS_STREAM
     from constrained_smc_ros.models.two_link_equations import TwoLinkParams
-    from constrained_smc_ros.core.waypoints import PAPER_WAYPOINTS, make_waypoints
+    from constrained_smc_ros.core.paper import PAPER_WAYPOINTS
+    from constrained_smc_ros.core.sequencers import make_waypoints
 
     wps = make_waypoints(PAPER_WAYPOINTS, TwoLinkParams())
     q_a, q_b = wps[0].q, wps[1].q

@@ -39,7 +39,7 @@ from constrained_smc_ros.core.robustness import (GainCheck, NominalTerms, Uncert
                                             derive_channel_bounds, nominal_terms, params_from_uncertainty,
                                             sample_configurations)
 from constrained_smc_ros.core.smc import SmcParams  # noqa: E402
-from constrained_smc_ros.core.waypoints import PAPER_MARGIN_RAD_S  # noqa: E402
+from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S# noqa: E402
 
 ROBOT_DIR = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
 ROBOTS = {

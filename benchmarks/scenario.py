@@ -13,7 +13,8 @@ from typing import Any, Dict
 
 from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams, forward_kinematics
-from constrained_smc_ros.core.waypoints import DEG, make_waypoints
+from constrained_smc_ros.core.paper import DEG
+from constrained_smc_ros.core.sequencers import make_waypoints
 from sim_node.loops.paper import ScenarioConfig
 
 

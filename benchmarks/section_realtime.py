@@ -48,7 +48,9 @@ def states_over_bound(bag: Path) -> Tuple[int, int, List[float]]:
     from rosbags.typesys import Stores, get_typestore
 
     from constrained_smc_ros.models.two_link_equations import TwoLinkParams
-    from constrained_smc_ros.core.waypoints import PAPER_WAYPOINTS, WaypointSequencer, funnel_bound, make_waypoints
+    from constrained_smc_ros.core.funnel import funnel_bound
+    from constrained_smc_ros.core.paper import PAPER_WAYPOINTS
+    from constrained_smc_ros.core.sequencers import WaypointSequencer, make_waypoints
 
     model = TwoLinkParams()
     seq = WaypointSequencer(make_waypoints(PAPER_WAYPOINTS, model), model)

@@ -16,7 +16,7 @@ from benchmarks.baselines import InstrumentedController, capture
 from benchmarks.common import RunOptions, Section
 from benchmarks.scenario import funnel_t_min, paper_config
 from benchmarks.tune import TUNED, config_of, theory_checks
-from constrained_smc_ros.core.waypoints import DEG
+from constrained_smc_ros.core.paper import DEG
 from sim_node.loops.paper import ScenarioConfig, run_scenario
 
 NUMBER = 5

@@ -101,7 +101,7 @@ read -r -d '' setup_code <<'EOF'
 import json, math, os, shlex, sys
 import xml.etree.ElementTree as ET
 from constrained_smc_ros.models.presets import preset_urdf_path
-from constrained_smc_ros.core.waypoints import load_joint_waypoints
+from constrained_smc_ros.formats.waypoint_file import load_joint_waypoints
 from sim_node.loops.arm import CONTROLLER_NODE, SIM_NODE, ros_parameters
 
 robot, urdf, waypoints, config, mass_scale, friction, damping, rate = sys.argv[1:9]

@@ -72,7 +72,7 @@ from dataclasses import dataclass
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from constrained_smc_ros.core.bounds import follow_bound
-from constrained_smc_ros.core.waypoints import AnyWaypoint, Sequencer
+from constrained_smc_ros.core.sequencers import AnyWaypoint, Sequencer
 
 #: what a sent message is placed below the truth (rad/s); the ``unsafe`` test fires at half of it,
 #: so the rest absorbs the error of the truth's second-order expansion over one period

@@ -75,7 +75,7 @@ from constrained_smc_ros.parameters.shared import (ARM_DEFAULTS, MODEL_DEFAULTS,
                      smc_from_values, uncertainty_from_values, velocity_ceiling)
 from constrained_smc_ros.core.robustness import gains_for_model, nominal_terms, sample_configurations
 from constrained_smc_ros.core.smc import MODE_NAMES
-from constrained_smc_ros.core.waypoints import PAPER_MARGIN_RAD_S
+from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S
 
 SOURCES = ("velocity_bounds", "velocity_bounds_override")
 #: how often the ROS graph is read for bound publishers and wrong-typed publishers (s)

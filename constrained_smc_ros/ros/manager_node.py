@@ -1,12 +1,12 @@
 """``manager_node``: sequences the waypoints (node ``waypoint_manager``).
 
-Two waypoint sources, one behaviour (:class:`~constrained_smc_ros.core.waypoints.Sequencer`):
+Two waypoint sources, one behaviour (:class:`~constrained_smc_ros.core.sequencers.Sequencer`):
 
 * ``waypoints_file`` empty (the default): the paper's Table I, Cartesian waypoints of the two-link
   arm (``waypoint_names``, ``waypoints_x``, ``waypoints_y``, ``model.*``), switching at
   ``switch_distance`` (5 mm), the funnel ``funnel_a_c``/``funnel_b_c`` and the payload
   ``payload_force`` (``F_y``, N) at ``payload_at``; ``joints`` must name two joints.
-* ``waypoints_file`` a YAML file (format: :data:`~constrained_smc_ros.core.waypoints.WAYPOINT_FILE_FORMAT`):
+* ``waypoints_file`` a YAML file (format: :data:`~constrained_smc_ros.formats.waypoint_file.WAYPOINT_FILE_FORMAT`):
   joint-space waypoints of any arm, switching when ``max_j |w_j - q_j| < tolerance_rad``, the file's
   funnel, and its payload (a weight in the world frame at a named link).  The controlled joints
   are the file's; ``joints``, if given, must equal them.  The Table I parameters are ignored.
@@ -79,19 +79,16 @@ from constrained_smc_ros.core.bound_sender import FunnelStream, SendOnDeltaParam
 from constrained_smc_ros.formats.cdr import JointState as CdrJointState
 from constrained_smc_ros.formats.cdr import JointStateReader, MalformedMessage
 from constrained_smc_ros.parameters.shared import MODEL_DEFAULTS, model_from_values
-from constrained_smc_ros.core.waypoints import (
+from constrained_smc_ros.core.joint_names import joint_indices
+from constrained_smc_ros.core.paper import (
     PAPER_FUNNEL_A_C,
     PAPER_FUNNEL_B_C,
     PAPER_PAYLOAD_FORCE_N,
     PAPER_SWITCH_DISTANCE_M,
     PAPER_WAYPOINTS,
-    JointSpaceSequencer,
-    Sequencer,
-    WaypointSequencer,
-    joint_indices,
-    load_joint_waypoints,
-    make_waypoints,
 )
+from constrained_smc_ros.core.sequencers import JointSpaceSequencer, Sequencer, WaypointSequencer, make_waypoints
+from constrained_smc_ros.formats.waypoint_file import load_joint_waypoints
 
 PAPER_JOINTS = ["joint1", "joint2"]
 
@@ -109,7 +106,7 @@ def _declare_optional(node: Node, name: str, kind: Optional[Parameter.Type], des
 
 
 class WaypointManager(Node):
-    """Thin ROS shell around a :class:`~constrained_smc_ros.core.waypoints.Sequencer` and the funnel of eq. (61)."""
+    """Thin ROS shell around a :class:`~constrained_smc_ros.core.sequencers.Sequencer` and the funnel of eq. (61)."""
 
     def __init__(self) -> None:
         super().__init__("waypoint_manager")

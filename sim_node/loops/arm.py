@@ -31,7 +31,9 @@ from constrained_smc_ros.parameters.shared import (ARM_DEFAULTS, SMC_DEFAULTS, e
 from constrained_smc_ros.models.presets import PRESET_URDFS, preset_urdf
 from constrained_smc_ros.core.robustness import gains_for_model, nominal_terms, sample_configurations
 from constrained_smc_ros.analysis.trace import Trace
-from constrained_smc_ros.core.waypoints import DEG, GRAVITY_M_S2, JointSpaceSequencer, JointSpaceTask, load_joint_waypoints
+from constrained_smc_ros.core.paper import DEG, GRAVITY_M_S2
+from constrained_smc_ros.core.sequencers import JointSpaceSequencer, JointSpaceTask
+from constrained_smc_ros.formats.waypoint_file import load_joint_waypoints
 from sim_node.loops.delay import DelayedActuation, DelaySettings, add_delay_arguments, delay_from_args, delay_metrics
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"

@@ -35,7 +35,7 @@ from constrained_smc_ros.core.paper import (
     PAPER_SWITCH_DISTANCE_M,
     PAPER_WAYPOINTS,
 )
-from constrained_smc_ros.core.waypoints import WaypointSequencer, make_waypoints
+from constrained_smc_ros.core.sequencers import WaypointSequencer, make_waypoints
 from sim_node.loops.delay import DelayedActuation, DelaySettings, add_delay_arguments, delay_from_args, delay_metrics
 from sim_node.plants.two_link import FrictionParams, TwoLinkPlant, computed_torque_uncertainty
 

@@ -44,7 +44,8 @@ from constrained_smc_ros.ros.node_common import (
     run_node,
 )
 from constrained_smc_ros.parameters.shared import MODEL_DEFAULTS, model_from_values
-from constrained_smc_ros.core.waypoints import PAPER_WAYPOINTS, make_waypoints
+from constrained_smc_ros.core.paper import PAPER_WAYPOINTS
+from constrained_smc_ros.core.sequencers import make_waypoints
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 from sim_node.ros.drive_ros import DriveTopics, declare_drive_parameters
 from sim_node.plants.two_link import FrictionParams, TwoLinkPlant

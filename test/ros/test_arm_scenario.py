@@ -26,7 +26,9 @@ from rosutil import REPO, NodeProcess, Probe, wait_for
 from sensor_msgs.msg import JointState
 from system_util import read_summary, script_error_lines
 
-from constrained_smc_ros.core.waypoints import JointSpaceSequencer, funnel_bound, load_joint_waypoints
+from constrained_smc_ros.core.funnel import funnel_bound
+from constrained_smc_ros.core.sequencers import JointSpaceSequencer
+from constrained_smc_ros.formats.waypoint_file import load_joint_waypoints
 from constrained_smc_ros.models.presets import PRESET_JOINTS, preset_urdf_path
 
 pytestmark = pytest.mark.ros

@@ -24,7 +24,7 @@ from std_msgs.msg import Float64MultiArray
 from constrained_smc_ros.core.command_validity import command_hold_s
 from constrained_smc_ros.core.controller import ConstrainedController
 from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
-from constrained_smc_ros.core.waypoints import PAPER_MARGIN_RAD_S
+from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S
 from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.ros.node_common import VALID_FOR_PREFIX
 

@@ -18,7 +18,8 @@ from std_msgs.msg import Float64MultiArray, String
 
 from constrained_smc_ros.core.bound_sender import GUARD_RAD_S
 from constrained_smc_ros.ros.node_common import QOS_LATCHED
-from constrained_smc_ros.core.waypoints import DEG, load_joint_waypoints
+from constrained_smc_ros.core.paper import DEG
+from constrained_smc_ros.formats.waypoint_file import load_joint_waypoints
 from rosutil import REPO, NodeProcess, Probe, wait_for
 
 pytestmark = pytest.mark.ros

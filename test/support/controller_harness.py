@@ -16,7 +16,7 @@ from std_msgs.msg import Float64MultiArray
 
 from constrained_smc_ros.core.controller import ConstrainedController
 from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
-from constrained_smc_ros.core.waypoints import PAPER_MARGIN_RAD_S
+from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S
 from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 

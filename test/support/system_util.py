@@ -11,7 +11,9 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 from rosutil import REPO, NodeProcess
 
-from constrained_smc_ros.core.waypoints import PAPER_WAYPOINTS, WaypointSequencer, funnel_bound, make_waypoints
+from constrained_smc_ros.core.funnel import funnel_bound
+from constrained_smc_ros.core.paper import PAPER_WAYPOINTS
+from constrained_smc_ros.core.sequencers import WaypointSequencer, make_waypoints
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 
 MODEL = TwoLinkParams()

@@ -7,7 +7,7 @@ import math
 from typing import Optional, Sequence
 
 from constrained_smc_ros.analysis.trace import Trace
-from constrained_smc_ros.core.waypoints import DEG
+from constrained_smc_ros.core.paper import DEG
 
 PANDA_JOINTS = [f"panda_joint{j}" for j in range(1, 8)]
 

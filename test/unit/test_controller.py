@@ -10,7 +10,7 @@ from constrained_smc_ros.core.controller import ConstrainedController, manifold_
 from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.core.smc import MODE_C1, MODE_TRACKING, SmcParams, control_law_detail
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams, computed_torque
-from constrained_smc_ros.core.waypoints import DEG, PAPER_MARGIN_RAD_S
+from constrained_smc_ros.core.paper import DEG, PAPER_MARGIN_RAD_S
 
 P = SmcParams(eps_r=0.05, eps_b=0.1, eps_c=0.005, eps_q=0.1)
 

@@ -479,9 +479,15 @@ def _paper_loop_with_a_stall(stall_from_s: float, stall_s: float, until_s: float
     from constrained_smc_ros.models.two_link import TwoLinkModel
     from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
     from constrained_smc_ros.models.two_link_equations import TwoLinkParams
-    from constrained_smc_ros.core.waypoints import (DEG, PAPER_FUNNEL_A_C, PAPER_FUNNEL_B_C, PAPER_MARGIN_RAD_S,
-                                               PAPER_PAYLOAD_FORCE_N, PAPER_WAYPOINTS, WaypointSequencer,
-                                               make_waypoints)
+    from constrained_smc_ros.core.paper import (
+        DEG,
+        PAPER_FUNNEL_A_C,
+        PAPER_FUNNEL_B_C,
+        PAPER_MARGIN_RAD_S,
+        PAPER_PAYLOAD_FORCE_N,
+        PAPER_WAYPOINTS,
+    )
+    from constrained_smc_ros.core.sequencers import WaypointSequencer, make_waypoints
 
     model = TwoLinkParams()
     waypoints = make_waypoints(PAPER_WAYPOINTS, model)

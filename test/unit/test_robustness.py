@@ -24,7 +24,9 @@ from constrained_smc_ros.core.robustness import (ChannelBounds, Uncertainty, che
                                             derive_channel_bounds, nominal_terms, params_from_uncertainty,
                                             sample_configurations)
 from constrained_smc_ros.core.smc import SmcParams
-from constrained_smc_ros.core.waypoints import PAPER_MARGIN_RAD_S, PAPER_WAYPOINTS, funnel_bound, make_waypoints
+from constrained_smc_ros.core.funnel import funnel_bound
+from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S, PAPER_WAYPOINTS
+from constrained_smc_ros.core.sequencers import make_waypoints
 
 pin = pytest.importorskip("pinocchio")
 from constrained_smc_ros.models.urdf import UrdfModel  # noqa: E402
