@@ -77,7 +77,7 @@ def states_over_bound(bag: Path) -> Tuple[int, int, List[float]]:
 
 def one_run(options: Sequence[str], domain: int, run_dir: str, env: Dict[str, str]) -> Dict[str, Any]:
     """One launch run; its figures (see the module docstring)."""
-    from constrained_smc_ros.analysis.bag_io import diagnostic_values
+    from constrained_smc_ros.analysis.bag_reader import diagnostic_values
 
     argv = ["bash", LAUNCH, "--sync", "realtime", "--domain-id", str(domain), "--timeout", "150", *options]
     p = subprocess.run(argv, env=dict(env, CSMC_RUN_DIR=run_dir), cwd=REPO, capture_output=True, text=True,

@@ -46,7 +46,7 @@ def _one_recorder_run(with_recorder: bool, duration: float, config: str) -> Dict
     import tempfile
     from collections import Counter
 
-    from constrained_smc_ros.analysis.bag_io import topic_counts
+    from constrained_smc_ros.analysis.bag_reader import topic_counts
 
     tmp = tempfile.mkdtemp(prefix="csmc_bench_bag_")
     bag = os.path.join(tmp, "bag")
@@ -176,7 +176,7 @@ def run(opts: RunOptions) -> Section:
         "that + recorder (% of one core, 2 cores = 200 %).  **bag / published**: joint states the simulator "
         "published within the controller's window (wall clock) against those of them found in the bag "
         "(matched by header stamp), after the recorder was stopped with SIGINT and the bag finalized; the "
-        "bag's total joint_states (`bag_io.topic_counts`, the whole recording) beside it.",
+        "bag's total joint_states (`bag_reader.topic_counts`, the whole recording) beside it.",
         "",
         "| run | recorder | achieved (Hz) | period median / p99 / max (ms) | missed (> 1.5 ms) | CPU controller | "
         "CPU sim | CPU manager | CPU recorder | CPU control | CPU system | joint_states bag / published in "

@@ -52,11 +52,11 @@ def load(args: argparse.Namespace) -> Trace:
         _, trace = run_scenario(ScenarioConfig(record=True))
         assert trace is not None
         if args.save_bag:
-            from constrained_smc_ros.analysis.bag_io import write_trace_bag
+            from constrained_smc_ros.analysis.bag_writer import write_trace_bag
 
             write_trace_bag(trace, args.save_bag)
         return trace
-    from constrained_smc_ros.analysis.bag_io import read_trace
+    from constrained_smc_ros.analysis.bag_reader import read_trace
 
     return read_trace(args.bag, grid=args.grid, window=args.window, namespace=args.namespace)
 
@@ -66,7 +66,7 @@ def velocity_limits(args: argparse.Namespace) -> Optional[Dict[str, float]]:
     if args.urdf:
         return plotting.velocity_limits_from_urdf(args.urdf)
     if args.bag:
-        from constrained_smc_ros.analysis.bag_io import robot_description
+        from constrained_smc_ros.analysis.bag_reader import robot_description
 
         urdf = robot_description(args.bag, namespace=args.namespace)
         if urdf:

@@ -2,7 +2,7 @@
 mode figure.
 
 Every figure is drawn from a :class:`~constrained_smc_ros.analysis.trace.Trace` (offline run or a bag read
-back by :mod:`constrained_smc_ros.analysis.bag_io`).  Fig. 2 (:func:`make_fig2`) is the paper's two-link
+back by :mod:`constrained_smc_ros.analysis.bag_reader`).  Fig. 2 (:func:`make_fig2`) is the paper's two-link
 trace only (Cartesian path, angles, velocities, torques); the joints figure (:func:`make_joints`)
 takes any N: one panel per joint, its velocity inside the funnel +-l_j, the manifolds +-eta_j,
 the joint's velocity limit (the URDF's ``<limit velocity>``, :func:`velocity_limits_from_urdf`)

@@ -131,7 +131,7 @@ def test_preset_completes_within_its_bounds_and_effort_limits(node_env, domain_i
     """Judged twice: by the manager's summary, and independently from the run's bag (the
     recorder holds every joint state from before the motion on; a probe in this process would
     miss some of the 1 kHz stream on a loaded machine)."""
-    from constrained_smc_ros.analysis.bag_io import robot_description
+    from constrained_smc_ros.analysis.bag_reader import robot_description
 
     joints = PRESET_JOINTS[robot]
     urdf = preset_urdf_path(robot)

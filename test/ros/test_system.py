@@ -161,7 +161,7 @@ def _check_bag(bag, tmp_path):
     from rosbags.highlevel import AnyReader
 
     from constrained_smc_ros.analysis import plotting
-    from constrained_smc_ros.analysis.bag_io import read_trace, topic_counts
+    from constrained_smc_ros.analysis.bag_reader import read_trace, topic_counts
 
     counts = topic_counts(bag)
     expected = {"/joint_states", "/joint_reference", "/velocity_bounds", "/effort_controller/commands",

@@ -18,7 +18,7 @@ import statistics
 
 import pytest
 
-from constrained_smc_ros.analysis.bag_io import diagnostic_values
+from constrained_smc_ros.analysis.bag_reader import diagnostic_values
 from netns_util import two_hosts, netns_unavailable
 from rosutil import NodeProcess, ros_env
 from system_util import read_summary

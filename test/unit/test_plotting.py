@@ -312,7 +312,7 @@ def test_velocity_limits_from_urdf(tmp_path) -> None:
 
 
 def test_plot_run_picks_the_joints_figure_for_an_arm_bag(tmp_path, capsys) -> None:
-    from constrained_smc_ros.analysis.bag_io import write_trace_bag
+    from constrained_smc_ros.analysis.bag_writer import write_trace_bag
 
     trace7 = synthetic_trace(dt_s=0.01)  # 300 samples: the drawing, not the data, is under test
     bag = tmp_path / "panda_bag"

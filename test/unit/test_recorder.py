@@ -1,4 +1,4 @@
-"""run_recorder (a real process) writes what was published; bag_io reads bags back into a Trace,
+"""run_recorder (a real process) writes what was published; bag_reader reads bags back into a Trace,
 of the paper's two-link run and of any N-joint arm."""
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from constrained_smc_ros.core.controller_state import STATE_FIELDS
-from constrained_smc_ros.analysis.bag_io import read_trace, topic_counts, write_trace_bag
+from constrained_smc_ros.analysis.bag_reader import read_trace, topic_counts
+from constrained_smc_ros.analysis.bag_writer import write_trace_bag
 from constrained_smc_ros.ros.recorder_node import RECORDED_TOPICS
 from constrained_smc_ros.analysis.trace import FIELDS, Trace
 from sim_node.loops.paper import ScenarioConfig, run_scenario
@@ -31,7 +32,7 @@ N_CS = N_JS // CS_EVERY
 N_DIAG = 3
 
 
-# ---------------------------------------------------------------- bag_io without ROS
+# ---------------------------------------------------------------- bag_reader and bag_writer without ROS
 
 
 @pytest.fixture(scope="module")

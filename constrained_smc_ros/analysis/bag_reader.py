@@ -1,5 +1,7 @@
 """Read a rosbag2 bag of a ROS run (recorded by ``run_recorder``) back into a :class:`Trace`.
 
+(:mod:`constrained_smc_ros.analysis.bag_writer` writes a :class:`Trace` as such a bag.)
+
 Time base and alignment (the choices made here):
 
 * The trace's time axis is the ``joint_states`` header stamp (simulation time, s), one trace
@@ -67,7 +69,8 @@ PathLike = Union[str, "os.PathLike[str]"]
 _TS = None
 
 
-def _typestore():
+def typestore():
+    """The ROS 2 Jazzy message types (built once)."""
     global _TS
     if _TS is None:
         _TS = get_typestore(Stores.ROS2_JAZZY)
@@ -97,7 +100,7 @@ def _read(reader: Reader, topic: Optional[str]) -> List[Tuple[int, object]]:
     """``(receive time ns, message)`` of one topic, in time order."""
     if topic is None:
         return []
-    ts = _typestore()
+    ts = typestore()
     conns = [c for c in reader.connections if c.topic == topic]
     return [(t, ts.deserialize_cdr(raw, c.msgtype)) for c, t, raw in reader.messages(connections=conns)]
 
@@ -220,6 +223,168 @@ class _Selector:
         return np.asarray(values, dtype=float)[list(idx)]
 
 
+class _Topics:
+    """The messages of one robot's topics in a bag, ``(receive time ns, message)`` each, in time order."""
+
+    def __init__(self, bag_path: PathLike, namespace: Optional[str]) -> None:
+        with Reader(os.fspath(bag_path)) as reader:
+            topics = list(reader.topics)
+            self.joint_states = _read(reader, _pick(topics, "joint_states", namespace))
+            self.controller_state = _read(reader, _pick(topics, "controller_state", namespace))
+            self.joint_reference = _read(reader, _pick(topics, "joint_reference", namespace))
+            self.payload = _read(reader, _pick(topics, "payload", namespace))
+            self.manager_status = _read(reader, _pick(topics, "manager_status", namespace))
+            self.diagnostics = _read(reader, "/diagnostics" if "/diagnostics" in topics else None)
+
+    def statuses(self) -> List[Tuple[int, dict]]:
+        """``(receive time ns, status)`` of every ``manager_status`` that is a JSON object."""
+        out: List[Tuple[int, dict]] = []
+        for t, m in self.manager_status:
+            try:
+                st = json.loads(m.data)
+            except ValueError:
+                continue
+            if isinstance(st, dict):
+                out.append((t, st))
+        return out
+
+
+class _Measured:
+    """The ``joint_states`` of the controlled joints: stamps (s), the clock mapping receive times
+    onto them, and ``q``, ``q_dot``, ``tau`` (one row per message, one column per joint)."""
+
+    def __init__(self, js_all: List[Tuple[int, object]], sel: _Selector, bag_path: PathLike) -> None:
+        k = len(sel.joints)
+        js = []
+        for t, m in js_all:
+            idx = sel.index(m)
+            if idx is not None and len(m.position) == len(m.name):
+                js.append((t, m, idx))
+        if not js:
+            raise ValueError(f"{os.fspath(bag_path)!r} has no joint_states with positions of the joints {sel.joints}")
+        recv = np.array([t for t, _, _ in js], dtype=np.int64)
+        stamp = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m, _ in js])
+        if not np.all(np.diff(stamp) >= 0.0) or np.all(stamp == stamp[0]):
+            stamp = (recv - recv[0]) * 1e-9  # unstamped or non-monotonic: fall back to the receive time
+        self.stamp = stamp
+        self.clock = _Clock(recv, stamp)
+        self.q = np.array([sel.pick(m.position, i, len(m.name)) for _, m, i in js]).reshape(-1, k)
+        self.qd = np.array([sel.pick(m.velocity, i, len(m.name)) for _, m, i in js]).reshape(-1, k)
+        self.eff = np.array([sel.pick(m.effort, i, len(m.name)) for _, m, i in js]).reshape(-1, k)
+
+
+def _references(ref: List[Tuple[int, object]], sel: _Selector, k: int) -> List[Tuple[int, Tuple[float, ...]]]:
+    """``(receive time ns, set-point rad per controlled joint)`` of each usable ``joint_reference``
+    (named, or unnamed with one position per controlled joint)."""
+    refs: List[Tuple[int, Tuple[float, ...]]] = []
+    for t, m in ref:
+        if len(m.position) != len(m.name) and not (len(m.name) == 0 and len(m.position) == k):
+            continue
+        idx = sel.index(m) if len(m.name) else tuple(range(k))
+        if idx is not None:
+            refs.append((t, tuple(float(m.position[i]) for i in idx)))
+    return refs
+
+
+class _Events:
+    """What the manager reported, on the stamp clock (s): the running instant, the target names,
+    the instants the waypoints were reached and the payload was picked up, and the trace's kind."""
+
+    def __init__(self, statuses: List[Tuple[float, dict]], payload: List[Tuple[int, object]], clock: _Clock,
+                 stamp: np.ndarray, k: int) -> None:
+        self.t_running = next((t for t, st in statuses if st.get("state") == "running"), None)
+        # the manager reports its time origin as a joint-state stamp: exact, no clock mapping needed
+        t0_stamp = next((float(st["t0_stamp_s"]) for _, st in statuses
+                         if isinstance(st.get("t0_stamp_s"), (int, float))), None)
+        if t0_stamp is not None:
+            self.t_running = t0_stamp
+        self.names, reached = _status_names(statuses)
+        span = (stamp[0] - 1e-6, stamp[-1] + 1e-6)
+        if t0_stamp is not None:
+            self.t_reached = {n: t0_stamp + rep for n, (rep, _) in reached.items()}
+        else:
+            self.t_reached = {n: (rep if span[0] <= rep <= span[1] else mapped)
+                              for n, (rep, mapped) in reached.items()}
+        self.t_payload = None
+        for t, m in payload:
+            f = m.force
+            if abs(f.x) + abs(f.y) + abs(f.z) > 0.0:
+                self.t_payload = float(clock(t))
+                break
+        space = next((st["waypoint_space"] for _, st in statuses if isinstance(st.get("waypoint_space"), str)), None)
+        self.payload_link = next((st["payload_link"] for _, st in statuses
+                                  if isinstance(st.get("payload_link"), str)), None)
+        self.cartesian = k == 2 and space in (None, "cartesian")
+
+    def window(self, window: str, stamp: np.ndarray) -> Tuple[float, float]:
+        """``(t_start, t_stop)`` of the module docstring's ``window`` rule, stamp clock (s)."""
+        if window == "run":
+            t_start = self.t_running if self.t_running is not None else float(stamp[0])
+            t_stop = max(self.t_reached.values()) if self.t_reached else float(stamp[-1])
+            return t_start, t_stop
+        return float(stamp[0]), float(stamp[-1])
+
+
+def _sample_grid(grid: str, meas: _Measured, cs_t: np.ndarray, t_start: float, t_stop: float
+                 ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The grid times (s) and ``q``, ``q_dot``, ``tau`` on them (joint_states rows, or interpolated
+    at the ``controller_state`` times)."""
+    stamp, k = meas.stamp, meas.q.shape[1]
+    if grid == "joint_states":
+        keep = (stamp >= t_start - 1e-9) & (stamp <= t_stop + 1e-9)
+        return stamp[keep], meas.q[keep], meas.qd[keep], meas.eff[keep]
+    keep = (cs_t >= max(t_start, stamp[0]) - 1e-9) & (cs_t <= min(t_stop, stamp[-1]) + 1e-9)
+    tg = cs_t[keep]
+
+    def interp(a: np.ndarray) -> np.ndarray:
+        return np.column_stack([np.interp(tg, stamp, a[:, j]) for j in range(k)])
+
+    return tg, interp(meas.q), interp(meas.qd), interp(meas.eff)
+
+
+def _hold(times: np.ndarray, tg: np.ndarray) -> np.ndarray:
+    """Index of the latest message at or before each grid time (-1: none yet)."""
+    return np.searchsorted(times, tg + 1e-12, side="right") - 1
+
+
+def _held_fields(states: List[Tuple[int, Dict[str, np.ndarray]]], k_cs: np.ndarray, k: int
+                 ) -> Tuple[np.ndarray, Dict[str, np.ndarray]]:
+    """The modes (-1: unknown) and the float fields of ``controller_state`` held on the grid."""
+    size = k_cs.size
+    nan_k = np.full(k, math.nan)
+
+    def field_of(name: str, default: np.ndarray) -> np.ndarray:
+        if not states:
+            return np.tile(default, (size, 1))
+        stacked = np.array([s.get(name, default) for _, s in states], dtype=float).reshape(-1, k)
+        out = stacked[np.maximum(k_cs, 0)]
+        out[k_cs < 0] = default
+        return out
+
+    mode = field_of("mode", np.full(k, -1.0))
+    mode = np.where(np.isfinite(mode), mode, -1).astype(int)
+    cols = {f: field_of(f, nan_k) for f in ("sigma_r", "sigma_c1", "sigma_c2", "l_upper", "l_lower",
+                                             "eta_upper", "eta_lower", "tau")}
+    return mode, cols
+
+
+def _waypoints(refs: List[Tuple[int, Tuple[float, ...]]], names: List[str], cartesian: bool
+               ) -> Tuple[List[str], List[Tuple[float, ...]]]:
+    """The waypoint names (the start first) and the targets: one per distinct reference."""
+    targets: List[Tuple[float, ...]] = []
+    for _, qr in refs:
+        if not targets or max(abs(a - b) for a, b in zip(qr, targets[-1])) > 1e-9:
+            targets.append(qr)
+    target_names = list(names[: len(targets)])
+    for i in range(len(target_names), len(targets)):
+        target_names.append(chr(ord("B") + i))
+    first = target_names[0] if target_names else "B"
+    start_name = START_NAME
+    if cartesian and len(first) == 1 and first.isalpha() and first not in "Aa":
+        start_name = chr(ord(first) - 1)
+    return [start_name] + target_names, targets
+
+
 def read_trace(bag_path: PathLike, grid: str = "joint_states", window: str = "run",
                model: TwoLinkParams = TwoLinkParams(), namespace: Optional[str] = None) -> Trace:
     """Rebuild a :class:`Trace` of N joints from a bag; see the module docstring for the joint
@@ -240,136 +405,37 @@ def read_trace(bag_path: PathLike, grid: str = "joint_states", window: str = "ru
         raise ValueError(f"grid must be 'joint_states' or 'controller_state', got {grid!r}")
     if window not in ("run", "all"):
         raise ValueError(f"window must be 'run' or 'all', got {window!r}")
-    with Reader(os.fspath(bag_path)) as reader:
-        topics = list(reader.topics)
-        js_all = _read(reader, _pick(topics, "joint_states", namespace))
-        cs = _read(reader, _pick(topics, "controller_state", namespace))
-        ref = _read(reader, _pick(topics, "joint_reference", namespace))
-        pay = _read(reader, _pick(topics, "payload", namespace))
-        status = _read(reader, _pick(topics, "manager_status", namespace))
-        diags = _read(reader, "/diagnostics" if "/diagnostics" in topics else None)
-
-    statuses_raw: List[Tuple[int, dict]] = []
-    for t, m in status:
-        try:
-            st = json.loads(m.data)
-        except ValueError:
-            continue
-        if isinstance(st, dict):
-            statuses_raw.append((t, st))
-    joints = _controlled_joints([(0.0, st) for _, st in statuses_raw], ref, diags, js_all)
+    bag = _Topics(bag_path, namespace)
+    statuses_raw = bag.statuses()
+    joints = _controlled_joints([(0.0, st) for _, st in statuses_raw], bag.joint_reference, bag.diagnostics,
+                                bag.joint_states)
     k = len(joints)
     sel = _Selector(joints)
-    js = []
-    for t, m in js_all:
-        idx = sel.index(m)
-        if idx is not None and len(m.position) == len(m.name):
-            js.append((t, m, idx))
-    if not js:
-        raise ValueError(f"{os.fspath(bag_path)!r} has no joint_states with positions of the joints {joints}")
-    recv = np.array([t for t, _, _ in js], dtype=np.int64)
-    stamp = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m, _ in js])
-    if not np.all(np.diff(stamp) >= 0.0) or np.all(stamp == stamp[0]):
-        stamp = (recv - recv[0]) * 1e-9  # unstamped or non-monotonic: fall back to the receive time
-    clock = _Clock(recv, stamp)
-    q = np.array([sel.pick(m.position, i, len(m.name)) for _, m, i in js]).reshape(-1, k)
-    qd = np.array([sel.pick(m.velocity, i, len(m.name)) for _, m, i in js]).reshape(-1, k)
-    eff = np.array([sel.pick(m.effort, i, len(m.name)) for _, m, i in js]).reshape(-1, k)
+    meas = _Measured(bag.joint_states, sel, bag_path)
+    stamp, clock = meas.stamp, meas.clock
 
-    states = [(t, s) for t, s in ((t, _state_matrix(m, k)) for t, m in cs) if s is not None]
-    if cs and not states:
+    states = [(t, s) for t, s in ((t, _state_matrix(m, k)) for t, m in bag.controller_state) if s is not None]
+    if bag.controller_state and not states:
         warnings.warn(f"controller_state of {os.fspath(bag_path)!r} does not have one row per joint of {joints}: "
                       "bounds, manifolds and modes left out", stacklevel=2)
     cs_t = clock(np.array([t for t, _ in states], dtype=np.int64)) if states else np.zeros(0)
-    refs: List[Tuple[int, Tuple[float, ...]]] = []
-    for t, m in ref:
-        if len(m.position) != len(m.name) and not (len(m.name) == 0 and len(m.position) == k):
-            continue
-        idx = sel.index(m) if len(m.name) else tuple(range(k))
-        if idx is not None:
-            refs.append((t, tuple(float(m.position[i]) for i in idx)))
+    refs = _references(bag.joint_reference, sel, k)
     ref_t = clock(np.array([t for t, _ in refs], dtype=np.int64)) if refs else np.zeros(0)
-    statuses = [(float(clock(t)), st) for t, st in statuses_raw]
+    events = _Events([(float(clock(t)), st) for t, st in statuses_raw], bag.payload, clock, stamp, k)
+    cartesian = events.cartesian
+    t_start, t_stop = events.window(window, stamp)
 
-    # events, still on the stamp clock
-    t_running = next((t for t, st in statuses if st.get("state") == "running"), None)
-    # the manager reports its time origin as a joint-state stamp: exact, no clock mapping needed
-    t0_stamp = next((float(st["t0_stamp_s"]) for _, st in statuses
-                     if isinstance(st.get("t0_stamp_s"), (int, float))), None)
-    if t0_stamp is not None:
-        t_running = t0_stamp
-    names, reached = _status_names(statuses)
-    span = (stamp[0] - 1e-6, stamp[-1] + 1e-6)
-    if t0_stamp is not None:
-        t_reached = {n: t0_stamp + rep for n, (rep, _) in reached.items()}
-    else:
-        t_reached = {n: (rep if span[0] <= rep <= span[1] else mapped) for n, (rep, mapped) in reached.items()}
-    t_payload = None
-    for t, m in pay:
-        f = m.force
-        if abs(f.x) + abs(f.y) + abs(f.z) > 0.0:
-            t_payload = float(clock(t))
-            break
-    space = next((st["waypoint_space"] for _, st in statuses if isinstance(st.get("waypoint_space"), str)), None)
-    payload_link = next((st["payload_link"] for _, st in statuses if isinstance(st.get("payload_link"), str)), None)
-    cartesian = k == 2 and space in (None, "cartesian")
-
-    if window == "run":
-        t_start = t_running if t_running is not None else float(stamp[0])
-        t_stop = max(t_reached.values()) if t_reached else float(stamp[-1])
-    else:
-        t_start, t_stop = float(stamp[0]), float(stamp[-1])
-
-    # the sample grid
-    if grid == "joint_states":
-        keep = (stamp >= t_start - 1e-9) & (stamp <= t_stop + 1e-9)
-        tg = stamp[keep]
-        qg, qdg, effg = q[keep], qd[keep], eff[keep]
-    else:
-        keep = (cs_t >= max(t_start, stamp[0]) - 1e-9) & (cs_t <= min(t_stop, stamp[-1]) + 1e-9)
-        tg = cs_t[keep]
-        interp = lambda a: np.column_stack([np.interp(tg, stamp, a[:, j]) for j in range(k)])  # noqa: E731
-        qg, qdg, effg = interp(q), interp(qd), interp(eff)
+    tg, qg, qdg, effg = _sample_grid(grid, meas, cs_t, t_start, t_stop)
     if tg.size == 0:
         raise ValueError(f"no samples between t = {t_start} s and {t_stop} s in {os.fspath(bag_path)!r}")
-
-    def hold(times: np.ndarray) -> np.ndarray:
-        """Index of the latest message at or before each grid time (-1: none yet)."""
-        return np.searchsorted(times, tg + 1e-12, side="right") - 1
-
-    nan_k = np.full(k, math.nan)
-    k_cs = hold(cs_t)
-    k_ref = hold(ref_t)
-
-    def field_of(name: str, default: np.ndarray) -> np.ndarray:
-        if not states:
-            return np.tile(default, (tg.size, 1))
-        stacked = np.array([s.get(name, default) for _, s in states], dtype=float).reshape(-1, k)
-        out = stacked[np.maximum(k_cs, 0)]
-        out[k_cs < 0] = default
-        return out
-
-    mode = field_of("mode", np.full(k, -1.0))
-    mode = np.where(np.isfinite(mode), mode, -1).astype(int)
-    cols = {f: field_of(f, nan_k) for f in ("sigma_r", "sigma_c1", "sigma_c2", "l_upper", "l_lower",
-                                             "eta_upper", "eta_lower", "tau")}
+    mode, cols = _held_fields(states, _hold(cs_t, tg), k)
     if not np.any(np.isfinite(effg)):
         effg = cols["tau"]  # no effort in joint_states: use the commanded torque
-    w = np.array([refs[i][1] if i >= 0 else tuple(nan_k) for i in k_ref]).reshape(-1, k)
+    nan_k = tuple(np.full(k, math.nan))
+    w = np.array([refs[i][1] if i >= 0 else nan_k for i in _hold(ref_t, tg)]).reshape(-1, k)
 
     # waypoints: the start = measured position at t_start, then one per distinct reference
-    targets: List[Tuple[float, ...]] = []
-    for _, qr in refs:
-        if not targets or max(abs(a - b) for a, b in zip(qr, targets[-1])) > 1e-9:
-            targets.append(qr)
-    target_names = list(names[: len(targets)])
-    for i in range(len(target_names), len(targets)):
-        target_names.append(chr(ord("B") + i))
-    first = target_names[0] if target_names else "B"
-    start_name = START_NAME
-    if cartesian and len(first) == 1 and first.isalpha() and first not in "Aa":
-        start_name = chr(ord(first) - 1)
-    wp_names = [start_name] + target_names
+    wp_names, targets = _waypoints(refs, events.names, cartesian)
     start_q = tuple(float(v) for v in qg[0])
     if cartesian:
         wp_xy = [forward_kinematics(start_q[0], start_q[1], model)] + [forward_kinematics(a, b, model)
@@ -377,7 +443,7 @@ def read_trace(bag_path: PathLike, grid: str = "joint_states", window: str = "ru
         trace = Trace.empty(wp_names, wp_xy, joint_names=joints, waypoint_q=[start_q] + targets)
     else:
         trace = Trace.empty(wp_names, [], joint_names=joints, waypoint_q=[start_q] + targets)
-    trace.payload_link = payload_link
+    trace.payload_link = events.payload_link
     t0 = t_start if window == "run" else float(stamp[0])
     tl = (tg - t0).tolist()
     rows = {name: [tuple(r) for r in a.tolist()] for name, a in (
@@ -389,8 +455,8 @@ def read_trace(bag_path: PathLike, grid: str = "joint_states", window: str = "ru
         trace.append(tl[i], qi, rows["qd"][i], rows["w"][i], rows["l_upper"][i], rows["l_lower"][i],
                      rows["eta_upper"][i], rows["eta_lower"][i], rows["tau"][i], modes[i],
                      rows["sigma_r"][i], rows["sigma_c1"][i], rows["sigma_c2"][i], ee)
-    trace.t_payload = None if t_payload is None else t_payload - t0
-    trace.t_waypoints = {n: t - t0 for n, t in t_reached.items()}
+    trace.t_payload = None if events.t_payload is None else events.t_payload - t0
+    trace.t_waypoints = {n: t - t0 for n, t in events.t_reached.items()}
     return trace
 
 
@@ -399,107 +465,3 @@ def robot_description(bag_path: PathLike, namespace: Optional[str] = None) -> Op
     with Reader(os.fspath(bag_path)) as reader:
         msgs = _read(reader, _pick(list(reader.topics), "robot_description", namespace))
     return msgs[-1][1].data if msgs else None
-
-
-def write_trace_bag(trace: Trace, bag_path: PathLike, t0_ns: int = 1_700_000_000_000_000_000,
-                    controller_decimation: int = 1, namespace: str = "",
-                    extra_joints: Sequence[str] = (), robot_description: Optional[str] = None) -> Dict[str, int]:
-    """Write ``trace`` as the topics of a ROS run (docs/topics.md layouts) into a new MCAP bag.
-
-    For replaying an offline run in Foxglove/PlotJuggler and for testing :func:`read_trace`.
-    Joints: ``trace.joint_names``, or ``joint1`` .. ``jointN``.  ``joint_states`` are stamped with
-    the trace time and carry ``extra_joints`` first (position, velocity, effort 0: a gripper's
-    joints that a reader must skip); every message's receive time is ``t0_ns + t``;
-    ``controller_state`` (N rows of :data:`STATE_FIELDS`) is written every
-    ``controller_decimation`` samples; ``manager_status`` is written at ``running``, at each
-    waypoint reached and at ``done``, with the joints, the waypoint space (``cartesian`` for the
-    paper's trace, else ``joint``) and the payload link; ``robot_description`` (a URDF), if
-    given, once at the start.  Returns the messages written per topic.
-    """
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
-    if len(trace) == 0:
-        raise ValueError("the trace has no samples")
-    if controller_decimation < 1:
-        raise ValueError(f"controller_decimation must be >= 1, got {controller_decimation!r}")
-    ts = _typestore()
-    T = ts.types
-    Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
-    JointState, F64 = T["sensor_msgs/msg/JointState"], T["std_msgs/msg/Float64MultiArray"]
-    Layout, Dim = T["std_msgs/msg/MultiArrayLayout"], T["std_msgs/msg/MultiArrayDimension"]
-    String, Wrench, Vector3 = T["std_msgs/msg/String"], T["geometry_msgs/msg/Wrench"], T["geometry_msgs/msg/Vector3"]
-    prefix = "/" + namespace.strip("/") if namespace.strip("/") else ""
-    n = trace.n_joints
-    names = list(trace.joint_names) if trace.joint_names else [f"joint{j + 1}" for j in range(n)]
-    extra = [str(e) for e in extra_joints]
-    state_names = extra + names
-    zeros = [0.0] * len(extra)
-    cartesian = trace.is_paper_two_link
-    k_fields = len(STATE_FIELDS)
-    layout = Layout(dim=[Dim(label="joint", size=n, stride=n * k_fields),
-                         Dim(label=",".join(STATE_FIELDS), size=k_fields, stride=1)], data_offset=0)
-    counts: Dict[str, int] = {}
-    with Writer(os.fspath(bag_path), version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        conns = {}
-        for topic, msgtype in (("joint_states", "sensor_msgs/msg/JointState"),
-                               ("controller_state", "std_msgs/msg/Float64MultiArray"),
-                               ("joint_reference", "sensor_msgs/msg/JointState"),
-                               ("payload", "geometry_msgs/msg/Wrench"),
-                               ("manager_status", "std_msgs/msg/String")):
-            conns[topic] = (writer.add_connection(f"{prefix}/{topic}", msgtype, typestore=ts), msgtype)
-            counts[f"{prefix}/{topic}"] = 0
-
-        def put(topic: str, t_s: float, msg: object) -> None:
-            conn, msgtype = conns[topic]
-            writer.write(conn, t0_ns + int(round(t_s * 1e9)), ts.serialize_cdr(msg, msgtype))
-            counts[f"{prefix}/{topic}"] += 1
-
-        def status(state: str, t_s: float, reached: Dict[str, float], active: str) -> None:
-            put("manager_status", t_s, String(data=json.dumps(
-                {"state": state, "active": active, "reached": reached, "t_s": t_s, "joints": names,
-                 "waypoint_space": "cartesian" if cartesian else "joint", "payload_link": trace.payload_link})))
-
-        def array(values: Sequence[float]) -> np.ndarray:
-            return np.array(list(zeros) + list(values), dtype=float)
-
-        if robot_description is not None:
-            conn = writer.add_connection(f"{prefix}/robot_description", "std_msgs/msg/String", typestore=ts)
-            writer.write(conn, t0_ns + int(round(trace.t[0] * 1e9)),
-                         ts.serialize_cdr(String(data=robot_description), "std_msgs/msg/String"))
-            counts[f"{prefix}/robot_description"] = 1
-        targets = trace.waypoint_names[1:]
-        events = sorted(trace.t_waypoints.items(), key=lambda kv: kv[1])
-        reached: Dict[str, float] = {}
-        status("running", trace.t[0], {}, targets[0] if targets else "")
-        last_w = None
-        payload_done = False
-        marker = (0.0, -1.0, 0.0) if cartesian else (0.0, 0.0, -1.0)  # any non-zero force
-        for k, t in enumerate(trace.t):
-            while events and events[0][1] <= t:
-                name, tw = events.pop(0)
-                reached[name] = tw
-                nxt = [w for w in targets if w not in reached]
-                status("done" if not nxt else "running", tw, dict(reached), nxt[0] if nxt else name)
-            if trace.t_payload is not None and not payload_done and trace.t_payload <= t:
-                put("payload", trace.t_payload, Wrench(force=Vector3(x=marker[0], y=marker[1], z=marker[2]),
-                                                       torque=Vector3(x=0.0, y=0.0, z=0.0)))
-                payload_done = True
-            if trace.w[k] != last_w:
-                last_w = trace.w[k]
-                put("joint_reference", t, JointState(
-                    header=Header(stamp=Time(sec=0, nanosec=0), frame_id=""), name=names,
-                    position=np.array(trace.w[k], dtype=float), velocity=np.zeros(0), effort=np.zeros(0)))
-            sec = int(math.floor(t))
-            put("joint_states", t, JointState(
-                header=Header(stamp=Time(sec=sec, nanosec=int(round((t - sec) * 1e9))), frame_id=""),
-                name=state_names, position=array(trace.q[k]), velocity=array(trace.q_dot[k]),
-                effort=array(trace.tau[k])))
-            if k % controller_decimation == 0:
-                rows = [[trace.mode[k][j], trace.sigma_r[k][j], trace.sigma_c1[k][j], trace.sigma_c2[k][j],
-                         trace.l_upper[k][j], trace.l_lower[k][j], trace.eta_upper[k][j], trace.eta_lower[k][j],
-                         0.0, trace.tau[k][j]] for j in range(n)]
-                put("controller_state", t, F64(layout=layout, data=np.array(rows, dtype=float).ravel()))
-        for name, tw in events:  # reached after the last sample
-            reached[name] = tw
-            status("done", tw, dict(reached), name)
-    return counts
