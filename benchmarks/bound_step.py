@@ -38,8 +38,8 @@ from constrained_smc_ros.core.controller import ConstrainedController
 from constrained_smc_ros.models.two_link import TwoLinkModel  # noqa: E402
 from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams  # noqa: E402
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams  # noqa: E402
-from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S, PAPER_WAYPOINTS# noqa: E402
-from constrained_smc_ros.core.sequencers import make_waypoints# noqa: E402
+from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S, PAPER_WAYPOINTS  # noqa: E402
+from constrained_smc_ros.core.sequencers import make_waypoints  # noqa: E402
 from sim_node.plants.two_link import FrictionParams, TwoLinkPlant  # noqa: E402
 
 #: bound before the step (rad/s).  With the paper gains and Gamma = 1 the tracking law alone

@@ -51,8 +51,8 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from constrained_smc_ros.core.robustness import (KT_ERROR_RATIO, KT_WARN_RATIO, Uncertainty,  # noqa: E402
-                                            gains_for_model, nominal_terms, sample_configurations)
+from constrained_smc_ros.core.gain_check import KT_ERROR_RATIO, KT_WARN_RATIO, gains_for_model  # noqa: E402
+from constrained_smc_ros.core.robustness import Uncertainty, nominal_terms, sample_configurations  # noqa: E402
 from sim_node.loops.arm import ArmScenario, build_controller, build_parser, build_plant, run_arm  # noqa: E402
 from sim_node.loops.arm import scenario_from_args  # noqa: E402
 

@@ -1,23 +1,19 @@
-"""Robustness a user can state: channel bounds (eq. 8) from uncertainty in the user's units, and a
-start-up check of the resulting gains.
+"""Robustness a user can state: channel bounds (eq. 8) from uncertainty in the user's units.
 
 Under computed torque (eq. 62, general form) with the nominal ``M^``, ``C^``, ``g^`` and the
 friction the model knows, each joint is a channel ``qdd_j = Psi_j + Gamma_jj nu_j`` of Algorithm 1.
 :func:`derive_channel_bounds` turns a stated :class:`Uncertainty` (a relative error of the link
 masses and inertias, an unknown Coulomb and viscous friction per joint in N m and N m s/rad, an
 unannounced payload in kg) into per-joint ``Psi_M``, ``Gamma_m``, ``Gamma_M``, maximised over
-sampled configurations and the whole velocity box.  :func:`check_gains` tests the resulting gains
-against the two ceilings of a sampled, torque-limited controller: the input over one period
-``k_r T`` against the margin ``l - eta``, and the estimated peak torque against the effort limits.
-The derivation is in ``docs/theory.md`` ("Robustness a user can state"), and the limits of the
-preset arms in ``docs/robustness.md``.
+sampled configurations and the whole velocity box.  The start-up check of the resulting gains is
+:mod:`constrained_smc_ros.core.gain_check`.  The derivation is in ``docs/theory.md`` ("Robustness
+a user can state"), and the limits of the preset arms in ``docs/robustness.md``.
 
 Units: rad, rad/s, rad/s^2, N m, N m s/rad, kg, kg m^2, s.  Plain Python and numpy; no ROS.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple, Union
@@ -31,10 +27,6 @@ from constrained_smc_ros.core.paper import GRAVITY_M_S2
 from constrained_smc_ros.core.smc import SmcParams
 
 _SQRT2 = math.sqrt(2.0)
-#: Standard gravity, m/s^2: the weight of a payload when the model does not say its gravity.
-#: ``k_r T / margin`` above which :func:`check_gains` reports "error" and "warn".
-KT_ERROR_RATIO = 1.0
-KT_WARN_RATIO = 0.75
 _FIXED_POINT_ITERATIONS = 200
 _FIXED_POINT_RTOL = 1e-9
 
@@ -99,29 +91,6 @@ class ChannelBounds:
     gamma_max: float
 
 
-@dataclass(frozen=True)
-class GainCheck:
-    """Result of the start-up check for one joint.
-
-    Attributes:
-        joint: the joint's name.
-        k_r: rad/s^2, eq. (20).
-        k_period_over_margin: ``k_r T / margin_j``: the input over one period against ``l - eta``.
-        peak_torque_nm: estimate of the largest commanded ``|tau_j|`` over the samples, N m.
-        effort_limit_nm: N m; ``inf`` = none.
-        level: ``"ok"``, ``"warn"`` or ``"error"``.
-        message: one line a user can act on (``""`` if ok).
-    """
-
-    joint: str
-    k_r: float
-    k_period_over_margin: float
-    peak_torque_nm: float
-    effort_limit_nm: float
-    level: str
-    message: str
-
-
 # -- sampling ------------------------------------------------------------------------------------
 
 def sample_configurations(model: RobotModel, n: int = 64, seed: int = 0,
@@ -152,7 +121,8 @@ def sample_configurations(model: RobotModel, n: int = 64, seed: int = 0,
 
 # -- what the nominal model gives at one configuration -------------------------------------------
 
-def _velocity_box(model: RobotModel, velocity_limits: Sequence[float]) -> np.ndarray:
+def velocity_box(model: RobotModel, velocity_limits: Sequence[float]) -> np.ndarray:
+    """The velocity limits as a per-joint array, rad/s; ``ValueError`` unless finite and >= 0."""
     v = np.array(per_joint("velocity_limits", list(velocity_limits), model.nv), dtype=float)
     if not np.all(np.isfinite(v)) or np.any(v < 0.0):
         raise ValueError("velocity_limits must be finite and >= 0 (rad/s) for every joint: the Coriolis "
@@ -165,7 +135,7 @@ def _armature(model: RobotModel) -> np.ndarray:
     return np.array(getattr(model, "armature", (0.0,) * model.nv), dtype=float)
 
 
-def _known_friction(model: RobotModel) -> Tuple[np.ndarray, np.ndarray, bool]:
+def known_friction(model: RobotModel) -> Tuple[np.ndarray, np.ndarray, bool]:
     """``(damping N m s/rad, Coulomb N m, compensated)`` of the model's description (URDF)."""
     n = model.nv
     damping = np.array(getattr(model, "damping", (0.0,) * n), dtype=float)
@@ -193,7 +163,7 @@ def coriolis_bound(model: RobotModel, q: Sequence[float], velocity_limits: Seque
     ``|C qdot| <= sum_i |A_i| + sum_{i<k} |B_ik|`` for every ``qdot`` in the box.
     """
     n = model.nv
-    v = _velocity_box(model, velocity_limits)
+    v = velocity_box(model, velocity_limits)
     qv = list(q)
     zero = [0.0] * n
     tau0 = np.array(model.computed_torque(qv, zero, zero))
@@ -215,7 +185,8 @@ def coriolis_bound(model: RobotModel, q: Sequence[float], velocity_limits: Seque
 @dataclass(frozen=True)
 class NominalTerms:
     """What the nominal model gives at the samples, stacked (first axis: the sample), computed once
-    by :func:`nominal_terms` and shared by :func:`derive_channel_bounds` and :func:`check_gains`.
+    by :func:`nominal_terms` and shared by :func:`derive_channel_bounds` and
+    :func:`~constrained_smc_ros.core.gain_check.check_gains`.
 
     Attributes:
         velocity_limits: rad/s per joint, the box the Coriolis bound covers.
@@ -245,7 +216,7 @@ def nominal_terms(model: RobotModel, velocity_limits: Sequence[float], samples: 
                   payload_link: Optional[str] = None) -> NominalTerms:
     """The nominal quantities of :class:`NominalTerms` at every sample (configurations in rad)."""
     n = model.nv
-    v = _velocity_box(model, velocity_limits)
+    v = velocity_box(model, velocity_limits)
     if not samples:
         raise ValueError("samples must hold at least one configuration")
     a = _armature(model)
@@ -279,22 +250,22 @@ def nominal_terms(model: RobotModel, velocity_limits: Sequence[float], samples: 
         coriolis=np.array(coriolis), payload_arm=np.array(arms) if has_arm else None)
 
 
-def _matching_terms(model: RobotModel, velocity_limits: Sequence[float], samples: Sequence[Sequence[float]],
+def matching_terms(model: RobotModel, velocity_limits: Sequence[float], samples: Sequence[Sequence[float]],
                     terms: Optional[NominalTerms], payload_link: Optional[str] = None,
                     check_link: bool = False) -> NominalTerms:
     """``terms``, checked against the call's velocity limits and samples (and payload link when
     ``check_link``), or computed when ``None``."""
     if terms is None:
         return nominal_terms(model, velocity_limits, samples, payload_link)
-    v = tuple(float(x) for x in _velocity_box(model, velocity_limits))
+    v = tuple(float(x) for x in velocity_box(model, velocity_limits))
     if (terms.velocity_limits != v or len(terms.mass) != len(samples)
             or (check_link and terms.payload_link != payload_link)):
         raise ValueError("terms were computed for other velocity limits, payload link or samples")
     return terms
 
 
-def _k_r(psi: np.ndarray, gamma_min: np.ndarray, params: Sequence[SmcParams]) -> np.ndarray:
-    """Eq. (20) per joint with ``Psi_M = psi``, rad/s^2."""
+def k_r_eq20(psi: np.ndarray, gamma_min: np.ndarray, params: Sequence[SmcParams]) -> np.ndarray:
+    """Eq. (20) per joint with ``Psi_M = psi`` (rad/s^2) and ``Gamma_m = gamma_min``, rad/s^2."""
     return np.array([(p.mu_r + s * _SQRT2) / (g * _SQRT2) + p.eta_dot_max / g
                      for s, g, p in zip(psi, gamma_min, params)])
 
@@ -332,11 +303,11 @@ def derive_channel_bounds(model: RobotModel, unc: Uncertainty, velocity_limits: 
     """
     n = model.nv
     eps = float(unc.mass_error)
-    v = _velocity_box(model, velocity_limits)
-    t = _matching_terms(model, velocity_limits, samples, terms, unc.payload_link, unc.payload_kg > 0.0)
+    v = velocity_box(model, velocity_limits)
+    t = matching_terms(model, velocity_limits, samples, terms, unc.payload_link, unc.payload_kg > 0.0)
     friction = np.array(per_joint("joint_friction_nm", unc.joint_friction_nm, n), dtype=float)
     damping = np.array(per_joint("joint_damping_nm_s", unc.joint_damping_nm_s, n), dtype=float)
-    known_d, known_f, compensated = _known_friction(model)
+    known_d, known_f, compensated = known_friction(model)
     # What the model compensates is known, up to the smooth sign of its Coulomb term (|residual|
     # <= F_known); what it does not compensate is as unknown as the stated friction.
     friction = friction + known_f
@@ -375,10 +346,10 @@ def derive_channel_bounds(model: RobotModel, unc: Uncertainty, velocity_limits: 
     else:
         params = per_joint("base", SmcParams() if base is None else base, n)
         psi = np.max(drift, axis=0)
-        nu = _k_r(psi, gamma_min, params)
+        nu = k_r_eq20(psi, gamma_min, params)
         for _ in range(_FIXED_POINT_ITERATIONS):
             psi = psi_for(nu)
-            nu_next = _k_r(psi, gamma_min, params)
+            nu_next = k_r_eq20(psi, gamma_min, params)
             done = np.all(np.abs(nu_next - nu) <= _FIXED_POINT_RTOL * (1.0 + np.abs(nu)))
             nu = nu_next
             if done:
@@ -398,112 +369,3 @@ def params_from_uncertainty(base: SmcParams, bounds: Sequence[ChannelBounds]) ->
                       gamma_max=b.gamma_max, eta_dot_max=base.eta_dot_max, eta_min=base.eta_min,
                       mu_a=base.mu_a, a0=base.a0, eps_r=base.eps_r, eps_b=base.eps_b, eps_c=base.eps_c,
                       eps_q=base.eps_q) for b in bounds]
-
-
-# -- the start-up check ----------------------------------------------------------------------------
-
-def peak_torques(model: RobotModel, nu_max: Sequence[float], velocity_limits: Sequence[float],
-                 samples: Sequence[Sequence[float]], terms: Optional[NominalTerms] = None) -> List[float]:
-    """Estimate of the largest commanded ``|tau_j|``, N m: the largest over the samples of
-    ``|g_j| + sum_k |M^_jk| nu_max_k + max |C qdot|_j + D_j v_j + F_j`` (the friction the model
-    compensates), the velocity over the box ``|qdot_i| <= v_i``."""
-    n = model.nv
-    v = _velocity_box(model, velocity_limits)
-    t = _matching_terms(model, velocity_limits, samples, terms)
-    nu = np.array(per_joint("nu_max", list(nu_max), n), dtype=float)
-    known_d, known_f, compensated = _known_friction(model)
-    friction = (known_d * v + known_f) if compensated else np.zeros(n)
-    peak = np.max(t.gravity + np.abs(t.mass) @ nu + t.coriolis, axis=0) + friction
-    return [float(x) for x in peak]
-
-
-def check_gains(model: RobotModel, params: "SmcParams | Sequence[SmcParams]", margin_rad_s: PerJoint,
-                period_s: float, velocity_limits: Sequence[float], samples: Sequence[Sequence[float]],
-                effort_limits: Optional[Sequence[float]] = None,
-                terms: Optional[NominalTerms] = None) -> List[GainCheck]:
-    """Start-up check of the gains: ``k_r T`` under the margin ``l - eta`` ("error" above 1, "warn"
-    above 0.75) and the estimated peak torque (:func:`peak_torques`, ``nu_max = k_r``) inside the
-    effort limits ("warn": the controller saturates there and the guarantee holds only while the
-    demand stays inside).
-
-    Args:
-        model: the nominal model.
-        params: one ``SmcParams`` or one per joint.
-        margin_rad_s: ``l - eta`` of eq. (66), rad/s: one value or one per joint.
-        period_s: the control period ``T``, s.
-        velocity_limits: rad/s per joint (finite).
-        samples: configurations (rad).
-        effort_limits: N m per joint (``inf`` = none); default ``model.effort_limits``.
-        terms: :func:`nominal_terms` of the same velocity limits and samples (computed when ``None``).
-    """
-    n = model.nv
-    plist = per_joint("params", params, n)
-    margins = [float(m) for m in per_joint("margin_rad_s", margin_rad_s, n)]
-    if not all(math.isfinite(m) and m > 0.0 for m in margins):
-        raise ValueError(f"margin_rad_s must be > 0, got {margin_rad_s!r}")
-    if not (isinstance(period_s, (int, float)) and math.isfinite(period_s) and period_s > 0.0):
-        raise ValueError(f"period_s must be > 0, got {period_s!r}")
-    limits = [float(x) for x in (model.effort_limits if effort_limits is None
-                                 else per_joint("effort_limits", list(effort_limits), n))]
-    k_r = [p.k_r for p in plist]
-    peaks = peak_torques(model, k_r, velocity_limits, samples, terms)
-    out = []
-    for j, name in enumerate(model.joint_names):
-        p, m, kr = plist[j], margins[j], k_r[j]
-        ratio = kr * period_s / m
-        notes = []
-        level = "ok"
-        if ratio > KT_WARN_RATIO:
-            level = "error" if ratio > KT_ERROR_RATIO else "warn"
-            verdict = ("the sampled law cannot hold the bound" if level == "error" else
-                       f"above {KT_WARN_RATIO:g} of it, little room for a late sample")
-            floor = _k_r(np.zeros(1), np.array([p.gamma_min]), [p])[0]
-            rate_hz = kr / (KT_WARN_RATIO * m)
-            target = KT_WARN_RATIO * m / period_s
-            notes.append(
-                f"k_r T = {kr:.1f} rad/s^2 x {period_s * 1e3:g} ms = {kr * period_s:.4f} rad/s is {ratio:.2f} x "
-                f"the margin l - eta = {m:.4f} rad/s ({verdict}): raise the rate to >= {rate_hz:.0f} Hz, "
-                f"widen the margin to >= {kr * period_s / KT_WARN_RATIO:.4f} rad/s, or lower k_r below "
-                f"{target:.1f} rad/s^2 (now psi_max {p.psi_max:.3g} rad/s^2, gamma_min {p.gamma_min:.3g}, "
-                f"eta_dot_max {p.eta_dot_max:g} rad/s^2; psi_max 0 would give {floor:.1f}): lower the stated "
-                "uncertainty, add the drive's armature, or narrow the velocity bounds")
-        if peaks[j] > limits[j]:
-            level = "error" if level == "error" else "warn"
-            notes.append(
-                f"estimated peak torque {peaks[j]:.1f} N m exceeds the effort limit {limits[j]:g} N m: the "
-                "controller saturates there and the guarantee holds only while the demand stays inside; "
-                "lower k_r (the stated uncertainty, eta_dot_max) or narrow the velocity bounds")
-        message = f"{name}: " + "; ".join(notes) if notes else ""
-        out.append(GainCheck(name, kr, ratio, peaks[j], limits[j], level, message))
-    return out
-
-
-def gains_for_model(model: RobotModel, params: Sequence[SmcParams], unc: Uncertainty, derive: bool,
-                    margin_rad_s: PerJoint, period_s: float, velocity_limits: Sequence[float],
-                    samples: Sequence[Sequence[float]], terms: Optional[NominalTerms] = None,
-                    effort_limits: Optional[Sequence[float]] = None,
-                    keep: Sequence[Tuple[int, str]] = (), check: str = "refuse") -> Tuple[List[SmcParams], List[GainCheck]]:
-    """What the controller node and the offline runs do at start-up, in one place.
-
-    With ``derive``, each joint's ``psi_max``, ``gamma_min``, ``gamma_max`` come from
-    :func:`derive_channel_bounds` (except the ``(joint index, field)`` pairs in ``keep``, which
-    the user set); then :func:`check_gains` runs unless ``check == "off"``.
-
-    Raises:
-        ValueError: ``check == "refuse"`` and a joint's check is an error (the messages, joined).
-    """
-    smc = list(params)
-    if derive:
-        bounds = derive_channel_bounds(model, unc, velocity_limits, samples, base=smc, terms=terms)
-        kept = set(keep)
-        for j, b in enumerate(bounds):
-            changes = {k: getattr(b, k) for k in ("psi_max", "gamma_min", "gamma_max") if (j, k) not in kept}
-            smc[j] = dataclasses.replace(smc[j], **changes)
-    if check not in ("refuse", "warn", "off"):
-        raise ValueError(f"check must be refuse, warn or off, got {check!r}")
-    checks = [] if check == "off" else check_gains(model, smc, margin_rad_s, period_s, velocity_limits, samples,
-                                                    effort_limits=effort_limits, terms=terms)
-    errors = [c.message for c in checks if c.level == "error"]
-    if errors and check == "refuse":
-        raise ValueError("robustness check (robustness_check: refuse): " + " | ".join(errors))
-    return smc, checks

@@ -4,8 +4,9 @@ The controller (:mod:`constrained_smc_ros.core.controller`) runs one Algorithm 1
 and maps the virtual inputs ``nu`` (rad/s^2) to torques by computed torque, the general form
 of eq. (62): ``tau = M(q) nu + C(q, qdot) qdot + g(q)`` (N m), plus whatever the model knows of
 its joint friction.  A model has a fixed joint order (the controller's ``joints``, the command
-order), per-joint limits from its description, and the few terms the robustness check
-(:mod:`constrained_smc_ros.core.robustness`) needs.
+order), per-joint limits from its description, and the few terms the robustness derivation
+(:mod:`constrained_smc_ros.core.robustness`) and the start-up check
+(:mod:`constrained_smc_ros.core.gain_check`) need.
 
 Units: rad (m for a prismatic joint), rad/s, rad/s^2, N m (N), kg m^2.
 """

@@ -73,7 +73,8 @@ from constrained_smc_ros.ros.node_common import (
 )
 from constrained_smc_ros.parameters.shared import (ARM_DEFAULTS, MODEL_DEFAULTS, SMC_DEFAULTS, SMC_DESCRIPTIONS, effort_saturation, model_from_values,
                      smc_from_values, uncertainty_from_values, velocity_ceiling)
-from constrained_smc_ros.core.robustness import gains_for_model, nominal_terms, sample_configurations
+from constrained_smc_ros.core.gain_check import gains_for_model
+from constrained_smc_ros.core.robustness import nominal_terms, sample_configurations
 from constrained_smc_ros.core.smc import MODE_NAMES
 from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S
 
@@ -401,7 +402,7 @@ class ConstrainedSmcController(LifecycleNode):
 
     def _robust_params(self, cfg, model: RobotModel):
         """Per-joint gains (derived from ``uncertainty.*`` if asked) and the start-up check of
-        :mod:`constrained_smc_ros.core.robustness`; ``ValueError`` if the check refuses them."""
+        :mod:`constrained_smc_ros.core.gain_check`; ``ValueError`` if the check refuses them."""
         ceiling = tuple(velocity_ceiling(cfg["maxv"], model)[0])
         key = (ceiling, cfg["samples"], cfg["unc"].payload_link)
         if self._terms is None or self._terms[0] != key:

@@ -29,7 +29,8 @@ from constrained_smc_ros.core.controller import ConstrainedController
 from constrained_smc_ros.parameters.shared import (ARM_DEFAULTS, SMC_DEFAULTS, effort_saturation, per_joint_values,
                                         smc_from_values, uncertainty_from_values, velocity_ceiling)
 from constrained_smc_ros.models.presets import PRESET_URDFS, preset_urdf
-from constrained_smc_ros.core.robustness import gains_for_model, nominal_terms, sample_configurations
+from constrained_smc_ros.core.gain_check import gains_for_model
+from constrained_smc_ros.core.robustness import nominal_terms, sample_configurations
 from constrained_smc_ros.analysis.trace import Trace
 from constrained_smc_ros.core.paper import DEG, GRAVITY_M_S2
 from constrained_smc_ros.core.sequencers import JointSpaceSequencer, JointSpaceTask

@@ -22,7 +22,7 @@ from constrained_smc_ros.core.bound_sender import (
 from constrained_smc_ros.core.bounds import BoundArbiter, follow_bound
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 from constrained_smc_ros.core.funnel import funnel_bound, funnel_bound_curvature, funnel_bound_rate
-from constrained_smc_ros.core.paper import DEG, PAPER_FUNNEL_A_C, PAPER_WAYPOINTS
+from constrained_smc_ros.core.paper import PAPER_FUNNEL_A_C, PAPER_WAYPOINTS
 from constrained_smc_ros.core.sequencers import WaypointSequencer, make_waypoints
 
 P = SendOnDeltaParams()  # heartbeat 20 ms, tolerance 2 mrad/s, latency 1 ms

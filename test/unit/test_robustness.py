@@ -1,5 +1,6 @@
-"""Tests of constrained_smc_ros.core.robustness: channel bounds from a stated uncertainty, and the
-start-up check of the gains (docs/theory.md, "Robustness a user can state").
+"""Tests of constrained_smc_ros.core.robustness (channel bounds from a stated uncertainty) and
+constrained_smc_ros.core.gain_check (the start-up check of the gains); docs/theory.md, "Robustness
+a user can state".
 
 The derivation is checked against "true" robots: the same URDF with every link's mass and inertia
 scaled by ``1 + delta``, unknown friction applied as a torque and an unannounced payload as a force
@@ -20,9 +21,16 @@ import pytest
 from constrained_smc_ros.models import two_link_equations as tl
 from constrained_smc_ros.models.base import RobotModel
 from constrained_smc_ros.models.two_link import TwoLinkModel
-from constrained_smc_ros.core.robustness import (ChannelBounds, Uncertainty, check_gains, coriolis_bound,
-                                            derive_channel_bounds, nominal_terms, params_from_uncertainty,
-                                            sample_configurations)
+from constrained_smc_ros.core.gain_check import check_gains
+from constrained_smc_ros.core.robustness import (
+    ChannelBounds,
+    Uncertainty,
+    coriolis_bound,
+    derive_channel_bounds,
+    nominal_terms,
+    params_from_uncertainty,
+    sample_configurations,
+)
 from constrained_smc_ros.core.smc import SmcParams
 from constrained_smc_ros.core.funnel import funnel_bound
 from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S, PAPER_WAYPOINTS
