@@ -32,9 +32,38 @@ No ROS and no I/O in this module; times are seconds on any monotonic clock.
 from __future__ import annotations
 
 import math
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
 
-BoundSet = Tuple[List[float], List[float], Optional[List[float]], Optional[List[float]]]
+
+class Bounds(NamedTuple):
+    """The velocity bounds of every joint at one instant, in joint order, as positive magnitudes:
+    joint ``j`` may move with ``-lower[j] < q_dot_j < upper[j]``."""
+
+    upper: List[float]
+    """upper bound ``l`` per joint, rad/s"""
+    lower: List[float]
+    """magnitude of the lower bound per joint, rad/s"""
+    upper_dot: List[float]
+    """time derivative of ``upper`` per joint, rad/s^2"""
+    lower_dot: List[float]
+    """time derivative of ``lower`` per joint, rad/s^2"""
+
+
+class BoundMessage(NamedTuple):
+    """A decoded bound message (:func:`parse_bounds`): the fields of :class:`Bounds`, with
+    ``upper_dot`` and ``lower_dot`` ``None`` when the message carries no rates (N or 2N layout)."""
+
+    upper: List[float]
+    """rad/s per joint"""
+    lower: List[float]
+    """magnitude, rad/s per joint"""
+    upper_dot: Optional[List[float]]
+    """rad/s^2 per joint, or None"""
+    lower_dot: Optional[List[float]]
+    """rad/s^2 per joint, or None"""
+
+
+_new_bounds = tuple.__new__  # Bounds(...) without the keyword-argument handling of NamedTuple.__new__
 
 
 def _parse_2n(data: Sequence[float], n_joints: int) -> Optional[Tuple[List[float], Optional[List[float]]]]:
@@ -67,7 +96,7 @@ def _parse_2n(data: Sequence[float], n_joints: int) -> Optional[Tuple[List[float
     return bounds, rates
 
 
-def parse_bounds(data: Sequence[float], n_joints: int) -> Optional[BoundSet]:
+def parse_bounds(data: Sequence[float], n_joints: int) -> Optional[BoundMessage]:
     """Decode a bound message; ``None`` means clear.  Raises ``ValueError`` with the reason."""
     parsed = _parse_2n(data, n_joints)
     if parsed is None:
@@ -75,8 +104,8 @@ def parse_bounds(data: Sequence[float], n_joints: int) -> Optional[BoundSet]:
     bounds, rates = parsed
     upper, lower = bounds[:n_joints], bounds[n_joints:]
     if rates is None:
-        return upper, lower, None, None
-    return upper, lower, rates[:n_joints], rates[n_joints:]
+        return BoundMessage(upper, lower, None, None)
+    return BoundMessage(upper, lower, rates[:n_joints], rates[n_joints:])
 
 
 def follow_bound(bound: float, rate: float, lag_s: float) -> float:
@@ -110,7 +139,7 @@ class _Source:
 
 
 class BoundArbiter:
-    """Merges bound sources into per-joint ``(upper, lower, upper_dot, lower_dot)``.
+    """Merges bound sources into the per-joint :class:`Bounds` the controller obeys.
 
     Args:
         n_joints: number of joints.
@@ -226,9 +255,8 @@ class BoundArbiter:
         r = self._rising
         return [w + " (rising)" if r >> i & 1 else w for i, w in enumerate(self._who)]
 
-    def effective(self, t_s: float, data_time: Optional[float] = None
-                  ) -> Tuple[List[float], List[float], List[float], List[float]]:
-        """The bounds to obey at ``t_s``: ``(upper, lower, upper_dot, lower_dot)`` per joint.
+    def effective(self, t_s: float, data_time: Optional[float] = None) -> Bounds:
+        """The bounds to obey at ``t_s``, per joint: :class:`Bounds` ``(upper, lower, upper_dot, lower_dot)``.
 
         ``data_time``: the newest measurement's time, on the clock given to :meth:`update`."""
         m = 2 * self.n
@@ -281,4 +309,4 @@ class BoundArbiter:
         self._who = limiting  # names only; `limiting` adds " (rising)" when read
         self._rising = rising
         n = self.n
-        return target[:n], target[n:], rate[:n], rate[n:]
+        return _new_bounds(Bounds, (target[:n], target[n:], rate[:n], rate[n:]))

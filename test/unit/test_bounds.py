@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from constrained_smc_ros.core.bounds import BoundArbiter, parse_bounds
+from constrained_smc_ros.core.bounds import BoundArbiter, BoundMessage, Bounds, parse_bounds
 
 ETA_DOT_MAX = 6.0
 
@@ -37,6 +37,18 @@ def test_parse_layouts() -> None:
 def test_parse_rejects(data: list, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         parse_bounds(data, 2)
+
+
+def test_named_bounds_unpack_as_four_lists() -> None:
+    a = arb()
+    a.update("a", 0.0, [0.5, 0.6, 0.7, 0.8, 0.1, -0.2, 0.3, -0.4])
+    eff = a.effective(0.0)
+    assert type(eff) is Bounds and eff._fields == ("upper", "lower", "upper_dot", "lower_dot")
+    up, lo, upd, lod = eff
+    assert (eff.upper, eff.lower, eff.upper_dot, eff.lower_dot) == (up, lo, upd, lod)
+    assert eff.lower == [0.7, 0.8] and eff.lower_dot == [0.3, -0.4]
+    msg = parse_bounds([0.5, 0.6], 2)
+    assert type(msg) is BoundMessage and msg.upper_dot is None and msg.lower == [0.5, 0.6]
 
 
 def test_no_source_gives_ceiling() -> None:
