@@ -15,6 +15,7 @@ from array import array
 from typing import List, Optional, Sequence, Tuple
 
 from constrained_smc_ros.core import compiled
+from constrained_smc_ros.core.checks import per_joint, positive_values
 from constrained_smc_ros.models import RobotModel
 from constrained_smc_ros.core.smc import LawOutput, SmcParams, law_step
 from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S
@@ -34,22 +35,6 @@ def manifold_offset(bound_rad_s: float, margin_rad_s: float, eta_floor_rad_s: fl
     if bound_rad_s > eta_floor_rad_s:
         return eta_floor_rad_s, True
     return 0.5 * bound_rad_s, True
-
-
-def per_joint(name: str, value: "object | Sequence[object]", n: int) -> tuple:
-    """One value for every joint, or exactly ``n`` values (``ValueError`` otherwise)."""
-    if isinstance(value, (list, tuple)):
-        if len(value) != n:
-            raise ValueError(f"{name} must be one value or {n} (one per joint), got {len(value)}")
-        return tuple(value)
-    return (value,) * n
-
-
-def _positive(name: str, values: Sequence[float]) -> Tuple[float, ...]:
-    out = tuple(float(v) for v in values)
-    if not all(math.isfinite(v) and v > 0.0 for v in out):
-        raise ValueError(f"{name} must be > 0, got {list(values)!r}")
-    return out
 
 
 class ConstrainedController:
@@ -89,7 +74,7 @@ class ConstrainedController:
         fast = compiled.ALGORITHM1 if use_compiled is not False else None
         self._compiled = fast.channels_step if fast is not None else None
         self.set_params(params)
-        self.margin = _positive("margin_rad_s", per_joint("margin_rad_s", margin_rad_s, n))
+        self.margin = positive_values("margin_rad_s", per_joint("margin_rad_s", margin_rad_s, n))
         if eta_floor_rad_s is not None:
             if not (math.isfinite(eta_floor_rad_s) and eta_floor_rad_s > 0.0):
                 raise ValueError(f"eta_floor_rad_s must be > 0, got {eta_floor_rad_s!r}")
@@ -138,7 +123,7 @@ class ConstrainedController:
 
     def set_margin(self, margin_rad_s: "float | Sequence[float]") -> None:
         """Set ``l - eta`` of eq. (66), rad/s (one value or one per joint)."""
-        self.margin = _positive("margin_rad_s", per_joint("margin_rad_s", margin_rad_s, self.n_joints))
+        self.margin = positive_values("margin_rad_s", per_joint("margin_rad_s", margin_rad_s, self.n_joints))
         self._update_channels()
 
     def _update_channels(self) -> None:

@@ -17,7 +17,7 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from constrained_smc_ros.core.controller import per_joint
+from constrained_smc_ros.core.checks import per_joint
 from constrained_smc_ros.core.robustness import (
     NominalTerms,
     PerJoint,

@@ -20,7 +20,7 @@ from typing import List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from constrained_smc_ros.core.controller import per_joint
+from constrained_smc_ros.core.checks import non_negative, per_joint
 from constrained_smc_ros.models import RobotModel
 from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.core.paper import GRAVITY_M_S2
@@ -31,12 +31,6 @@ _FIXED_POINT_ITERATIONS = 200
 _FIXED_POINT_RTOL = 1e-9
 
 PerJoint = Union[float, Sequence[float]]
-
-
-def _finite_non_negative(name: str, value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0.0:
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -61,7 +55,7 @@ class Uncertainty:
     payload_link: Optional[str] = None
 
     def __post_init__(self) -> None:
-        eps = _finite_non_negative("mass_error", self.mass_error)
+        eps = non_negative("mass_error", self.mass_error)
         if eps >= 1.0:
             raise ValueError(f"mass_error must be < 1 (a relative error), got {self.mass_error!r}")
         for name in ("joint_friction_nm", "joint_damping_nm_s"):
@@ -70,8 +64,8 @@ class Uncertainty:
             if not values:
                 raise ValueError(f"{name} must be one value or one per joint, got {value!r}")
             for v in values:
-                _finite_non_negative(name, v)
-        _finite_non_negative("payload_kg", self.payload_kg)
+                non_negative(name, v)
+        non_negative("payload_kg", self.payload_kg)
         if self.payload_link is not None and not (isinstance(self.payload_link, str) and self.payload_link):
             raise ValueError(f"payload_link must be a link name or None, got {self.payload_link!r}")
 

@@ -27,6 +27,8 @@ import math
 from dataclasses import dataclass, field
 from typing import NamedTuple, Optional, Tuple
 
+from constrained_smc_ros.core.checks import non_negative, positive
+
 #: Active law: tracking (eq. 32), upper constraint c1 (eq. 33, s = +1), lower constraint c2 (s = -1).
 MODE_TRACKING = 0
 MODE_C1 = 1
@@ -38,24 +40,6 @@ _SQRT2 = math.sqrt(2.0)
 #: Boundary layers of the smooth sign approximations used by the offline run, the nodes and
 #: config/two_link.yaml; chosen by the sweep in docs/eps_sweep.md (the paper gives none).
 DEFAULT_EPS = {"eps_r": 0.05, "eps_b": 0.1, "eps_c": 0.005, "eps_q": 0.1}
-
-
-def _check_positive(name: str, value: float) -> None:
-    if not isinstance(value, (int, float)) or isinstance(value, bool):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if value <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-
-
-def _check_non_negative(name: str, value: float) -> None:
-    if not isinstance(value, (int, float)) or isinstance(value, bool):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if value < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
 
 
 def min_a0(eta_dot_max: float, eta_min: float, mu_a: float) -> float:
@@ -101,9 +85,9 @@ class SmcParams:
 
     def __post_init__(self) -> None:
         for name in ("mu_r", "mu_c", "gamma_min", "gamma_max", "eta_dot_max", "eta_min", "mu_a"):
-            _check_positive(name, getattr(self, name))
+            positive(name, getattr(self, name))
         for name in ("psi_max", "eps_r", "eps_b", "eps_c", "eps_q"):
-            _check_non_negative(name, getattr(self, name))
+            non_negative(name, getattr(self, name))
         if self.gamma_min > self.gamma_max:
             raise ValueError(
                 f"gamma_min must be <= gamma_max (eq. 8), got gamma_min={self.gamma_min!r} "
@@ -113,7 +97,7 @@ class SmcParams:
         if self.a0 is None:
             object.__setattr__(self, "a0", lowest)
         else:
-            _check_positive("a0", self.a0)
+            positive("a0", self.a0)
             if self.a0 < lowest * (1.0 - 1e-12):
                 raise ValueError(
                     f"a0 must be >= eta_dot_max/eta_min + mu_a = {lowest!r} (eq. 15), got {self.a0!r}"

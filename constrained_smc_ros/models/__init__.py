@@ -3,6 +3,6 @@
 
 No ROS and no I/O in this package."""
 
-from constrained_smc_ros.models.base import RobotModel, check_vector, solve_spd
+from constrained_smc_ros.models.base import RobotModel, solve_spd
 
-__all__ = ["RobotModel", "check_vector", "solve_spd"]
+__all__ = ["RobotModel", "solve_spd"]

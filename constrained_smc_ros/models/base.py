@@ -18,22 +18,6 @@ from abc import ABC, abstractmethod
 from typing import List, Optional, Sequence, Tuple
 
 
-def check_vector(name: str, values: Sequence[float], n: int, positive: bool = False,
-                 non_negative: bool = False) -> Tuple[float, ...]:
-    """``values`` as a tuple of ``n`` finite floats, or ``ValueError`` naming ``name``."""
-    try:
-        out = tuple(float(v) for v in values)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be {n} numbers, got {values!r}") from None
-    if len(out) != n or not all(math.isfinite(v) for v in out):
-        raise ValueError(f"{name} must be {n} finite numbers, got {list(values)!r}")
-    if positive and not all(v > 0.0 for v in out):
-        raise ValueError(f"{name} must be > 0, got {list(out)}")
-    if non_negative and not all(v >= 0.0 for v in out):
-        raise ValueError(f"{name} must be >= 0, got {list(out)}")
-    return out
-
-
 def solve_spd(m: Sequence[Sequence[float]], b: Sequence[float]) -> List[float]:
     """``x`` with ``m x = b`` for a symmetric positive definite ``m`` (Cholesky, plain floats).
 

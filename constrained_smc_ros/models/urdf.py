@@ -22,7 +22,8 @@ import numpy as np
 import pinocchio as pin
 
 from constrained_smc_ros.core import compiled
-from constrained_smc_ros.models.base import RobotModel, check_vector
+from constrained_smc_ros.core.checks import vector
+from constrained_smc_ros.models.base import RobotModel
 
 INF = math.inf
 #: writes q, qdot, nu into the one buffer rnea reads (a plain copy; None: numpy's slice assignment)
@@ -87,9 +88,9 @@ class UrdfModel(RobotModel):
         self._full = full
         self.joint_names = tuple(names)
         self.locked_joint_names = tuple(n for n in known if n not in names)
-        self.armature = (check_vector("armature", [armature] * len(names), len(names), non_negative=True)
+        self.armature = (vector("armature", [armature] * len(names), len(names), non_negative=True)
                          if isinstance(armature, (int, float)) else
-                         check_vector("armature", armature, len(names), non_negative=True))
+                         vector("armature", armature, len(names), non_negative=True))
         self.compensate_friction = bool(compensate_friction)
         self.friction_eps = float(friction_eps)
         self.payload_link: Optional[str] = None
@@ -162,7 +163,7 @@ class UrdfModel(RobotModel):
     def set_payload(self, link: Optional[str], force_world_n: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
         """A force ``F`` (N, world frame) at the origin of ``link``: ``-J^T F`` is added to the
         torque (the model knows it).  ``link=None`` or a zero force removes it."""
-        f = check_vector("payload force", force_world_n, 3)
+        f = vector("payload force", force_world_n, 3)
         if link is None or not any(f):
             self.payload_link, self._payload_force, self._frame = link, (0.0, 0.0, 0.0), None
             return

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
+from constrained_smc_ros.core.checks import per_joint_values
 from constrained_smc_ros.models import RobotModel
 from constrained_smc_ros.core.robustness import Uncertainty
 from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
@@ -88,23 +89,6 @@ ARM_DEFAULTS: Dict[str, Any] = {
     "uncertainty.samples": 256,
     "robustness_check": "refuse",
 }
-
-
-def per_joint_values(name: str, value: Any, n: int, minimum: float = 0.0, strict: bool = True) -> List[float]:
-    """One number for every joint, or ``n`` numbers (one per joint), each finite and ``> minimum``
-    (``>= minimum`` unless ``strict``); ``ValueError`` naming the parameter otherwise."""
-    try:
-        values = [float(v) for v in (value if isinstance(value, (list, tuple)) else [value])]
-    except (TypeError, ValueError):
-        raise ValueError(f"parameter '{name}' must be numbers, got {value!r}") from None
-    if len(values) == 1:
-        values = values * n
-    ok = all(math.isfinite(v) and (v > minimum if strict else v >= minimum) for v in values)
-    if len(values) != n or not ok:
-        rule = (">" if strict else ">=") + f" {minimum:g}"
-        raise ValueError(f"parameter '{name}' must be one value or {n} (one per joint), each {rule}, "
-                         f"got {value!r}")
-    return values
 
 
 def uncertainty_from_values(values: Mapping[str, Any], n: int) -> Uncertainty:
