@@ -50,12 +50,12 @@ velocities):
 * ``heartbeat``: ``heartbeat_s`` of stamps or of wall time since the last message, well inside
   the controller's ``velocity_bounds_timeout`` (0.1 s), after which it would fall back;
 * ``every_state``: send-on-delta is off (:class:`FunnelStream` with ``enabled=False``): the
-  analytic funnel and its rate at every state, as before.
+  analytic funnel and its rate at every state.
 
 What this does not cover: a message that reaches the controller later than ``latency_s`` of
 stamps after its state (the manager starved for longer) is followed from a later stamp, above
-the model by ``|r|`` times the excess lag, as every message of the former every-state stream
-was; a curvature that changes within one period more than the guard absorbs; and so the first
+the model by ``|r|`` times the excess lag, as every message of the every-state stream is;
+a curvature that changes within one period more than the guard absorbs; and so the first
 milliseconds of a motion from rest, where no acceleration is known until the first moving state
 (above the truth by ``|l_ddot| ((lag + 1) T)^2 / 2`` minus the guard, T the period, while
 ``|qdot|`` is still far below ``l``).  Noisy velocities (a real robot's) make the measured
@@ -222,8 +222,7 @@ class FunnelStream:
     :meth:`on_state` gives, per joint state, the 4N message data (upper, lower, their rates; the
     funnel is symmetric) or None when nothing needs to be sent.
 
-    ``enabled`` False: the analytic funnel and its rate at every state (the former behaviour, for
-    comparison)."""
+    ``enabled`` False: the analytic funnel and its rate at every state (for comparison)."""
 
     def __init__(self, seq: Sequencer, params: SendOnDeltaParams, enabled: bool = True) -> None:
         self.seq = seq

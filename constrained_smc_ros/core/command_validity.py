@@ -31,12 +31,7 @@ rate ``-nu_j + Psi_j - ldot_c2``.  The hold is the smallest of these times over 
 both bounds, at most ``cap_s``, at least 0.  While the law tracks below its manifold the
 headroom is at least the margin, so the hold is at least ``margin / (k_r + Psi + eta_dot_max)``:
 1.3 ms at the paper's gains, more than one 1 ms period, and a command that arrives on time is
-not cut.
-
-Measured against a second rule (the hold from the prediction's instant, allowing for an early
-action in place of the command before; it lengthened the validity where ``nu`` changed little):
-that one let states over the bound through in the free-running runs with a 2 ms + 0..1 ms bus
-(docs/timing.md), this one did not; it was dropped.
+not cut.  docs/timing.md compares this rule with the alternatives.
 
 No ROS and no I/O in this module.  Units: rad/s, rad/s^2, s.
 """

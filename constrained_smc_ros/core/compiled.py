@@ -4,8 +4,8 @@
 double operations in the same order as the Python reference (:func:`smc.law_step` and the loop
 of :meth:`controller.ConstrainedController.step`), so both give the same torques bit for bit.
 It is built by ``tools/ensure_venv.sh`` (in the checkout) or by ``setup.py`` (``colcon build``,
-``pip install``); without a C compiler the package runs the Python reference, 3 to 4 times slower
-per step.  ``CSMC_PURE_PYTHON=1`` in the environment selects the Python reference.
+``pip install``); without a C compiler the package runs the Python reference (the same torques,
+more CPU per step).  ``CSMC_PURE_PYTHON=1`` in the environment selects the Python reference.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The 1 kHz streams' messages read straight from their serialized (CDR) bytes.
 
 rclpy builds a Python message object for every message it takes (a ``JointState``, its
-``Header``, ``Time`` and arrays; a ``Float64MultiArray`` with its layout): about a third of what
+``Header``, ``Time`` and arrays; a ``Float64MultiArray`` with its layout), a large part of what
 a 1 kHz stream costs a receiving node (docs/cpu_profile.md).  A raw subscription hands the
 callback the serialized bytes instead, and this module takes from them what the nodes use:
 

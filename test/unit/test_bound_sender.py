@@ -265,13 +265,13 @@ def test_offline_scenario_the_controllers_bound_never_exceeds_the_funnel(offline
 
 
 def test_offline_scenario_finishes_as_fast_as_with_bounds_at_every_state(offline_runs) -> None:
-    """Within 10 ms (0.1 %) of the every-state stream to C, B likewise."""
+    """Within 10 ms of the every-state stream to C, B likewise."""
     off, on = offline_runs[(False, 0)], offline_runs[(True, 0)]
     assert abs(on["t_c_s"] - off["t_c_s"]) <= 0.010 and abs(on["t_b_s"] - off["t_b_s"]) <= 0.010
 
 
 def test_offline_scenario_every_state_stream_is_above_the_funnel_when_late(offline_runs) -> None:
-    """What the allowance buys: the former stream, taken one period late, leaves the controller
+    """What the allowance buys: the every-state stream, taken one period late, leaves the controller
     above the funnel by |l_dot| T (milli-rad/s)."""
     assert offline_runs[(False, 1)]["worst_excess_after_start_rad_s"] > 1e-3
     assert offline_runs[(True, 1)]["worst_excess_after_start_rad_s"] < 0.0

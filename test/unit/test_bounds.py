@@ -232,7 +232,7 @@ def test_a_bound_received_before_any_measurement_is_not_extrapolated() -> None:
     assert a.effective(0.01, data_time=5.0)[0] == pytest.approx([1.0, 1.0])
 
 
-# -- expected sources (issue 9): a bound not heard yet is never "no bound" ---------------------------
+# -- expected sources: a bound not heard yet is never "no bound" ---------------------------
 def test_an_expected_source_counts_as_the_fallback_until_its_first_valid_message() -> None:
     a = arb(fallback=0.3)
     a.expect("a", True)

@@ -207,7 +207,7 @@ def test_plot_run_arguments(tmp_path) -> None:
     assert plot_run.main([str(tmp_path / "missing_bag"), "--out", str(tmp_path / "f.png")]) == 2
 
 
-# ---------------------------------------------------------------- N joints (issue 10)
+# ---------------------------------------------------------------- N joints
 
 PANDA_URDF = (Path(sys.prefix) / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" /
               "site-packages" / "cmeel.prefix" / "share" / "example-robot-data" / "robots" /

@@ -258,7 +258,7 @@ def test_recorder_refuses_an_existing_bag_path(node_env, tmp_path: Path) -> None
         rec.close()
 
 
-# ---------------------------------------------------------------- N joints (issue 10)
+# ---------------------------------------------------------------- N joints
 
 
 def _copy_bag(src: Path, dst: Path, drop: Sequence[str]) -> None:

@@ -45,7 +45,7 @@ UR5 = (ROBOTS / "ur_description" / "urdf" / "ur5_robot.urdf").read_text()
 PANDA_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
 UR5_JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
               "wrist_3_joint"]
-ISSUE = Uncertainty(mass_error=0.1, joint_friction_nm=0.1, joint_damping_nm_s=0.1, payload_kg=0.0)
+STATED = Uncertainty(mass_error=0.1, joint_friction_nm=0.1, joint_damping_nm_s=0.1, payload_kg=0.0)
 
 
 def scaled_urdf(xml: str, factor: float) -> str:
@@ -168,9 +168,9 @@ def test_gamma_range_is_the_link_share_and_armature_narrows_it() -> None:
     """Gamma_jj in [1/(1 + eps l_j), 1/(1 - eps l_j)], l_j = link share of M^_jj: the eigenvalue
     range [1/(1+eps), 1/(1-eps)] without armature, narrower where the armature dominates."""
     samples = sample_configurations(UrdfModel(PANDA, PANDA_JOINTS), 8)
-    bare = derive_channel_bounds(UrdfModel(PANDA, PANDA_JOINTS), ISSUE, [2.0] * 7, samples)
+    bare = derive_channel_bounds(UrdfModel(PANDA, PANDA_JOINTS), STATED, [2.0] * 7, samples)
     assert all(b.gamma_min == pytest.approx(1 / 1.1) and b.gamma_max == pytest.approx(1 / 0.9) for b in bare)
-    geared = derive_channel_bounds(UrdfModel(PANDA, PANDA_JOINTS, armature=0.1), ISSUE, [2.0] * 7, samples)
+    geared = derive_channel_bounds(UrdfModel(PANDA, PANDA_JOINTS, armature=0.1), STATED, [2.0] * 7, samples)
     assert geared[6].gamma_min > 0.99 and geared[6].gamma_max < 1.01  # wrist: M^_77 ~ 0.1 + 0.003
     assert all(g.psi_max < b.psi_max for g, b in zip(geared, bare))
 
@@ -181,18 +181,18 @@ def test_terms_state_unknown_friction_and_reuse() -> None:
     samples = sample_configurations(TwoLinkModel(), 4)
     panda_s = sample_configurations(UrdfModel(PANDA, PANDA_JOINTS), 4)
     v = [2.0] * 7
-    comp = derive_channel_bounds(UrdfModel(PANDA, PANDA_JOINTS, armature=0.1), ISSUE, v, panda_s)
+    comp = derive_channel_bounds(UrdfModel(PANDA, PANDA_JOINTS, armature=0.1), STATED, v, panda_s)
     raw = derive_channel_bounds(UrdfModel(PANDA, PANDA_JOINTS, armature=0.1, compensate_friction=False),
-                                ISSUE, v, panda_s)
+                                STATED, v, panda_s)
     assert all(r.psi_max > c.psi_max for r, c in zip(raw, comp))  # + 0.003 N m s/rad x 2 rad/s per joint
     model = TwoLinkModel()
     terms = nominal_terms(model, (1.0, 1.0), samples)
-    assert derive_channel_bounds(model, ISSUE, (1.0, 1.0), samples, terms=terms) == \
-        derive_channel_bounds(model, ISSUE, (1.0, 1.0), samples)
+    assert derive_channel_bounds(model, STATED, (1.0, 1.0), samples, terms=terms) == \
+        derive_channel_bounds(model, STATED, (1.0, 1.0), samples)
     with pytest.raises(ValueError, match="terms were computed"):
-        derive_channel_bounds(model, ISSUE, (2.0, 1.0), samples, terms=terms)
+        derive_channel_bounds(model, STATED, (2.0, 1.0), samples, terms=terms)
     with pytest.raises(ValueError, match="velocity_limits"):
-        derive_channel_bounds(model, ISSUE, (math.inf, 1.0), samples)
+        derive_channel_bounds(model, STATED, (math.inf, 1.0), samples)
 
 
 def _two_link_funnel_limits() -> List[float]:
@@ -339,15 +339,15 @@ def test_peak_torque_above_the_effort_limit_warns() -> None:
     assert both[0].level == "error" and "margin" in both[0].message and "effort limit" in both[0].message
 
 
-def test_panda_at_the_issues_mismatch() -> None:
-    """With the drives' armature (0.1 kg m^2) the issue's mismatch fits 1 kHz on every joint of the
+def test_panda_at_the_stated_mismatch() -> None:
+    """With the drives' armature (0.1 kg m^2) the stated mismatch fits 1 kHz on every joint of the
     Panda; with the bare URDF (armature 0) the wrist's few 1e-3 kg m^2 make it an error."""
     geared = UrdfModel(PANDA, PANDA_JOINTS, armature=0.1)
     samples = sample_configurations(geared, 32)
     v = geared.velocity_limits
     for armature, worst in ((0.1, "warn"), (0.0, "error")):
         model = UrdfModel(PANDA, PANDA_JOINTS, armature=armature)
-        params = params_from_uncertainty(SmcParams(), derive_channel_bounds(model, ISSUE, v, samples))
+        params = params_from_uncertainty(SmcParams(), derive_channel_bounds(model, STATED, v, samples))
         checks = check_gains(model, params, PAPER_MARGIN_RAD_S, 1e-3, v, samples)
         levels = {c.level for c in checks}
         assert worst in levels and (armature == 0.0 or "error" not in levels)

@@ -219,10 +219,9 @@ def test_resolved_law_never_violates() -> None:
 
 
 def test_typo_a_gamma_m_in_both_branches_breaks_eq17() -> None:
-    """Eq. (32) as printed (Gamma_m when b < 0): (17) fails for a large share of tracking states.
-
-    Measured: 41 % of the random tracking states of this test (b < 0, where Gamma = Gamma_M gives
-    a0 |y_dot sigma_r| (Gamma/Gamma_m - 1) > 0 on the left of (17), beating the margin)."""
+    """Eq. (32) as printed (Gamma_m when b < 0): (17) fails for more than 30 % of the random
+    tracking states (b < 0, where Gamma = Gamma_M gives a0 |y_dot sigma_r| (Gamma/Gamma_m - 1) > 0
+    on the left of (17), beating the margin)."""
     p = SmcParams()
     share = _violation_share(p, lambda *a: algorithm1(*a, typo_a=True), _tracking(p))
     assert share > 0.3
@@ -230,7 +229,7 @@ def test_typo_a_gamma_m_in_both_branches_breaks_eq17() -> None:
 
 def test_typo_b_plus_q_and_gamma_m_breaks_eq23() -> None:
     """Eq. (34) as printed (+q_s, Gamma_m in both branches): (23) fails for a large share of
-    constrained states (measured 51 %: the states with eta_dot < 0, where the printed law adds
+    constrained states (more than 40 %: the states with eta_dot < 0, where the printed law adds
     |eta_dot| (1 + Gamma/Gamma_m) > 0 to the left of (23) instead of cancelling -eta_dot)."""
     p = SmcParams()
     share = _violation_share(p, lambda *a: algorithm1(*a, typo_b_sign=True, typo_b_gamma=True), _constrained(p))
@@ -238,7 +237,7 @@ def test_typo_b_plus_q_and_gamma_m_breaks_eq23() -> None:
 
 
 def test_typo_b_each_half_alone_breaks_eq23() -> None:
-    """Fixing only one half of typo (b) is not enough (measured: +q_s alone 51 %, Gamma_m alone 29 %)."""
+    """Fixing only one half of typo (b) is not enough: either half alone leaves (23) failing."""
     p = SmcParams()
     sign_only = _violation_share(p, lambda *a: algorithm1(*a, typo_b_sign=True), _constrained(p))
     gamma_only = _violation_share(p, lambda *a: algorithm1(*a, typo_b_gamma=True), _constrained(p))
