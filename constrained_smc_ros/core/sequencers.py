@@ -265,8 +265,10 @@ class WaypointSequencer(_FunnelSequencer):
 
 @dataclass(frozen=True)
 class JointSpaceTask:
-    """A joint-space waypoint file, checked: angles in rad, funnel ``a`` in deg/s per rad^2 and
-    ``b`` in deg/s (eq. 61), ``goals`` without the start."""
+    """A joint-space task, as a checked waypoint file gives it
+    (:func:`~constrained_smc_ros.formats.waypoint_file.parse_joint_waypoints`): angles in rad,
+    funnel ``a`` in deg/s per rad^2 and ``b`` in deg/s (eq. 61), ``goals`` without the start,
+    ``source`` the file's name for messages."""
 
     joints: Tuple[str, ...]
     start: Tuple[float, ...]
