@@ -9,12 +9,11 @@ import sys
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
-from rosutil import REPO, NodeProcess
-
 from constrained_smc_ros.core.funnel import funnel_bound
 from constrained_smc_ros.core.paper import PAPER_WAYPOINTS
 from constrained_smc_ros.core.sequencers import WaypointSequencer, make_waypoints
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
+from rosutil import REPO, NodeProcess
 
 MODEL = TwoLinkParams()
 WAYPOINTS = make_waypoints(PAPER_WAYPOINTS, MODEL)
@@ -73,6 +72,57 @@ def funnel_ratios(rows: Sequence[Tuple]) -> Tuple[List[float], List[str], List[T
         worst = [max(worst[0], r[0]), max(worst[1], r[1])]
         seq.update(stamp, (q1, q2))
     return worst, [n for n, _ in seq.reached], per_row
+
+
+def bag_joint_states(bag: Path, topic: str = "/joint_states") -> List[Tuple]:
+    """Every joint state of a bag as :func:`joint_state_row` rows, in recording order."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([Path(bag)]) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        return [joint_state_row(reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages(connections=conns)]
+
+
+def assert_bag_holds_every_state(bag: Path, ns: str = "") -> int:
+    """The bag's joint states have distinct stamps, and between the simulator's first status
+    after the bag's first state and its last status the bag holds exactly the states the simulator
+    says it published (its ``joint_states_published`` and ``last_joint_state_stamp_ns``).
+    Returns the number of joint states in that window."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([Path(bag)]) as reader:
+        conns = [c for c in reader.connections if c.topic == f"{ns}/joint_states"]
+        stamps = []
+        for c, _, raw in reader.messages(connections=conns):
+            st = reader.deserialize(raw, c.msgtype).header.stamp
+            stamps.append(st.sec * 1_000_000_000 + st.nanosec)
+        conns = [c for c in reader.connections if c.topic == f"{ns}/sim_status"]
+        statuses = [json.loads(reader.deserialize(raw, c.msgtype).data)
+                    for c, _, raw in reader.messages(connections=conns)]
+    assert stamps and len(set(stamps)) == len(stamps), f"{len(stamps) - len(set(stamps))} duplicate stamps"
+    marks = [(s["joint_states_published"], s["last_joint_state_stamp_ns"]) for s in statuses
+             if s.get("last_joint_state_stamp_ns") is not None and s["last_joint_state_stamp_ns"] >= stamps[0]]
+    assert len(marks) >= 2, f"{len(marks)} simulator statuses after the bag's first state"
+    (n_a, s_a), (n_b, s_b) = marks[0], marks[-1]
+    in_bag = sum(1 for t in stamps if s_a < t <= s_b)
+    assert in_bag == n_b - n_a, f"the simulator published {n_b - n_a} states between its statuses, the bag holds {in_bag}"
+    return in_bag
+
+
+def fifo_allowed() -> bool:
+    """Whether the launch scripts' ``--rt auto`` grants SCHED_FIFO here (their own test)."""
+    runtime = Path("/proc/sys/kernel/sched_rt_runtime_us")
+    if not runtime.exists() or runtime.read_text().strip() == "-1":
+        return False
+    return subprocess.run(["chrt", "-f", "10", "true"], capture_output=True).returncode == 0
+
+
+def assert_realtime_line(out: str) -> None:
+    """The run's real-time line says what the machine allows."""
+    if fifo_allowed():
+        assert "real-time: controller, simulator and manager at SCHED_FIFO priority 10, recorder 5" in out, out[:2000]
+    else:
+        assert "real-time: off: " in out, out[:2000]
 
 
 def read_summary(path: Path) -> Dict[str, object]:

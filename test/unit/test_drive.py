@@ -491,9 +491,6 @@ def _paper_loop_with_a_stall(stall_from_s: float, stall_s: float, until_s: float
     sends nothing.  Returns max |qdot_j| / l_j over every plant step (eq. 61), and the drive."""
     from constrained_smc_ros.core.bounds import BoundArbiter
     from constrained_smc_ros.core.controller import ConstrainedController
-    from constrained_smc_ros.models.two_link import TwoLinkModel
-    from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
-    from constrained_smc_ros.models.two_link_equations import TwoLinkParams
     from constrained_smc_ros.core.paper import (
         DEG,
         PAPER_FUNNEL_A_C,
@@ -503,6 +500,9 @@ def _paper_loop_with_a_stall(stall_from_s: float, stall_s: float, until_s: float
         PAPER_WAYPOINTS,
     )
     from constrained_smc_ros.core.sequencers import WaypointSequencer, make_waypoints
+    from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
+    from constrained_smc_ros.models.two_link import TwoLinkModel
+    from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 
     model = TwoLinkParams()
     waypoints = make_waypoints(PAPER_WAYPOINTS, model)

@@ -15,14 +15,13 @@ import pytest
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from constrained_smc_ros.core.controller_state import STATE_FIELDS
 from constrained_smc_ros.analysis.bag_reader import read_trace, topic_counts
 from constrained_smc_ros.analysis.bag_writer import write_trace_bag
-from constrained_smc_ros.ros.recorder_node import RECORDED_TOPICS
 from constrained_smc_ros.analysis.trace import FIELDS, Trace
-from sim_node.loops.paper import ScenarioConfig, run_scenario
-
+from constrained_smc_ros.core.controller_state import STATE_FIELDS
+from constrained_smc_ros.ros.recorder_node import RECORDED_TOPICS
 from rosutil import NodeProcess, Probe, wait_for
+from sim_node.loops.paper import ScenarioConfig, run_scenario
 from trace_util import PANDA_JOINTS, synthetic_trace
 
 RECORDER = "constrained_smc_ros.ros.recorder_node"
@@ -33,6 +32,11 @@ N_DIAG = 3
 
 
 # ---------------------------------------------------------------- bag_reader and bag_writer without ROS
+
+
+#: the launch scripts send SIGINT to every node and SIGKILL to those still running this long after
+#: (launch/common.sh, csmc_stop_all): a recorder must have closed its bag by then (s)
+STOP_GRACE_S = 5.0
 
 
 @pytest.fixture(scope="module")
@@ -183,7 +187,7 @@ def test_recorder_writes_what_was_published(domain_id: int, node_env, tmp_path: 
         rc = rec.wait(timeout=10.0)
         stop_s = time.monotonic() - t0
         assert rc == 0, rec.output()
-        assert stop_s < 1.0, f"recorder took {stop_s:.2f} s to stop"
+        assert stop_s < STOP_GRACE_S, f"recorder took {stop_s:.2f} s to stop"
     finally:
         if rec is not None:
             rec.close()
@@ -236,7 +240,7 @@ def test_recorder_sigterm_finalizes_an_empty_bag(domain_id: int, node_env, tmp_p
         t0 = time.monotonic()
         rec.send(signal.SIGTERM)
         assert rec.wait(timeout=10.0) == 0, rec.output()
-        assert time.monotonic() - t0 < 1.0
+        assert time.monotonic() - t0 < STOP_GRACE_S
     finally:
         if rec is not None:
             rec.close()

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import math
-import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -12,6 +11,7 @@ import pytest
 
 from constrained_smc_ros.core.sequencers import Payload
 from constrained_smc_ros.formats.waypoint_file import load_joint_waypoints, parse_joint_waypoints
+from constrained_smc_ros.models.presets import robots_dir
 
 JOINTS3 = ["a1", "a2", "a3"]
 
@@ -111,8 +111,7 @@ def test_load_file_errors(tmp_path) -> None:
         load_joint_waypoints(nan)
 
 
-URDF_DIR = Path(sys.prefix) / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / \
-    "site-packages" / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+URDF_DIR = robots_dir()
 
 
 @pytest.mark.parametrize("name, urdf, n, link, mass", [
@@ -127,8 +126,6 @@ def test_preset_files_fit_their_urdf(name: str, urdf: str, n: int, link: str, ma
     assert task.payload == Payload("B", (0.0, 0.0, -mass * 9.81), link, mass)
     assert 2 <= len(task.goals) <= 3 and task.goals[0].name == "B"
     path = URDF_DIR / urdf
-    if not path.is_file():
-        pytest.skip(f"example-robot-data not installed ({path})")
     root = ET.parse(path).getroot()
     limits = {j.get("name"): (float(j.find("limit").get("lower")), float(j.find("limit").get("upper")))
               for j in root.findall("joint") if j.find("limit") is not None}
