@@ -33,8 +33,8 @@ from typing import Dict, List, Optional, Tuple
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from benchmarks.scenario import funnel_t_min  # noqa: E402
-from constrained_smc_ros.core.smc import SmcParams  # noqa: E402
 from constrained_smc_ros.core.paper import DEG  # noqa: E402
+from constrained_smc_ros.core.smc import SmcParams  # noqa: E402
 from sim_node.loops.paper import ScenarioConfig, run_scenario  # noqa: E402
 
 #: The set this search selected (benchmarks/REPORT.md section 5 measures it on every run).

@@ -58,10 +58,10 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from constrained_smc_ros.analysis.trace import Trace
-from constrained_smc_ros.models.two_link_equations import TwoLinkParams, forward_kinematics
 from constrained_smc_ros.core.controller_state import STATE_FIELDS
 from constrained_smc_ros.core.joint_names import joint_indices
 from constrained_smc_ros.core.sequencers import START_NAME
+from constrained_smc_ros.models.two_link_equations import TwoLinkParams, forward_kinematics
 
 PathLike = Union[str, "os.PathLike[str]"]
 

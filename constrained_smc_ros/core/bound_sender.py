@@ -179,15 +179,15 @@ class BoundSender:
         conservative = False
         mb, mr = self._b, self._r
         for i in range(len(bounds)):
-            l, ld, c = bounds[i], rates[i], curvatures[i]
+            lb, ld, c = bounds[i], rates[i], curvatures[i]
             b, r = mb[i], mr[i]  # type: ignore[index]
-            gap = l - follow_bound(b, r, lag)
+            gap = lb - follow_bound(b, r, lag)
             half_c = 0.5 * c if c < 0.0 else 0.0
-            if gap < threshold or l + (ld + half_c * h) * h - follow_bound(b, r, lag + h) < threshold:
+            if gap < threshold or lb + (ld + half_c * h) * h - follow_bound(b, r, lag + h) < threshold:
                 return "unsafe"
             if r < 0.0:
                 for tau in (-lag, -lag - 0.5 * b / r):
-                    if 0.0 < tau < h and l + (ld + half_c * tau) * tau - follow_bound(b, r, lag + tau) < threshold:
+                    if 0.0 < tau < h and lb + (ld + half_c * tau) * tau - follow_bound(b, r, lag + tau) < threshold:
                         return "unsafe"
             if gap > self.params.tolerance_rad_s:
                 conservative = True
@@ -201,14 +201,14 @@ class BoundSender:
         latency = self.params.latency_s
         out_b: List[float] = []
         out_r: List[float] = []
-        for l, ld, c in zip(bounds, rates, curvatures):
+        for lb, ld, c in zip(bounds, rates, curvatures):
             r = ld
             if c < 0.0:
                 r += 0.5 * c * horizon
                 if r < -MAX_CHORD_RATE_RAD_S2 and r < ld:
                     r = ld if ld < -MAX_CHORD_RATE_RAD_S2 else -MAX_CHORD_RATE_RAD_S2
-            b = l + (r * latency if r < 0.0 else 0.0) - GUARD_RAD_S
-            out_b.append(b if b > 0.5 * l else 0.5 * l)  # a valid (positive) bound in any case
+            b = lb + (r * latency if r < 0.0 else 0.0) - GUARD_RAD_S
+            out_b.append(b if b > 0.5 * lb else 0.5 * lb)  # a valid (positive) bound in any case
             out_r.append(r)
         self._b, self._r = out_b, out_r
         self._t_hold = s + latency

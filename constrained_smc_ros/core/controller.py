@@ -16,9 +16,9 @@ from typing import List, Optional, Sequence, Tuple
 
 from constrained_smc_ros.core import compiled
 from constrained_smc_ros.core.checks import per_joint, positive_values
-from constrained_smc_ros.models import RobotModel
-from constrained_smc_ros.core.smc import LawOutput, SmcParams, law_step
 from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S
+from constrained_smc_ros.core.smc import LawOutput, SmcParams, law_step
+from constrained_smc_ros.models import RobotModel
 
 
 def manifold_offset(bound_rad_s: float, margin_rad_s: float, eta_floor_rad_s: float) -> Tuple[float, bool]:

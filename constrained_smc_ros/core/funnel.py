@@ -10,7 +10,8 @@ from __future__ import annotations
 from constrained_smc_ros.core.paper import DEG, PAPER_FUNNEL_A_C, PAPER_FUNNEL_B_C
 
 
-def funnel_bound(target_rad: float, q_rad: float, a_c: float = PAPER_FUNNEL_A_C, b_c: float = PAPER_FUNNEL_B_C) -> float:
+def funnel_bound(target_rad: float, q_rad: float, a_c: float = PAPER_FUNNEL_A_C,
+                 b_c: float = PAPER_FUNNEL_B_C) -> float:
     """Velocity bound of eq. (61), rad/s: ``(a_c (WP_q - q)^2 + b_c) * 2 pi / 360``."""
     e = target_rad - q_rad
     return (a_c * e * e + b_c) * DEG

@@ -139,7 +139,8 @@ def gains_for_model(model: RobotModel, params: Sequence[SmcParams], unc: Uncerta
                     margin_rad_s: PerJoint, period_s: float, velocity_limits: Sequence[float],
                     samples: Sequence[Sequence[float]], terms: Optional[NominalTerms] = None,
                     effort_limits: Optional[Sequence[float]] = None,
-                    keep: Sequence[Tuple[int, str]] = (), check: str = "refuse") -> Tuple[List[SmcParams], List[GainCheck]]:
+                    keep: Sequence[Tuple[int, str]] = (), check: str = "refuse"
+                    ) -> Tuple[List[SmcParams], List[GainCheck]]:
     """What the controller node and the offline runs do at start-up, in one place.
 
     With ``derive``, each joint's ``psi_max``, ``gamma_min``, ``gamma_max`` come from

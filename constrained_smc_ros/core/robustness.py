@@ -21,10 +21,10 @@ from typing import List, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from constrained_smc_ros.core.checks import non_negative, per_joint
-from constrained_smc_ros.models import RobotModel
-from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.core.paper import GRAVITY_M_S2
 from constrained_smc_ros.core.smc import SmcParams
+from constrained_smc_ros.models import RobotModel
+from constrained_smc_ros.models.two_link import TwoLinkModel
 
 _SQRT2 = math.sqrt(2.0)
 _FIXED_POINT_ITERATIONS = 200

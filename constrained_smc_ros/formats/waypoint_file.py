@@ -24,7 +24,8 @@ funnel: {a: 26.26, b: 10.0}                  # l_j = (a (w_j - q_j)^2 + b) deg/s
 waypoints:
   - name: B
     positions: [...]                         # rad
-    payload: {link: panda_link8, mass_kg: 2.0}   # optional: from arrival on, a weight of m * 9.81 N along world -z at that link
+    payload: {link: panda_link8, mass_kg: 2.0}   # optional: from arrival on, a weight of m * 9.81 N
+                                                 # along world -z at that link
   - name: C
     positions: [...]
 """

@@ -138,15 +138,16 @@ def _run_synthetic(funnel: Callable[[float], Tuple[float, float, float]], lag: i
     worst = -math.inf
     for k in range(int(round(seconds / DT))):
         t = k * DT
-        l, ld, ldd = funnel(t)
-        out = s.update(t, t, [l], [ld], [ldd])
+        lb, ld, ldd = funnel(t)
+        out = s.update(t, t, [lb], [ld], [ldd])
         if out is not None:
-            queue.append((k + lag + 1, out[0] + out[0] + out[1] + out[1], (k + lag) * DT) if k else (0, out[0] * 2 + out[1] * 2, 0.0))
+            queue.append((k + lag + 1, out[0] + out[0] + out[1] + out[1], (k + lag) * DT) if k
+                         else (0, out[0] * 2 + out[1] * 2, 0.0))
         while queue and queue[0][0] <= k:
             _, data, td = queue.popleft()
             a.update("f", td, data, td)
         up, lo, _, _ = a.effective(t, t)
-        worst = max(worst, up[0] - l, lo[0] - l)
+        worst = max(worst, up[0] - lb, lo[0] - lb)
     return worst, {reason: n / seconds for reason, n in s.sent.items() if n}
 
 
@@ -204,9 +205,9 @@ def test_funnel_stream_off_is_the_analytic_funnel_at_every_state() -> None:
     seq = _paper_seq()
     stream = FunnelStream(seq, P, enabled=False)
     q, qd = [0.4, -0.8], [0.3, -0.2]
-    l, r = seq.funnel(q, qd)
+    lb, r = seq.funnel(q, qd)
     for k in range(5):
-        assert stream.on_state(k * DT, k * DT, q, qd) == l + l + r + r
+        assert stream.on_state(k * DT, k * DT, q, qd) == lb + lb + r + r
     assert stream.sent["every_state"] == 5 and stream.sender.total == 5
 
 

@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from constrained_smc_ros.core.command_validity import command_hold_s
-from constrained_smc_ros.core.smc import SmcParams, law_step
 from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S
+from constrained_smc_ros.core.smc import SmcParams, law_step
 
 finite = dict(allow_nan=False, allow_infinity=False)
 joint = st.tuples(

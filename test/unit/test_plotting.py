@@ -272,7 +272,8 @@ def test_joints_figure_draws_its_data(trace7: Trace) -> None:
 def test_joints_figure_without_limits_and_for_few_joints() -> None:
     tr = synthetic_trace(joints=["a", "b", "c"])
     fig = plotting.make_joints(tr)
-    assert [ax.get_title() for ax in fig.axes] == [f"joint {j} ({n}): velocity" for j, n in ((1, "a"), (2, "b"), (3, "c"))]
+    assert [ax.get_title() for ax in fig.axes] == [f"joint {j} ({n}): velocity"
+                                                   for j, n in ((1, "a"), (2, "b"), (3, "c"))]
     assert all(len(ln.get_xdata()) != 2 or ln.get_xdata()[0] == ln.get_xdata()[1]
                for ax in fig.axes for ln in ax.get_lines())  # only event lines are short: no limit drawn
 

@@ -348,7 +348,8 @@ def test_read_trace_skips_joint_states_without_a_controlled_joint(tmp_path: Path
 
     ts = get_typestore(Stores.ROS2_JAZZY)
     T = ts.types
-    JointState, Header, Time = T["sensor_msgs/msg/JointState"], T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    JointState, Header = T["sensor_msgs/msg/JointState"], T["std_msgs/msg/Header"]
+    Time = T["builtin_interfaces/msg/Time"]
     msgs = [(["a", "b", "f"], [1.0, 2.0, 9.0]), (["a", "f"], [1.5, 9.0]), (["a", "b", "a"], [3.0, 4.0, 5.0]),
             (["f", "b", "a"], [9.0, 6.0, 5.0])]
     with Writer(tmp_path / "b", version=9, storage_plugin=StoragePlugin.MCAP) as w:

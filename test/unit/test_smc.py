@@ -357,7 +357,8 @@ def test_continuous_across_constraint_manifold(side: float, eta_dot: float, y: f
 def test_exact_law_jumps_across_constraint_manifold() -> None:
     """Contrast: with eps = 0 the switch to (28) is a jump of about k_c0."""
     p = SmcParams()
-    jump = abs(control_law(0.0, 0.6 + 1e-9, 0.0, 0.6, 0.4, 0.0, 0.0, p) - control_law(0.0, 0.6 - 1e-9, 0.0, 0.6, 0.4, 0.0, 0.0, p))
+    jump = abs(control_law(0.0, 0.6 + 1e-9, 0.0, 0.6, 0.4, 0.0, 0.0, p)
+               - control_law(0.0, 0.6 - 1e-9, 0.0, 0.6, 0.4, 0.0, 0.0, p))
     assert jump > 10.0
 
 
@@ -368,9 +369,11 @@ def test_continuous_across_sigma_r_and_b_switch() -> None:
     yd = 0.2
     y0 = -yd / p.a0
     d = 1e-12
-    assert abs(control_law(y0 + d, yd, 0.0, 1.0, 1.0, 0.0, 0.0, p) - control_law(y0 - d, yd, 0.0, 1.0, 1.0, 0.0, 0.0, p)) < 1e-4
+    assert abs(control_law(y0 + d, yd, 0.0, 1.0, 1.0, 0.0, 0.0, p)
+               - control_law(y0 - d, yd, 0.0, 1.0, 1.0, 0.0, 0.0, p)) < 1e-4
     # cross y_dot = 0 (b switches between the Gamma_m and Gamma_M branch)
-    assert abs(control_law(0.01, d, 0.0, 1.0, 1.0, 0.0, 0.0, p) - control_law(0.01, -d, 0.0, 1.0, 1.0, 0.0, 0.0, p)) < 1e-4
+    assert abs(control_law(0.01, d, 0.0, 1.0, 1.0, 0.0, 0.0, p)
+               - control_law(0.01, -d, 0.0, 1.0, 1.0, 0.0, 0.0, p)) < 1e-4
 
 
 def test_exact_sign_branches() -> None:

@@ -1,4 +1,5 @@
-"""Tests of the nominal two-link model (constrained_smc_ros.models.two_link_equations): Table I/II, eqs. (62), (68)-(72)."""
+"""Tests of the nominal two-link model (constrained_smc_ros.models.two_link_equations): Table I/II,
+eqs. (62), (68)-(72)."""
 
 from __future__ import annotations
 
