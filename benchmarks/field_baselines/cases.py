@@ -34,8 +34,8 @@ from typing import Callable, List, Optional, Sequence, Tuple
 
 from constrained_smc_ros.core.bounds import BoundArbiter
 from constrained_smc_ros.core.controller import ConstrainedController
-from constrained_smc_ros.core.paper import GRAVITY_M_S2
-from constrained_smc_ros.core.waypoints import DEG, JointSpaceSequencer, WaypointSequencer, make_waypoints
+from constrained_smc_ros.core.paper import DEG, GRAVITY_M_S2
+from constrained_smc_ros.core.sequencers import JointSpaceSequencer, WaypointSequencer, make_waypoints
 from constrained_smc_ros.models.base import RobotModel
 from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams

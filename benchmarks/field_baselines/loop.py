@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional
 
 from benchmarks.field_baselines.cases import CUT_AT_S, Case, Rig, funnel_floor_rad_s
-from constrained_smc_ros.core.waypoints import DEG
+from constrained_smc_ros.core.paper import DEG
 from sim_node.loops.delay import DelayedActuation, DelaySettings
 
 

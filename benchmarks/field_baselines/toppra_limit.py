@@ -27,7 +27,7 @@ import toppra
 import toppra.algorithm
 import toppra.constraint
 
-from constrained_smc_ros.core.waypoints import DEG
+from constrained_smc_ros.core.paper import DEG
 
 #: what an infinite velocity ceiling becomes for TOPP-RA (rad/s)
 VELOCITY_CAP = 1.0e3

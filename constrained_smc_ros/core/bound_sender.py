@@ -50,12 +50,12 @@ velocities):
 * ``heartbeat``: ``heartbeat_s`` of stamps or of wall time since the last message, well inside
   the controller's ``velocity_bounds_timeout`` (0.1 s), after which it would fall back;
 * ``every_state``: send-on-delta is off (:class:`FunnelStream` with ``enabled=False``): the
-  analytic funnel and its rate at every state, as before.
+  analytic funnel and its rate at every state.
 
 What this does not cover: a message that reaches the controller later than ``latency_s`` of
 stamps after its state (the manager starved for longer) is followed from a later stamp, above
-the model by ``|r|`` times the excess lag, as every message of the former every-state stream
-was; a curvature that changes within one period more than the guard absorbs; and so the first
+the model by ``|r|`` times the excess lag, as every message of the every-state stream is;
+a curvature that changes within one period more than the guard absorbs; and so the first
 milliseconds of a motion from rest, where no acceleration is known until the first moving state
 (above the truth by ``|l_ddot| ((lag + 1) T)^2 / 2`` minus the guard, T the period, while
 ``|qdot|`` is still far below ``l``).  Noisy velocities (a real robot's) make the measured
@@ -72,7 +72,7 @@ from dataclasses import dataclass
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from constrained_smc_ros.core.bounds import follow_bound
-from constrained_smc_ros.core.waypoints import AnyWaypoint, Sequencer
+from constrained_smc_ros.core.sequencers import AnyWaypoint, Sequencer
 
 #: what a sent message is placed below the truth (rad/s); the ``unsafe`` test fires at half of it,
 #: so the rest absorbs the error of the truth's second-order expansion over one period
@@ -179,15 +179,15 @@ class BoundSender:
         conservative = False
         mb, mr = self._b, self._r
         for i in range(len(bounds)):
-            l, ld, c = bounds[i], rates[i], curvatures[i]
+            lb, ld, c = bounds[i], rates[i], curvatures[i]
             b, r = mb[i], mr[i]  # type: ignore[index]
-            gap = l - follow_bound(b, r, lag)
+            gap = lb - follow_bound(b, r, lag)
             half_c = 0.5 * c if c < 0.0 else 0.0
-            if gap < threshold or l + (ld + half_c * h) * h - follow_bound(b, r, lag + h) < threshold:
+            if gap < threshold or lb + (ld + half_c * h) * h - follow_bound(b, r, lag + h) < threshold:
                 return "unsafe"
             if r < 0.0:
                 for tau in (-lag, -lag - 0.5 * b / r):
-                    if 0.0 < tau < h and l + (ld + half_c * tau) * tau - follow_bound(b, r, lag + tau) < threshold:
+                    if 0.0 < tau < h and lb + (ld + half_c * tau) * tau - follow_bound(b, r, lag + tau) < threshold:
                         return "unsafe"
             if gap > self.params.tolerance_rad_s:
                 conservative = True
@@ -201,14 +201,14 @@ class BoundSender:
         latency = self.params.latency_s
         out_b: List[float] = []
         out_r: List[float] = []
-        for l, ld, c in zip(bounds, rates, curvatures):
+        for lb, ld, c in zip(bounds, rates, curvatures):
             r = ld
             if c < 0.0:
                 r += 0.5 * c * horizon
                 if r < -MAX_CHORD_RATE_RAD_S2 and r < ld:
                     r = ld if ld < -MAX_CHORD_RATE_RAD_S2 else -MAX_CHORD_RATE_RAD_S2
-            b = l + (r * latency if r < 0.0 else 0.0) - GUARD_RAD_S
-            out_b.append(b if b > 0.5 * l else 0.5 * l)  # a valid (positive) bound in any case
+            b = lb + (r * latency if r < 0.0 else 0.0) - GUARD_RAD_S
+            out_b.append(b if b > 0.5 * lb else 0.5 * lb)  # a valid (positive) bound in any case
             out_r.append(r)
         self._b, self._r = out_b, out_r
         self._t_hold = s + latency
@@ -222,8 +222,7 @@ class FunnelStream:
     :meth:`on_state` gives, per joint state, the 4N message data (upper, lower, their rates; the
     funnel is symmetric) or None when nothing needs to be sent.
 
-    ``enabled`` False: the analytic funnel and its rate at every state (the former behaviour, for
-    comparison)."""
+    ``enabled`` False: the analytic funnel and its rate at every state (for comparison)."""
 
     def __init__(self, seq: Sequencer, params: SendOnDeltaParams, enabled: bool = True) -> None:
         self.seq = seq

@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING, List, Optional, Sequence, Tuple
 from constrained_smc_ros.core.bounds import BoundArbiter
 from constrained_smc_ros.core.controller import ConstrainedController
 from constrained_smc_ros.core.delay_compensation import StatePredictor
-from constrained_smc_ros.core.robustness import gains_for_model, nominal_terms, sample_configurations
+from constrained_smc_ros.core.gain_check import gains_for_model
+from constrained_smc_ros.core.robustness import nominal_terms, sample_configurations
 from constrained_smc_ros.core.smc import SmcParams
 from constrained_smc_ros.models import RobotModel
 from constrained_smc_ros.models.two_link import TwoLinkModel

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from typing import Dict, List, Mapping, Optional, Sequence
 
-from constrained_smc_ros.core.waypoints import Sequencer
+from constrained_smc_ros.core.sequencers import Sequencer
 
 
 class RunMonitor:

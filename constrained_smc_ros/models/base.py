@@ -4,8 +4,9 @@ The controller (:mod:`constrained_smc_ros.core.controller`) runs one Algorithm 1
 and maps the virtual inputs ``nu`` (rad/s^2) to torques by computed torque, the general form
 of eq. (62): ``tau = M(q) nu + C(q, qdot) qdot + g(q)`` (N m), plus whatever the model knows of
 its joint friction.  A model has a fixed joint order (the controller's ``joints``, the command
-order), per-joint limits from its description, and the few terms the robustness check
-(:mod:`constrained_smc_ros.core.robustness`) needs.
+order), per-joint limits from its description, and the few terms the robustness derivation
+(:mod:`constrained_smc_ros.core.robustness`) and the start-up check
+(:mod:`constrained_smc_ros.core.gain_check`) need.
 
 Units: rad (m for a prismatic joint), rad/s, rad/s^2, N m (N), kg m^2.
 """
@@ -15,22 +16,6 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from typing import List, Optional, Sequence, Tuple
-
-
-def check_vector(name: str, values: Sequence[float], n: int, positive: bool = False,
-                 non_negative: bool = False) -> Tuple[float, ...]:
-    """``values`` as a tuple of ``n`` finite floats, or ``ValueError`` naming ``name``."""
-    try:
-        out = tuple(float(v) for v in values)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be {n} numbers, got {values!r}") from None
-    if len(out) != n or not all(math.isfinite(v) for v in out):
-        raise ValueError(f"{name} must be {n} finite numbers, got {list(values)!r}")
-    if positive and not all(v > 0.0 for v in out):
-        raise ValueError(f"{name} must be > 0, got {list(out)}")
-    if non_negative and not all(v >= 0.0 for v in out):
-        raise ValueError(f"{name} must be >= 0, got {list(out)}")
-    return out
 
 
 def solve_spd(m: Sequence[Sequence[float]], b: Sequence[float]) -> List[float]:

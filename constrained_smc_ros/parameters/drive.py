@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from constrained_smc_ros.parameters.checks import NON_NEGATIVE, POSITIVE, choice
 from constrained_smc_ros.parameters.spec import Param
-from sim_node.drive.drive import SYNC_MODES
+from sim_node.drive.base import SYNC_MODES
 
 DRIVE_PARAMS = (
     Param("executor", "string", "events", "events or single", rule="events or single"),

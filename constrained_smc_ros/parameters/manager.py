@@ -14,13 +14,8 @@ from constrained_smc_ros.core.paper import (
     PAPER_SWITCH_DISTANCE_M,
     PAPER_WAYPOINTS,
 )
-from constrained_smc_ros.core.waypoints import (
-    JointSpaceSequencer,
-    Sequencer,
-    WaypointSequencer,
-    load_joint_waypoints,
-    make_waypoints,
-)
+from constrained_smc_ros.core.sequencers import JointSpaceSequencer, Sequencer, WaypointSequencer, make_waypoints
+from constrained_smc_ros.formats.waypoint_file import load_joint_waypoints
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 from constrained_smc_ros.parameters.checks import FINITE, NON_NEGATIVE, POSITIVE, ParameterError, check_joints
 from constrained_smc_ros.parameters.shared import MODEL_DEFAULTS, MODEL_RULES, model_from_values

@@ -5,7 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping, Tuple
 
-from constrained_smc_ros.core.waypoints import PAPER_WAYPOINTS, make_waypoints
+from constrained_smc_ros.core.paper import PAPER_WAYPOINTS
+from constrained_smc_ros.core.sequencers import make_waypoints
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 from constrained_smc_ros.parameters.checks import NON_NEGATIVE, POSITIVE, ParameterError, check_array, check_joints
 from constrained_smc_ros.parameters.drive import DRIVE_PARAMS

@@ -1,12 +1,12 @@
 """``manager_node``: sequences the waypoints (node ``waypoint_manager``).
 
-Two waypoint sources, one behaviour (:class:`~constrained_smc_ros.core.waypoints.Sequencer`):
+Two waypoint sources, one behaviour (:class:`~constrained_smc_ros.core.sequencers.Sequencer`):
 
 * ``waypoints_file`` empty (the default): the paper's Table I, Cartesian waypoints of the two-link
   arm (``waypoint_names``, ``waypoints_x``, ``waypoints_y``, ``model.*``), switching at
   ``switch_distance`` (5 mm), the funnel ``funnel_a_c``/``funnel_b_c`` and the payload
   ``payload_force`` (``F_y``, N) at ``payload_at``; ``joints`` must name two joints.
-* ``waypoints_file`` a YAML file (format: :data:`~constrained_smc_ros.core.waypoints.WAYPOINT_FILE_FORMAT`):
+* ``waypoints_file`` a YAML file (format: :data:`~constrained_smc_ros.formats.waypoint_file.WAYPOINT_FILE_FORMAT`):
   joint-space waypoints of any arm, switching when ``max_j |w_j - q_j| < tolerance_rad``, the file's
   funnel, and its payload (a weight in the world frame at a named link).  The controlled joints
   are the file's; ``joints``, if given, must equal them.  The Table I parameters are ignored.
@@ -64,7 +64,8 @@ from std_msgs.msg import Bool, Float64MultiArray, String
 
 from constrained_smc_ros.core.bound_sender import FunnelStream
 from constrained_smc_ros.core.run_monitor import RunMonitor, start_offset, status_document
-from constrained_smc_ros.core.waypoints import Sequencer, joint_indices
+from constrained_smc_ros.core.joint_names import joint_indices
+from constrained_smc_ros.core.sequencers import Sequencer
 from constrained_smc_ros.formats.cdr import JointState as CdrJointState
 from constrained_smc_ros.formats.cdr import JointStateReader, MalformedMessage
 from constrained_smc_ros.parameters.manager import (
@@ -81,7 +82,7 @@ from constrained_smc_ros.ros.spin import run_node
 
 
 class WaypointManager(Node):
-    """Thin ROS shell around a :class:`~constrained_smc_ros.core.waypoints.Sequencer` and the funnel of eq. (61)."""
+    """Thin ROS shell around a :class:`~constrained_smc_ros.core.sequencers.Sequencer` and the funnel of eq. (61)."""
 
     def __init__(self) -> None:
         super().__init__("waypoint_manager")

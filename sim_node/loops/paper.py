@@ -34,7 +34,7 @@ from constrained_smc_ros.core.paper import (
     PAPER_SWITCH_DISTANCE_M,
     PAPER_WAYPOINTS,
 )
-from constrained_smc_ros.core.waypoints import WaypointSequencer, make_waypoints
+from constrained_smc_ros.core.sequencers import WaypointSequencer, make_waypoints
 from sim_node.loops.delay import (DelayedActuation, DelaySettings, add_delay_arguments, control_step, delay_from_args,
                                   delay_metrics)
 from sim_node.loops.report import finish, progress_metrics, timing_metrics

@@ -24,7 +24,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
 from bound_harness import bound_publisher, publish_next, wait_output
-from constrained_smc_ros.core.waypoints import JointSpaceSequencer, funnel_bound, load_joint_waypoints
+from constrained_smc_ros.core.funnel import funnel_bound
+from constrained_smc_ros.core.sequencers import JointSpaceSequencer
+from constrained_smc_ros.formats.waypoint_file import load_joint_waypoints
 from constrained_smc_ros.models.presets import PRESET_JOINTS, preset_urdf_path
 from rosutil import REPO, NodeProcess, Probe, wait_for
 from system_util import assert_bag_holds_every_state, read_summary, script_error_lines
@@ -129,7 +131,7 @@ def test_preset_completes_within_its_bounds_and_effort_limits(node_env, domain_i
     """Judged twice: by the manager's summary, and independently from the run's bag (the
     recorder holds every joint state from before the motion on; a probe in this process would
     miss some of the 1 kHz stream on a loaded machine)."""
-    from constrained_smc_ros.analysis.bag_io import robot_description
+    from constrained_smc_ros.analysis.bag_reader import robot_description
 
     joints = PRESET_JOINTS[robot]
     urdf = preset_urdf_path(robot)

@@ -17,7 +17,7 @@ import statistics
 
 import pytest
 
-from constrained_smc_ros.analysis.bag_io import diagnostic_values
+from constrained_smc_ros.analysis.bag_reader import diagnostic_values
 from netns_util import netns_unavailable, two_hosts
 from rosutil import NodeProcess, ros_env
 from system_util import bag_joint_states, fifo_allowed, funnel_ratios, read_summary

@@ -20,15 +20,9 @@ from constrained_smc_ros.core.bound_sender import (
     SendOnDeltaParams,
 )
 from constrained_smc_ros.core.bounds import BoundArbiter, follow_bound
-from constrained_smc_ros.core.waypoints import (
-    PAPER_FUNNEL_A_C,
-    PAPER_WAYPOINTS,
-    WaypointSequencer,
-    funnel_bound,
-    funnel_bound_curvature,
-    funnel_bound_rate,
-    make_waypoints,
-)
+from constrained_smc_ros.core.funnel import funnel_bound, funnel_bound_curvature, funnel_bound_rate
+from constrained_smc_ros.core.paper import PAPER_FUNNEL_A_C, PAPER_WAYPOINTS
+from constrained_smc_ros.core.sequencers import WaypointSequencer, make_waypoints
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 
 P = SendOnDeltaParams()  # heartbeat 20 ms, tolerance 2 mrad/s, latency 1 ms
@@ -144,15 +138,16 @@ def _run_synthetic(funnel: Callable[[float], Tuple[float, float, float]], lag: i
     worst = -math.inf
     for k in range(int(round(seconds / DT))):
         t = k * DT
-        l, ld, ldd = funnel(t)
-        out = s.update(t, t, [l], [ld], [ldd])
+        lb, ld, ldd = funnel(t)
+        out = s.update(t, t, [lb], [ld], [ldd])
         if out is not None:
-            queue.append((k + lag + 1, out[0] + out[0] + out[1] + out[1], (k + lag) * DT) if k else (0, out[0] * 2 + out[1] * 2, 0.0))
+            queue.append((k + lag + 1, out[0] + out[0] + out[1] + out[1], (k + lag) * DT) if k
+                         else (0, out[0] * 2 + out[1] * 2, 0.0))
         while queue and queue[0][0] <= k:
             _, data, td = queue.popleft()
             a.update("f", td, data, td)
         up, lo, _, _ = a.effective(t, t)
-        worst = max(worst, up[0] - l, lo[0] - l)
+        worst = max(worst, up[0] - lb, lo[0] - lb)
     return worst, {reason: n / seconds for reason, n in s.sent.items() if n}
 
 
@@ -210,9 +205,9 @@ def test_funnel_stream_off_is_the_analytic_funnel_at_every_state() -> None:
     seq = _paper_seq()
     stream = FunnelStream(seq, P, enabled=False)
     q, qd = [0.4, -0.8], [0.3, -0.2]
-    l, r = seq.funnel(q, qd)
+    lb, r = seq.funnel(q, qd)
     for k in range(5):
-        assert stream.on_state(k * DT, k * DT, q, qd) == l + l + r + r
+        assert stream.on_state(k * DT, k * DT, q, qd) == lb + lb + r + r
     assert stream.sent["every_state"] == 5 and stream.sender.total == 5
 
 
@@ -271,13 +266,13 @@ def test_offline_scenario_the_controllers_bound_never_exceeds_the_funnel(offline
 
 
 def test_offline_scenario_finishes_as_fast_as_with_bounds_at_every_state(offline_runs) -> None:
-    """Within 10 ms (0.1 %) of the every-state stream to C, B likewise."""
+    """Within 10 ms of the every-state stream to C, B likewise."""
     off, on = offline_runs[(False, 0)], offline_runs[(True, 0)]
     assert abs(on["t_c_s"] - off["t_c_s"]) <= 0.010 and abs(on["t_b_s"] - off["t_b_s"]) <= 0.010
 
 
 def test_offline_scenario_every_state_stream_is_above_the_funnel_when_late(offline_runs) -> None:
-    """What the allowance buys: the former stream, taken one period late, leaves the controller
+    """What the allowance buys: the every-state stream, taken one period late, leaves the controller
     above the funnel by |l_dot| T (milli-rad/s)."""
     assert offline_runs[(False, 1)]["worst_excess_after_start_rad_s"] > 1e-3
     assert offline_runs[(True, 1)]["worst_excess_after_start_rad_s"] < 0.0

@@ -7,8 +7,8 @@ import math
 import pytest
 
 from constrained_smc_ros.core.controller import ConstrainedController, manifold_offset
+from constrained_smc_ros.core.paper import DEG, PAPER_MARGIN_RAD_S
 from constrained_smc_ros.core.smc import MODE_C1, MODE_TRACKING, SmcParams, control_law_detail
-from constrained_smc_ros.core.waypoints import DEG, PAPER_MARGIN_RAD_S
 from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams, computed_torque
 

@@ -15,7 +15,7 @@ from benchmarks.field_baselines.limiters import clamp, saturation_effort_limits,
 from benchmarks.field_baselines.loop import run_case
 from benchmarks.field_baselines.methods import METHODS, soft_k_velocity
 from benchmarks.field_baselines.toppra_limit import bang_bang_time, segment_time
-from constrained_smc_ros.core.waypoints import DEG
+from constrained_smc_ros.core.paper import DEG
 from sim_node.loops.paper import ScenarioConfig, run_scenario
 
 SHORT_S = 0.2  # a short run: 201 control periods at 1 kHz

@@ -206,7 +206,7 @@ def test_plot_run_arguments(tmp_path) -> None:
     assert plot_run.main([str(tmp_path / "missing_bag"), "--out", str(tmp_path / "f.png")]) == 2
 
 
-# ---------------------------------------------------------------- N joints (issue 10)
+# ---------------------------------------------------------------- N joints
 
 PANDA_URDF = preset_urdf_path("panda")
 URDF = """<robot name="r">
@@ -272,7 +272,8 @@ def test_joints_figure_draws_its_data(trace7: Trace) -> None:
 def test_joints_figure_without_limits_and_for_few_joints() -> None:
     tr = synthetic_trace(joints=["a", "b", "c"])
     fig = plotting.make_joints(tr)
-    assert [ax.get_title() for ax in fig.axes] == [f"joint {j} ({n}): velocity" for j, n in ((1, "a"), (2, "b"), (3, "c"))]
+    assert [ax.get_title() for ax in fig.axes] == [f"joint {j} ({n}): velocity"
+                                                   for j, n in ((1, "a"), (2, "b"), (3, "c"))]
     assert all(len(ln.get_xdata()) != 2 or ln.get_xdata()[0] == ln.get_xdata()[1]
                for ax in fig.axes for ln in ax.get_lines())  # only event lines are short: no limit drawn
 
@@ -308,7 +309,7 @@ def test_velocity_limits_from_urdf(tmp_path) -> None:
 
 
 def test_plot_run_picks_the_joints_figure_for_an_arm_bag(tmp_path, capsys) -> None:
-    from constrained_smc_ros.analysis.bag_io import write_trace_bag
+    from constrained_smc_ros.analysis.bag_writer import write_trace_bag
 
     trace7 = synthetic_trace(dt_s=0.01)  # 300 samples: the drawing, not the data, is under test
     bag = tmp_path / "panda_bag"

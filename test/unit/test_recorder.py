@@ -1,4 +1,4 @@
-"""run_recorder (a real process) writes what was published; bag_io reads bags back into a Trace,
+"""run_recorder (a real process) writes what was published; bag_reader reads bags back into a Trace,
 of the paper's two-link run and of any N-joint arm."""
 
 from __future__ import annotations
@@ -15,7 +15,8 @@ import pytest
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from constrained_smc_ros.analysis.bag_io import read_trace, topic_counts, write_trace_bag
+from constrained_smc_ros.analysis.bag_reader import read_trace, topic_counts
+from constrained_smc_ros.analysis.bag_writer import write_trace_bag
 from constrained_smc_ros.analysis.trace import FIELDS, Trace
 from constrained_smc_ros.core.controller_state import STATE_FIELDS
 from constrained_smc_ros.ros.recorder_node import RECORDED_TOPICS
@@ -33,7 +34,7 @@ N_DIAG = 3
 STOP_GRACE_S = 5.0
 
 
-# ---------------------------------------------------------------- bag_io without ROS
+# ---------------------------------------------------------------- bag_reader and bag_writer without ROS
 
 
 @pytest.fixture(scope="module")
@@ -259,7 +260,7 @@ def test_recorder_refuses_an_existing_bag_path(node_env, tmp_path: Path) -> None
         rec.close()
 
 
-# ---------------------------------------------------------------- N joints (issue 10)
+# ---------------------------------------------------------------- N joints
 
 
 def _copy_bag(src: Path, dst: Path, drop: Sequence[str]) -> None:
@@ -345,7 +346,8 @@ def test_read_trace_skips_joint_states_without_a_controlled_joint(tmp_path: Path
 
     ts = get_typestore(Stores.ROS2_JAZZY)
     T = ts.types
-    JointState, Header, Time = T["sensor_msgs/msg/JointState"], T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    JointState, Header = T["sensor_msgs/msg/JointState"], T["std_msgs/msg/Header"]
+    Time = T["builtin_interfaces/msg/Time"]
     msgs = [(["a", "b", "f"], [1.0, 2.0, 9.0]), (["a", "f"], [1.5, 9.0]), (["a", "b", "a"], [3.0, 4.0, 5.0]),
             (["f", "b", "a"], [9.0, 6.0, 5.0])]
     with Writer(tmp_path / "b", version=9, storage_plugin=StoragePlugin.MCAP) as w:

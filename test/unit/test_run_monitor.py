@@ -6,7 +6,7 @@ import math
 
 from constrained_smc_ros.core.paper import PAPER_WAYPOINTS
 from constrained_smc_ros.core.run_monitor import RunMonitor, start_offset, status_document
-from constrained_smc_ros.core.waypoints import WaypointSequencer, make_waypoints
+from constrained_smc_ros.core.sequencers import WaypointSequencer, make_waypoints
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 
 
