@@ -13,8 +13,8 @@ import math
 from typing import Callable, List, Optional, Sequence, Tuple
 
 from constrained_smc_ros.core.controller import ConstrainedController
-from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.core.smc import LawOutput
+from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams, computed_torque
 from sim_node.loops.paper import ScenarioConfig
 

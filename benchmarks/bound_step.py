@@ -35,11 +35,11 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from constrained_smc_ros.core.bounds import BoundArbiter  # noqa: E402
 from constrained_smc_ros.core.controller import ConstrainedController
-from constrained_smc_ros.models.two_link import TwoLinkModel  # noqa: E402
-from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams  # noqa: E402
-from constrained_smc_ros.models.two_link_equations import TwoLinkParams  # noqa: E402
 from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S, PAPER_WAYPOINTS  # noqa: E402
 from constrained_smc_ros.core.sequencers import make_waypoints  # noqa: E402
+from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams  # noqa: E402
+from constrained_smc_ros.models.two_link import TwoLinkModel  # noqa: E402
+from constrained_smc_ros.models.two_link_equations import TwoLinkParams  # noqa: E402
 from sim_node.plants.two_link import FrictionParams, TwoLinkPlant  # noqa: E402
 
 #: bound before the step (rad/s).  With the paper gains and Gamma = 1 the tracking law alone
@@ -137,9 +137,19 @@ def run_step(l1: float, loop: Loop, params: SmcParams, l0: float = L0, with_rate
     slow = max((0, 1), key=lambda j: (t_sig[j] if t_sig[j] is not None else math.inf, t_adm[j] or math.inf))
     tau_f = math.sqrt(2.0) * delta[slow] / params.mu_c
     return {
-        "l0": l0, "l1": l1, "t_step": t_step, "eta_dot": eta_dot, "eta1": eta1[slow], "clamped": clamped, "joint": slow + 1,
-        "delta": delta[slow], "tau_f": tau_f, "t_adm": t_adm[slow], "t_sigma": t_sig[slow],
-        "settled_sigma": sig_min[slow], "late_max_ratio": peak[slow],
+        "l0": l0,
+        "l1": l1,
+        "t_step": t_step,
+        "eta_dot": eta_dot,
+        "eta1": eta1[slow],
+        "clamped": clamped,
+        "joint": slow + 1,
+        "delta": delta[slow],
+        "tau_f": tau_f,
+        "t_adm": t_adm[slow],
+        "t_sigma": t_sig[slow],
+        "settled_sigma": sig_min[slow],
+        "late_max_ratio": peak[slow],
         "decel_estimate": delta[slow] / params.k_c0,  # Gamma = 1, Psi ~ 0: sigma_c falls at k_c0
     }
 
@@ -165,10 +175,13 @@ def study(quick: bool = False) -> List[Dict[str, object]]:
 
 
 def markdown(rows: Sequence[Dict[str, object]]) -> str:
-    out = ["| loop | law | message | l: before -> after (rad/s) | eta after | eta_dot used (rad/s^2) | "
-           "Delta (rad/s) | tau_f (ms) | t adm. (ms) | t sigma_c<=0 (ms) | t / tau_f (t sigma_c, else t adm.) | Delta / k_c0 (ms) | "
-           "settled sigma_c (rad/s) |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    out = [
+        "| loop | law | message | l: before -> after (rad/s) | eta after | eta_dot used (rad/s^2) | "
+        "Delta (rad/s) | tau_f (ms) | t adm. (ms) | t sigma_c<=0 (ms) | t / tau_f (t sigma_c, else t adm.) | "
+        "Delta / k_c0 (ms) | "
+        "settled sigma_c (rad/s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         t_ref = r["t_sigma"] if r["t_sigma"] is not None else r["t_adm"]
         ratio = "-" if t_ref is None else f"{t_ref / r['tau_f']:.3f}"
@@ -177,7 +190,8 @@ def markdown(rows: Sequence[Dict[str, object]]) -> str:
             f"| {r['loop']} | {r['law']} | {r['message']} | {r['l0']:.2f} -> {r['l1']:.2f} | {eta} | "
             f"{r['eta_dot']:.2f} | {r['delta']:.3f} | "
             f"{r['tau_f'] * 1e3:.0f} | {_ms(r['t_adm'])} | {_ms(r['t_sigma'])} | {ratio} | "
-            f"{r['decel_estimate'] * 1e3:.1f} | {r['settled_sigma']:+.4f} |")
+            f"{r['decel_estimate'] * 1e3:.1f} | {r['settled_sigma']:+.4f} |"
+        )
     return "\n".join(out)
 
 

@@ -37,8 +37,8 @@ class _StreamedBoundsController:
         from constrained_smc_ros.core.bound_sender import FunnelStream
         from constrained_smc_ros.core.bounds import BoundArbiter
         from constrained_smc_ros.core.controller import ConstrainedController
-        from constrained_smc_ros.models.two_link import TwoLinkModel
         from constrained_smc_ros.core.sequencers import WaypointSequencer, make_waypoints
+        from constrained_smc_ros.models.two_link import TwoLinkModel
 
         self.inner = ConstrainedController(cfg.smc, TwoLinkModel(model), cfg.margin_rad_s)
         # the manager's sequencer, fed the same states as the run's own, switches with it

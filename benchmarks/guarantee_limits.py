@@ -53,8 +53,14 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from constrained_smc_ros.core.gain_check import KT_ERROR_RATIO, KT_WARN_RATIO, gains_for_model  # noqa: E402
 from constrained_smc_ros.core.robustness import Uncertainty, nominal_terms, sample_configurations  # noqa: E402
-from sim_node.loops.arm import ArmScenario, build_controller, build_parser, build_plant, run_arm  # noqa: E402
-from sim_node.loops.arm import scenario_from_args  # noqa: E402
+from sim_node.loops.arm import (  # noqa: E402
+    ArmScenario,
+    build_controller,
+    build_parser,
+    build_plant,
+    run_arm,
+    scenario_from_args,  # noqa: E402
+)
 
 ROBOTS = ("panda", "ur5")
 GRIDS = {"friction": (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0),  # N m

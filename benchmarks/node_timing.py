@@ -204,16 +204,29 @@ def run_controller(args: argparse.Namespace) -> Dict[str, Any]:
         wall = time.perf_counter() - w0
         cpu = time.process_time() - c0
         peers1 = {p: proc_cpu_s(p) for p in args.peer_pids}
-        out.update({
-            "window_s": wall, "cpu_s": cpu, "window_wall_ns": [wall0_ns, wall1_ns], "q_start": list(q0), "q_end": list(node._inp.q),
-            "commands_published": node.n_pub - n_pub0,
-            "peer_cpu_s": {str(p): (peers1[p] - peers0[p]) if peers0[p] is not None and peers1[p] is not None
-                           else None for p in args.peer_pids},
-            "tick_pc_ns": list(node.tick_pc), "tick_wall_ns": list(node.tick_wall),
-            "tick_stamp_ns": list(node.tick_stamp), "pub_wall_ns": list(node.pub_wall),
-            "pub_tau": node.pub_tau, "cb_wall_ns": list(node.cb_wall), "cb_stamp_ns": list(node.cb_stamp),
-            "stale": bool(node._watchdog.stale), "rejected": dict(node.rejected),
-        })
+        out.update(
+            {
+                "window_s": wall,
+                "cpu_s": cpu,
+                "window_wall_ns": [wall0_ns, wall1_ns],
+                "q_start": list(q0),
+                "q_end": list(node._inp.q),
+                "commands_published": node.n_pub - n_pub0,
+                "peer_cpu_s": {
+                    str(p): (peers1[p] - peers0[p]) if peers0[p] is not None and peers1[p] is not None else None
+                    for p in args.peer_pids
+                },
+                "tick_pc_ns": list(node.tick_pc),
+                "tick_wall_ns": list(node.tick_wall),
+                "tick_stamp_ns": list(node.tick_stamp),
+                "pub_wall_ns": list(node.pub_wall),
+                "pub_tau": node.pub_tau,
+                "cb_wall_ns": list(node.cb_wall),
+                "cb_stamp_ns": list(node.cb_stamp),
+                "stale": bool(node._watchdog.stale),
+                "rejected": dict(node.rejected),
+            }
+        )
         return out
     finally:
         try:
@@ -231,7 +244,7 @@ def run_sim(args: argparse.Namespace) -> Dict[str, Any]:
     from constrained_smc_ros.ros.spin import run_node
     from sim_node.ros.two_link_sim_node import TwoLinkSimNode
 
-    pub_wall = array("q")   # time_ns just before each joint_states publish
+    pub_wall = array("q")  # time_ns just before each joint_states publish
     pub_stamp = array("q")  # its header stamp (ns)
 
     class LoggedPublisher:
@@ -251,11 +264,18 @@ def run_sim(args: argparse.Namespace) -> Dict[str, Any]:
             super().__init__()
             self._pub = LoggedPublisher(self._pub)
 
-    ros_args = ["--ros-args"] + [a for f in args.params_file for a in ("--params-file", f)] + \
-        ["-p", f"executor:={args.executor}", "--disable-external-lib-logs"]
+    ros_args = (
+        ["--ros-args"]
+        + [a for f in args.params_file for a in ("--params-file", f)]
+        + ["-p", f"executor:={args.executor}", "--disable-external-lib-logs"]
+    )
     code = run_node(LoggedSim, ["node_timing_sim"] + ros_args)
-    out: Dict[str, Any] = {"executor": args.executor, "exit_code": code,
-                           "pub_wall_ns": list(pub_wall), "pub_stamp_ns": list(pub_stamp)}
+    out: Dict[str, Any] = {
+        "executor": args.executor,
+        "exit_code": code,
+        "pub_wall_ns": list(pub_wall),
+        "pub_stamp_ns": list(pub_stamp),
+    }
     if code != 0:
         out["error"] = f"sim exited with {code}"
     return out
@@ -270,15 +290,16 @@ def run_probe(args: argparse.Namespace) -> Dict[str, Any]:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from constrained_smc_ros.ros.qos import QOS_COMMAND, QOS_LATCHED, QOS_STREAM
-    from constrained_smc_ros.models.two_link_equations import TwoLinkParams
     from constrained_smc_ros.core.paper import PAPER_WAYPOINTS
     from constrained_smc_ros.core.sequencers import make_waypoints
+    from constrained_smc_ros.models.two_link_equations import TwoLinkParams
+    from constrained_smc_ros.ros.qos import QOS_COMMAND, QOS_LATCHED, QOS_STREAM
 
     wps = make_waypoints(PAPER_WAYPOINTS, TwoLinkParams())
     q_a, q_b = wps[0].q, wps[1].q
-    rclpy.init(args=["--ros-args", "--disable-external-lib-logs"],
-               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    rclpy.init(
+        args=["--ros-args", "--disable-external-lib-logs"], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO
+    )
     node = Node("latency_probe")
     ex = _executor(args.executor)
     ex.add_node(node)
@@ -322,8 +343,15 @@ def run_probe(args: argparse.Namespace) -> Dict[str, Any]:
     node.create_timer(args.period, publish_state)
     out: Dict[str, Any] = {"executor": args.executor, "period_s": args.period}
     try:
-        ok = _spin_until(ex, lambda: cmd_sub.get_publisher_count() > 0 and state_pub.get_subscription_count() > 0
-                         and (args.ready_file is None or os.path.exists(args.ready_file)), args.wait_timeout)
+        ok = _spin_until(
+            ex,
+            lambda: (
+                cmd_sub.get_publisher_count() > 0
+                and state_pub.get_subscription_count() > 0
+                and (args.ready_file is None or os.path.exists(args.ready_file))
+            ),
+            args.wait_timeout,
+        )
         out["matched"] = ok
         if not ok:
             out["error"] = "controller not matched / not controlling"
@@ -364,8 +392,13 @@ def main(argv: Optional[List[str]] = None) -> int:
     ap.add_argument("--peer-pids", type=int, nargs="*", default=[])
     ap.add_argument("--params-file", action="append", default=[], help="ROS parameter file (repeatable)")
     ap.add_argument("--ready-file", default=None)
-    ap.add_argument("--wait-subscribers", nargs="*", default=[], metavar="TOPIC=N",
-                    help="controller: also wait until TOPIC has >= N subscriptions")
+    ap.add_argument(
+        "--wait-subscribers",
+        nargs="*",
+        default=[],
+        metavar="TOPIC=N",
+        help="controller: also wait until TOPIC has >= N subscriptions",
+    )
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
     res = {"controller": run_controller, "probe": run_probe, "sim": run_sim}[args.role](args)

@@ -149,13 +149,27 @@ def _short(key: Tuple[str, int, str]) -> str:
 
 
 #: the callbacks whose per-call cost the report shows: (file suffix, function)
-CALLBACKS = [("controller_node.py", "_on_state"), ("controller_node.py", "_tick"), ("controller_node.py", "_control"),
-             ("controller_node.py", "_on_bounds"), ("controller_node.py", "_poll_graph"),
-             ("controller_node.py", "_publish_diagnostics"), ("ros/inputs.py", "on_message"),
-             ("drive_ros.py", "_tick"), ("drive_ros.py", "_on_command"), ("lockstep.py", "tick"),
-             ("realtime.py", "tick"), ("plants/two_link.py", "advance_steps"), ("manager_node.py", "_on_state"),
-             ("manager_node.py", "_select"), ("manager_node.py", "_monitor"), ("waypoints.py", "funnel"), ("waypoints.py", "update"),
-             ("recorder_node.py", "on_message"), ("controller.py", "step")]
+CALLBACKS = [
+    ("controller_node.py", "_on_state"),
+    ("controller_node.py", "_tick"),
+    ("controller_node.py", "_control"),
+    ("controller_node.py", "_on_bounds"),
+    ("controller_node.py", "_poll_graph"),
+    ("controller_node.py", "_publish_diagnostics"),
+    ("ros/inputs.py", "on_message"),
+    ("drive_ros.py", "_tick"),
+    ("drive_ros.py", "_on_command"),
+    ("lockstep.py", "tick"),
+    ("realtime.py", "tick"),
+    ("plants/two_link.py", "advance_steps"),
+    ("manager_node.py", "_on_state"),
+    ("manager_node.py", "_select"),
+    ("manager_node.py", "_monitor"),
+    ("waypoints.py", "funnel"),
+    ("waypoints.py", "update"),
+    ("recorder_node.py", "on_message"),
+    ("controller.py", "step"),
+]
 
 
 def _cumulative_ratios(stats: Dict[Any, Any], own: Dict[Any, float]) -> Dict[Any, float]:
@@ -218,26 +232,48 @@ def analyse(prefix: str) -> Dict[str, Any]:
         for k, v in stats.items():
             if k[0].endswith(suffix) and k[2] == name and v[1] > 0:
                 cum = v[3] * ratios[k]
-                callbacks.append({"function": _short(k), "calls": v[1], "calls_per_s": v[1] / wall,
-                                  "cum_us_per_call": 1e6 * cum / v[1], "own_us_per_call": 1e6 * own[k] / v[1],
-                                  "raw_cum_us_per_call": 1e6 * v[3] / v[1],
-                                  "cum_pct_of_core": 100.0 * cum / wall})
+                callbacks.append(
+                    {
+                        "function": _short(k),
+                        "calls": v[1],
+                        "calls_per_s": v[1] / wall,
+                        "cum_us_per_call": 1e6 * cum / v[1],
+                        "own_us_per_call": 1e6 * own[k] / v[1],
+                        "raw_cum_us_per_call": 1e6 * v[3] / v[1],
+                        "cum_pct_of_core": 100.0 * cum / wall,
+                    }
+                )
     return {
-        "window_s": wall, "timer": meta["timer"], "calibration_us": {k: 1e6 * v for k, v in cal.items()},
+        "window_s": wall,
+        "timer": meta["timer"],
+        "calibration_us": {k: 1e6 * v for k, v in cal.items()},
         "calls": sum(v[1] for v in stats.values()),
-        "profiled_raw_s": raw_total, "profiled_s": total,
-        "main_thread_cpu_pct": 100.0 * main_cpu / wall, "process_cpu_pct": 100.0 * proc_cpu / wall,
+        "profiled_raw_s": raw_total,
+        "profiled_s": total,
+        "main_thread_cpu_pct": 100.0 * main_cpu / wall,
+        "process_cpu_pct": 100.0 * proc_cpu / wall,
         "corrected_main_thread_pct": 100.0 * total / wall,
         "categories_pct_of_profile": {c: 100.0 * t / total for c, t in sorted(cats.items(), key=lambda kv: -kv[1])},
         "categories_pct_of_core": {c: 100.0 * t / wall for c, t in sorted(cats.items(), key=lambda kv: -kv[1])},
-        "categories_raw_pct_of_profile": {c: 100.0 * t / raw_total for c, t in
-                                          sorted(raw_cats.items(), key=lambda kv: -kv[1])},
-        "top": [{"function": _short(k), "own_pct": 100.0 * tt / total, "own_pct_of_core": 100.0 * tt / wall,
-                 "raw_own_pct": 100.0 * stats[k][2] / raw_total,
-                 "calls": stats[k][1], "own_us_per_call": 1e6 * tt / max(1, stats[k][1])} for tt, k in top],
+        "categories_raw_pct_of_profile": {
+            c: 100.0 * t / raw_total for c, t in sorted(raw_cats.items(), key=lambda kv: -kv[1])
+        },
+        "top": [
+            {
+                "function": _short(k),
+                "own_pct": 100.0 * tt / total,
+                "own_pct_of_core": 100.0 * tt / wall,
+                "raw_own_pct": 100.0 * stats[k][2] / raw_total,
+                "calls": stats[k][1],
+                "own_us_per_call": 1e6 * tt / max(1, stats[k][1]),
+            }
+            for tt, k in top
+        ],
         "callbacks": callbacks,
-        "threads_pct": {f"{v[0]} ({tid})": 100.0 * (v[1] - meta["start"]["threads"].get(tid, [None, 0.0])[1]) / wall
-                        for tid, v in meta["end"]["threads"].items()},
+        "threads_pct": {
+            f"{v[0]} ({tid})": 100.0 * (v[1] - meta["start"]["threads"].get(tid, [None, 0.0])[1]) / wall
+            for tid, v in meta["end"]["threads"].items()
+        },
     }
 
 
@@ -259,27 +295,43 @@ def command(args: argparse.Namespace) -> int:
         a["run_load_avg_1min"] = row.get("load_avg_1min")
         a["run_paused_pct"] = [r.get("paused_pct") for r in row.get("robots", [])]
         out[node] = a
-        print(f"\n### {node}: window {a['window_s']:.2f} s, process {a['process_cpu_pct']:.1f} % of a core "
-              f"(main thread {a['main_thread_cpu_pct']:.1f} %) under the profiler, profiled "
-              f"{100 * a['profiled_raw_s'] / a['window_s']:.1f} % raw, {a['corrected_main_thread_pct']:.1f} % "
-              f"corrected ({a['calls']} calls, cost per call {a['calibration_us']}); load "
-              f"{a['run_load_avg_1min']}, run CPU {row.get('cpu_pct')}\n")
+        print(
+            f"\n### {node}: window {a['window_s']:.2f} s, process {a['process_cpu_pct']:.1f} % of a core "
+            f"(main thread {a['main_thread_cpu_pct']:.1f} %) under the profiler, profiled "
+            f"{100 * a['profiled_raw_s'] / a['window_s']:.1f} % raw, {a['corrected_main_thread_pct']:.1f} % "
+            f"corrected ({a['calls']} calls, cost per call {a['calibration_us']}); load "
+            f"{a['run_load_avg_1min']}, run CPU {row.get('cpu_pct')}\n"
+        )
         print("| category | share (corrected) | % of a core (corrected) | share (raw) |\n|---|---|---|---|")
         for c, p in a["categories_pct_of_profile"].items():
-            print(f"| {c} | {p:.1f} % | {a['categories_pct_of_core'][c]:.1f} % | "
-                  f"{a['categories_raw_pct_of_profile'].get(c, 0.0):.1f} % |")
-        print("\n| function (own time) | share (corrected) | share (raw) | calls | us per call (corrected) |\n"
-              "|---|---|---|---|---|")
+            print(
+                f"| {c} | {p:.1f} % | {a['categories_pct_of_core'][c]:.1f} % | "
+                f"{a['categories_raw_pct_of_profile'].get(c, 0.0):.1f} % |"
+            )
+        print(
+            "\n| function (own time) | share (corrected) | share (raw) | calls | us per call (corrected) |\n"
+            "|---|---|---|---|---|"
+        )
         for t in a["top"][:15]:
-            print(f"| `{t['function']}` | {t['own_pct']:.1f} % | {t['raw_own_pct']:.1f} % | {t['calls']} | "
-                  f"{t['own_us_per_call']:.2f} |")
-        print("\n| callback | calls/s | cum us/call (corrected) | own us/call | cum % of a core | cum us/call raw |\n"
-              "|---|---|---|---|---|---|")
+            print(
+                f"| `{t['function']}` | {t['own_pct']:.1f} % | {t['raw_own_pct']:.1f} % | {t['calls']} | "
+                f"{t['own_us_per_call']:.2f} |"
+            )
+        print(
+            "\n| callback | calls/s | cum us/call (corrected) | own us/call | cum % of a core | cum us/call raw |\n"
+            "|---|---|---|---|---|---|"
+        )
         for c in a["callbacks"]:
-            print(f"| `{c['function']}` | {c['calls_per_s']:.0f} | {c['cum_us_per_call']:.1f} | "
-                  f"{c['own_us_per_call']:.1f} | {c['cum_pct_of_core']:.1f} | {c['raw_cum_us_per_call']:.1f} |")
-        print("\nthreads: " + ", ".join(f"{k} {v:.1f} %" for k, v in sorted(a["threads_pct"].items(),
-                                                                             key=lambda kv: -kv[1]) if v > 0.05))
+            print(
+                f"| `{c['function']}` | {c['calls_per_s']:.0f} | {c['cum_us_per_call']:.1f} | "
+                f"{c['own_us_per_call']:.1f} | {c['cum_pct_of_core']:.1f} | {c['raw_cum_us_per_call']:.1f} |"
+            )
+        print(
+            "\nthreads: "
+            + ", ".join(
+                f"{k} {v:.1f} %" for k, v in sorted(a["threads_pct"].items(), key=lambda kv: -kv[1]) if v > 0.05
+            )
+        )
     with open(os.path.join(args.out, "report.json"), "w") as f:
         json.dump(out, f, indent=1)
     return 0

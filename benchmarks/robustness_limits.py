@@ -34,8 +34,8 @@ from typing import Callable, List, Optional, Tuple
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from constrained_smc_ros.models.urdf import UrdfModel  # noqa: E402
 from constrained_smc_ros.core.gain_check import GainCheck, check_gains  # noqa: E402
+from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S  # noqa: E402
 from constrained_smc_ros.core.robustness import (  # noqa: E402
     NominalTerms,
     Uncertainty,
@@ -45,7 +45,7 @@ from constrained_smc_ros.core.robustness import (  # noqa: E402
     sample_configurations,
 )
 from constrained_smc_ros.core.smc import SmcParams  # noqa: E402
-from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S  # noqa: E402
+from constrained_smc_ros.models.urdf import UrdfModel  # noqa: E402
 
 ROBOT_DIR = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
 ROBOTS = {

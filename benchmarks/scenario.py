@@ -11,10 +11,10 @@ from __future__ import annotations
 import math
 from typing import Any, Dict
 
-from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
-from constrained_smc_ros.models.two_link_equations import TwoLinkParams, forward_kinematics
 from constrained_smc_ros.core.paper import DEG
 from constrained_smc_ros.core.sequencers import make_waypoints
+from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
+from constrained_smc_ros.models.two_link_equations import TwoLinkParams, forward_kinematics
 from sim_node.loops.paper import ScenarioConfig
 
 
@@ -81,7 +81,7 @@ def funnel_t_min(cfg: ScenarioConfig) -> Dict[str, Any]:
 def panda_model(armature: float = 0.1):
     """The Panda's 7 arm joints as a :class:`~constrained_smc_ros.models.urdf.UrdfModel` (fingers
     locked), armature in kg m^2 per joint."""
-    from constrained_smc_ros.models.urdf import UrdfModel
     from constrained_smc_ros.models.presets import PRESET_JOINTS, preset_urdf
+    from constrained_smc_ros.models.urdf import UrdfModel
 
     return UrdfModel(preset_urdf("panda"), PRESET_JOINTS["panda"], armature=armature)

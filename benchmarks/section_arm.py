@@ -19,8 +19,16 @@ import statistics
 import tempfile
 from typing import Any, Dict, List
 
-from benchmarks.common import (RunOptions, Section, controlled_loop_row, fmt, load_avg, loop_cells, pooled_periods,
-                               run_helpers)
+from benchmarks.common import (
+    RunOptions,
+    Section,
+    controlled_loop_row,
+    fmt,
+    load_avg,
+    loop_cells,
+    pooled_periods,
+    run_helpers,
+)
 
 NUMBER = 8
 KEY = "arm"
@@ -113,14 +121,16 @@ def run(opts: RunOptions) -> Section:
                 f"costs {paper_rtf / offline[0]['real_time_factor']:.2f} times its wall time per simulated second.",
                 ""]
     if pooled is not None:
-        s.lines += [f"The controller node on the 7 Panda joints (state-triggered, events executor) against "
-                    f"`mujoco_sim` and the manager, {len(good)} run(s) pooled:",
-                    "",
-                    "| achieved (Hz) | period median / p99 / max (ms) | missed | CPU controller / sim / manager (%) |",
-                    "|---|---|---|---|",
-                    f"| {loop_cells({'achieved_hz': statistics.fmean(r['achieved_hz'] for r in good), **pooled}, True)} | "
-                    f"{fmt(cpu.get('cpu_controller_pct'))} / {fmt(cpu.get('cpu_sim_pct'))} / "
-                    f"{fmt(cpu.get('cpu_manager_pct'))} |"]
+        s.lines += [
+            f"The controller node on the 7 Panda joints (state-triggered, events executor) against "
+            f"`mujoco_sim` and the manager, {len(good)} run(s) pooled:",
+            "",
+            "| achieved (Hz) | period median / p99 / max (ms) | missed | CPU controller / sim / manager (%) |",
+            "|---|---|---|---|",
+            f"| {loop_cells({'achieved_hz': statistics.fmean(r['achieved_hz'] for r in good), **pooled}, True)} | "
+            f"{fmt(cpu.get('cpu_controller_pct'))} / {fmt(cpu.get('cpu_sim_pct'))} / "
+            f"{fmt(cpu.get('cpu_manager_pct'))} |",
+        ]
     bad: List[str] = [r["error"] for r in loops if "error" in r]
     if bad:
         s.lines += ["", "Loop runs that failed: " + "; ".join(bad)]

@@ -17,8 +17,8 @@ from typing import Any, Callable, Dict, List, Tuple
 from benchmarks.common import RunOptions, Section, load_avg, percentile
 from benchmarks.scenario import panda_model
 from constrained_smc_ros.core.controller import ConstrainedController
-from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams, control_law
+from constrained_smc_ros.models.two_link import TwoLinkModel
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 
 NUMBER = 1

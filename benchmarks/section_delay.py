@@ -115,17 +115,32 @@ def run(opts: RunOptions) -> Section:
             runs = [r for r in res if (r["delay_ms"], r["jitter_ms"], r["compensation"]) == (d, j, mode)]
             if runs:
                 cells[f"D={d:g} J={j:g} {mode}"] = dict(_cell(runs, t_min), delay_ms=d, jitter_ms=j, compensation=mode)
-    target = [c for c in cells.values() if c["compensation"] != "off" and c["delay_ms"] + c["jitter_ms"] <= TARGET_D_PLUS_J_MS]
+    target = [
+        c for c in cells.values() if c["compensation"] != "off" and c["delay_ms"] + c["jitter_ms"] <= TARGET_D_PLUS_J_MS
+    ]
     undelayed = cells.get("D=0 J=0 off")
-    met = all(c["max_velocity_ratio"] < 1.0 for c in target) and (undelayed is None or undelayed["max_velocity_ratio"] < 1.0)
+    met = all(c["max_velocity_ratio"] < 1.0 for c in target) and (
+        undelayed is None or undelayed["max_velocity_ratio"] < 1.0
+    )
     calls = 200 if opts.quick else 1000
     cost = {"two_link": {f"{h:g}": predict_cost_us(TwoLinkModel(), h * 1e-3, calls) for h in HORIZONS_MS}}
     cost["panda"] = {f"{h:g}": predict_cost_us(panda_model(), h * 1e-3, calls // 4) for h in HORIZONS_MS}
-    panda = [] if opts.quick else [_panda_run(f) for f in (["--delay-ms", "3", "--no-delay-compensation"],
-                                                             ["--delay-ms", "3"])]
+    panda = (
+        []
+        if opts.quick
+        else [_panda_run(f) for f in (["--delay-ms", "3", "--no-delay-compensation"], ["--delay-ms", "3"])]
+    )
     s = Section(NUMBER, KEY, TITLE)
-    s.data = {"t_min_switch_s": t_min, "cells": cells, "target_d_plus_j_ms": TARGET_D_PLUS_J_MS, "target_met": met,
-              "predict_cost_us": cost, "panda": panda, "load_avg_1min_before": load0, "load_avg_1min_after": load_avg()}
+    s.data = {
+        "t_min_switch_s": t_min,
+        "cells": cells,
+        "target_d_plus_j_ms": TARGET_D_PLUS_J_MS,
+        "target_met": met,
+        "predict_cost_us": cost,
+        "panda": panda,
+        "load_avg_1min_before": load0,
+        "load_avg_1min_after": load_avg(),
+    }
     s.lines = _lines(grid, cells, cost, panda, t_min, met, opts.quick)
     return s
 
@@ -138,29 +153,51 @@ def _row(c: Optional[Dict[str, Any]]) -> str:
     return f"{ratio} | {fmt(c['t_c_s'])} | {fmt(c['t_over_t_min'])}"
 
 
-def _lines(grid: Sequence[Tuple[float, float]], cells: Dict[str, Dict[str, Any]], cost: Dict[str, Dict[str, float]],
-           panda: List[Dict[str, Any]], t_min: float, met: bool, quick: bool) -> List[str]:
+def _lines(
+    grid: Sequence[Tuple[float, float]],
+    cells: Dict[str, Dict[str, Any]],
+    cost: Dict[str, Dict[str, float]],
+    panda: List[Dict[str, Any]],
+    t_min: float,
+    met: bool,
+    quick: bool,
+) -> List[str]:
     seeds = "seed 0" if quick else f"seeds {', '.join(map(str, SEEDS))} where J > 0 (worst ratio, median T)"
-    L = [f"The paper's scenario offline (1 kHz, 0.1 ms RK4 plant, friction, 80 kg at B), every torque acting D ms "
-         f"plus a uniform 0..J ms after its state was sampled ({seeds}).  Cell: max |qdot_j|/l_j (bold: the bound "
-         f"was crossed) | T to C (s) | T / T_min (T_min = {t_min:.3f} s, section 5).  Compensation: the controller "
-         "runs on the state predicted H ahead by the nominal model over the torques in flight.", "",
-         "| D (ms) | J (ms) | without: ratio | T | T/T_min | H = D + J: ratio | T | T/T_min | H = D + J/2: ratio | T "
-         "| T/T_min |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    L = [
+        f"The paper's scenario offline (1 kHz, 0.1 ms RK4 plant, friction, 80 kg at B), every torque acting D ms "
+        f"plus a uniform 0..J ms after its state was sampled ({seeds}).  Cell: max |qdot_j|/l_j (bold: the bound "
+        f"was crossed) | T to C (s) | T / T_min (T_min = {t_min:.3f} s, section 5).  Compensation: the controller "
+        "runs on the state predicted H ahead by the nominal model over the torques in flight.",
+        "",
+        "| D (ms) | J (ms) | without: ratio | T | T/T_min | H = D + J: ratio | T | T/T_min | H = D + J/2: ratio | T "
+        "| T/T_min |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for d, j in grid:
         off = cells.get(f"D={d:g} J={j:g} off")
         upper = cells.get(f"D={d:g} J={j:g} upper", off if d == 0.0 and j == 0.0 else None)
         L.append(f"| {d:g} | {j:g} | {_row(off)} | {_row(upper)} | {_row(cells.get(f'D={d:g} J={j:g} middle'))} |")
-    L += ["", f"Target (issue 11): with compensation max |qdot|/l < 1 wherever D + J <= {TARGET_D_PLUS_J_MS:g} ms: "
-          f"**{'met' if met else 'not met'}**.  (D = J = 0 needs no compensation: the same run in both columns.)", "",
-          "Cost of one `StatePredictor.predict` (us, median of 5 batches; RK4 steps of 1 ms, four forward-dynamics "
-          "calls each; a zero horizon returns the state itself):", "",
-          "| model | " + " | ".join(f"H = {h:g} ms" for h in HORIZONS_MS) + " |", "|---|" + "---|" * len(HORIZONS_MS)]
+    L += [
+        "",
+        f"Target (issue 11): with compensation max |qdot|/l < 1 wherever D + J <= {TARGET_D_PLUS_J_MS:g} ms: "
+        f"**{'met' if met else 'not met'}**.  (D = J = 0 needs no compensation: the same run in both columns.)",
+        "",
+        "Cost of one `StatePredictor.predict` (us, median of 5 batches; RK4 steps of 1 ms, four forward-dynamics "
+        "calls each; a zero horizon returns the state itself):",
+        "",
+        "| model | " + " | ".join(f"H = {h:g} ms" for h in HORIZONS_MS) + " |",
+        "|---|" + "---|" * len(HORIZONS_MS),
+    ]
     for name, row in cost.items():
         L.append(f"| {name} | " + " | ".join(f"{row[f'{h:g}']:.1f}" for h in HORIZONS_MS) + " |")
     if panda:
-        L += ["", "The Panda preset (`python -m sim_node.offline_arm --robot panda`, mismatch on, 1 ms MuJoCo grid):", "",
-              "| flags | reached | max qdot/l | real-time factor |", "|---|---|---|---|"]
+        L += [
+            "",
+            "The Panda preset (`python -m sim_node.offline_arm --robot panda`, mismatch on, 1 ms MuJoCo grid):",
+            "",
+            "| flags | reached | max qdot/l | real-time factor |",
+            "|---|---|---|---|",
+        ]
         for p in panda:
             reached = ", ".join(f"{k} {v:.3f} s" for k, v in p["t_waypoints"].items())
             L.append(f"| `{p['flags']}` | {reached} | {p['max_velocity_ratio']:.3f} | {p['real_time_factor']:.1f}x |")

@@ -42,7 +42,8 @@ def run(opts: RunOptions) -> Section:
         f"A plain Python loop of `time.sleep(0.001)` for {duration:g} s, nothing else: the best any 1 kHz "
         "node can do on this host.",
         "",
-        "| period median (ms) | p99 (ms) | max (ms) | gaps > 5 ms | time in those gaps (s) | CPU steal (s) | load avg (1 min) |",
+        "| period median (ms) | p99 (ms) | max (ms) | gaps > 5 ms | time in those gaps (s) | CPU steal (s) "
+        "| load avg (1 min) |",
         "|---|---|---|---|---|---|---|",
         f"| {d['median_ms']:.3f} | {d['p99_ms']:.3f} | {d['max_ms']:.1f} | {d['gaps_over_5ms']} | "
         f"{d['time_in_gaps_over_5ms_s']:.3f} | {fmt(d['steal_s'])} | {load0} |",

@@ -164,30 +164,40 @@ def run(opts: RunOptions) -> Section:
             continue
         t, a, w, k, b = r["total"], r["state_transport"], r["wait_for_tick"], r["compute"], r["command_transport"]
         nw, rx = r["per_state_wait_to_next_tick"], r["per_state_reaction"]
-        L.append(f"| {key} | {r['matched']} | {r['states_used']} / {r['states_sent_in_window']} | "
-                 f"{fmt(t['median_ms'])} / {fmt(t['p99_ms'])} / {fmt(t['max_ms'], '.2f')} | "
-                 f"{fmt(a['median_ms'])} / {fmt(a['p99_ms'])} | {fmt(w['median_ms'])} / {fmt(w['p99_ms'])} / "
-                 f"{fmt(w['max_ms'], '.2f')} | {fmt(k['median_ms'])} / {fmt(k['p99_ms'])} | "
-                 f"{fmt(b['median_ms'])} / {fmt(b['p99_ms'])} | {fmt(nw['median_ms'])} / {fmt(nw['mean_ms'])} / {fmt(nw['p99_ms'])} | "
-                 f"{fmt(rx['median_ms'])} / {fmt(rx['p99_ms'])} | {r['cpu_controller_pct']:.0f} % | {r['load_avg_1min']} |")
+        L.append(
+            f"| {key} | {r['matched']} | {r['states_used']} / {r['states_sent_in_window']} | "
+            f"{fmt(t['median_ms'])} / {fmt(t['p99_ms'])} / {fmt(t['max_ms'], '.2f')} | "
+            f"{fmt(a['median_ms'])} / {fmt(a['p99_ms'])} | {fmt(w['median_ms'])} / {fmt(w['p99_ms'])} / "
+            f"{fmt(w['max_ms'], '.2f')} | {fmt(k['median_ms'])} / {fmt(k['p99_ms'])} | "
+            f"{fmt(b['median_ms'])} / {fmt(b['p99_ms'])} | "
+            f"{fmt(nw['median_ms'])} / {fmt(nw['mean_ms'])} / {fmt(nw['p99_ms'])} | "
+            f"{fmt(rx['median_ms'])} / {fmt(rx['p99_ms'])} | {r['cpu_controller_pct']:.0f} % | {r['load_avg_1min']} |"
+        )
     if bound:
         nw = timer["per_state_wait_to_next_tick"]
-        L += ["", f"Timer design: a state waits for the controller's next tick, uniform over one period when the "
-              f"phases are unrelated, so that wait alone has a median of T/2 = {bound['half_period_ms']:.3f} ms "
-              f"(measured per state over the sweep: median {fmt(nw['median_ms'])} ms, mean {fmt(nw['mean_ms'])} ms: "
-              f"the sweep does not dwell equally on every phase; per command {fmt(timer['wait_for_tick']['median_ms'])} "
-              f"ms, biased low as said).  In the real system the simulator publishes from its own 1 kHz timer, so "
-              f"the phase, hence this wait, is a constant anywhere in [0, T) fixed at start-up: T/2 on average over "
-              f"start-ups, up to T = 1 ms.  With the measured medians of the other parts "
-              f"({bound['median_rest_ms']:.3f} ms: state transport + compute + command transport) the timer "
-              f"design's median is about {bound['expected_median_ms']:.3f} ms (measured: "
-              f"{fmt(timer['total']['median_ms'])} ms per command, {fmt(timer['per_state_reaction']['median_ms'])} ms "
-              f"per state).  The issue's target median <= {target_ms} ms is out of reach of a 1 kHz timer "
-              f"controller whatever the transport: T/2 = 0.5 ms is spent before any transport or compute.  "
-              f"Only a higher controller rate (T/2 smaller) or computing on arrival removes that term."]
+        L += [
+            "",
+            f"Timer design: a state waits for the controller's next tick, uniform over one period when the "
+            f"phases are unrelated, so that wait alone has a median of T/2 = {bound['half_period_ms']:.3f} ms "
+            f"(measured per state over the sweep: median {fmt(nw['median_ms'])} ms, mean {fmt(nw['mean_ms'])} ms: "
+            f"the sweep does not dwell equally on every phase; per command {fmt(timer['wait_for_tick']['median_ms'])} "
+            f"ms, biased low as said).  In the real system the simulator publishes from its own 1 kHz timer, so "
+            f"the phase, hence this wait, is a constant anywhere in [0, T) fixed at start-up: T/2 on average over "
+            f"start-ups, up to T = 1 ms.  With the measured medians of the other parts "
+            f"({bound['median_rest_ms']:.3f} ms: state transport + compute + command transport) the timer "
+            f"design's median is about {bound['expected_median_ms']:.3f} ms (measured: "
+            f"{fmt(timer['total']['median_ms'])} ms per command, {fmt(timer['per_state_reaction']['median_ms'])} ms "
+            f"per state).  The issue's target median <= {target_ms} ms is out of reach of a 1 kHz timer "
+            f"controller whatever the transport: T/2 = 0.5 ms is spent before any transport or compute.  "
+            f"Only a higher controller rate (T/2 smaller) or computing on arrival removes that term.",
+        ]
     if "total" in state and state["total"]["n"]:
-        L += ["", f"State-triggered (events): median {fmt(state['total']['median_ms'])} ms, p99 "
-              f"{fmt(state['total']['p99_ms'])} ms: target **{'met' if s.data['target_met_state_triggered'] else 'not met'}** "
-              "in this run; what remains is the two DDS hops and the executor dispatch on both sides."]
+        L += [
+            "",
+            f"State-triggered (events): median {fmt(state['total']['median_ms'])} ms, p99 "
+            f"{fmt(state['total']['p99_ms'])} ms: target "
+            f"**{'met' if s.data['target_met_state_triggered'] else 'not met'}** "
+            "in this run; what remains is the two DDS hops and the executor dispatch on both sides.",
+        ]
     s.lines = L
     return s

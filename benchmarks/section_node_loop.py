@@ -12,8 +12,18 @@ from __future__ import annotations
 import statistics
 from typing import Any, Dict
 
-from benchmarks.common import (MISSED_FACTOR, NOMINAL_PERIOD_MS, RunOptions, Section, controlled_loop_row, fmt,
-                               load_rosutil, loop_cells, pooled_periods, run_helpers)
+from benchmarks.common import (
+    MISSED_FACTOR,
+    NOMINAL_PERIOD_MS,
+    RunOptions,
+    Section,
+    controlled_loop_row,
+    fmt,
+    load_rosutil,
+    loop_cells,
+    pooled_periods,
+    run_helpers,
+)
 
 NUMBER = 3
 KEY = "node_loop"
@@ -105,14 +115,17 @@ def run(opts: RunOptions) -> Section:
                      f"{r['cpu_controller_pct']:.0f} % | {r['cpu_system_pct']:.0f} % |")
     if verdict:
         mr = verdict["missed_ratio_events_over_single"]
-        L += ["", f"Events / single in this run: controller CPU x{verdict['cpu_controller_ratio_events_over_single']:.2f}, "
-              f"system CPU x{verdict['cpu_system_ratio_events_over_single']:.2f}, period p99 "
-              f"x{verdict['p99_ratio_events_over_single']:.2f}, missed periods x{fmt(mr, '.2f')}.  "
-              f"Better here: **{verdict['better']}**.  "
-              "The EventsExecutor dispatches from a C++ event queue instead of rebuilding a wait set and "
-              "walking every entity in Python on each `spin_once`, so each callback costs less CPU; with "
-              "three 1 kHz nodes on 2 shared cores that CPU is what decides whether ticks come late.  "
-              "Runs are sequential, so a load change between them shows in the load column; compare ratios "
-              "from one report, not absolute values across reports."]
+        L += [
+            "",
+            f"Events / single in this run: controller CPU x{verdict['cpu_controller_ratio_events_over_single']:.2f}, "
+            f"system CPU x{verdict['cpu_system_ratio_events_over_single']:.2f}, period p99 "
+            f"x{verdict['p99_ratio_events_over_single']:.2f}, missed periods x{fmt(mr, '.2f')}.  "
+            f"Better here: **{verdict['better']}**.  "
+            "The EventsExecutor dispatches from a C++ event queue instead of rebuilding a wait set and "
+            "walking every entity in Python on each `spin_once`, so each callback costs less CPU; with "
+            "three 1 kHz nodes on 2 shared cores that CPU is what decides whether ticks come late.  "
+            "Runs are sequential, so a load change between them shows in the load column; compare ratios "
+            "from one report, not absolute values across reports.",
+        ]
     s.lines = L
     return s

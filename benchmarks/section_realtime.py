@@ -47,10 +47,10 @@ def states_over_bound(bag: Path) -> Tuple[int, int, List[float]]:
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
 
-    from constrained_smc_ros.models.two_link_equations import TwoLinkParams
     from constrained_smc_ros.core.funnel import funnel_bound
     from constrained_smc_ros.core.paper import PAPER_WAYPOINTS
     from constrained_smc_ros.core.sequencers import WaypointSequencer, make_waypoints
+    from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 
     model = TwoLinkParams()
     seq = WaypointSequencer(make_waypoints(PAPER_WAYPOINTS, model), model)
@@ -86,15 +86,25 @@ def one_run(options: Sequence[str], domain: int, run_dir: str, env: Dict[str, st
     bag = Path(run_dir, "bag")
     over, checked, worst = states_over_bound(bag) if bag.exists() else (None, None, None)
     diags = diagnostic_values(bag) if bag.exists() else []
-    medians = [float(v["state_stamp_age_median_ms"]) for _, v in diags if v.get("state_stamp_age_median_ms", "nan") != "nan"]
+    medians = [
+        float(v["state_stamp_age_median_ms"]) for _, v in diags if v.get("state_stamp_age_median_ms", "nan") != "nan"
+    ]
     maxima = [float(v["state_stamp_age_max_ms"]) for _, v in diags if v.get("state_stamp_age_max_ms", "nan") != "nan"]
     sim = summary.get("simulator") or {}
     reached = summary.get("reached") or {}
-    return {"exit": p.returncode, "states_over": over, "states_checked": checked, "max_ratio": worst,
-            "t_b_s": reached.get("B"), "t_c_s": reached.get("C"), "real_time_factor": sim.get("real_time_factor"),
-            "command_expiries": sim.get("command_expiries"), "braked_on_expiry_s": sim.get("braked_on_expiry_s"),
-            "age_median_ms": statistics.median(medians) if medians else None,
-            "age_max_ms": max(maxima) if maxima else None}
+    return {
+        "exit": p.returncode,
+        "states_over": over,
+        "states_checked": checked,
+        "max_ratio": worst,
+        "t_b_s": reached.get("B"),
+        "t_c_s": reached.get("C"),
+        "real_time_factor": sim.get("real_time_factor"),
+        "command_expiries": sim.get("command_expiries"),
+        "braked_on_expiry_s": sim.get("braked_on_expiry_s"),
+        "age_median_ms": statistics.median(medians) if medians else None,
+        "age_max_ms": max(maxima) if maxima else None,
+    }
 
 
 def run(opts: RunOptions) -> Section:
@@ -111,12 +121,23 @@ def run(opts: RunOptions) -> Section:
         env.pop("ROS_LOG_DIR", None)
         env["CSMC_PYTHON"] = sys.executable
         for name, options in configs:
-            rows = [one_run(options, lease.domain_id, os.path.join(tmp, f"{name.split(',')[0]}_{k}".replace(" ", "_")
-                                                                    + ("_off" if "off" in options else "")), env)
-                    for k in range(runs)]
-            out[name] = {"options": list(options), "runs": rows,
-                         "runs_without_violation": sum(1 for r in rows if r["states_over"] == 0),
-                         "n_runs": len(rows)}
+            rows = [
+                one_run(
+                    options,
+                    lease.domain_id,
+                    os.path.join(
+                        tmp, f"{name.split(',')[0]}_{k}".replace(" ", "_") + ("_off" if "off" in options else "")
+                    ),
+                    env,
+                )
+                for k in range(runs)
+            ]
+            out[name] = {
+                "options": list(options),
+                "runs": rows,
+                "runs_without_violation": sum(1 for r in rows if r["states_over"] == 0),
+                "n_runs": len(rows),
+            }
     finally:
         lease.release()
     s = Section(NUMBER, KEY, TITLE)
@@ -133,24 +154,32 @@ def _med(values: Sequence[Optional[float]]) -> Optional[float]:
 
 
 def _lines(out: Dict[str, Dict[str, Any]], met: Optional[bool], runs: int) -> List[str]:
-    lines = [f"`launch/paper_scenario.sh --sync realtime` ({runs} run(s) per configuration, one after the other, "
-             "bag on): joint states over the funnel per run (replayed on every recorded state), worst ratio, "
-             "medians of C, real-time factor, command expiries, time braked on them, and the controller's state "
-             "age by stamp (median of its 1 s medians; max of its maxima).", "",
-             "| configuration | states over the bound, per run | runs without | max ratio (worst) | C s (median) "
-             "| RTF | expiries (median) | braked s (median) | age median ms | age max ms |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"`launch/paper_scenario.sh --sync realtime` ({runs} run(s) per configuration, one after the other, "
+        "bag on): joint states over the funnel per run (replayed on every recorded state), worst ratio, "
+        "medians of C, real-time factor, command expiries, time braked on them, and the controller's state "
+        "age by stamp (median of its 1 s medians; max of its maxima).",
+        "",
+        "| configuration | states over the bound, per run | runs without | max ratio (worst) | C s (median) "
+        "| RTF | expiries (median) | braked s (median) | age median ms | age max ms |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, c in out.items():
         rows = c["runs"]
         over = ", ".join("?" if r["states_over"] is None else str(r["states_over"]) for r in rows)
         worst = max((max(r["max_ratio"]) for r in rows if r["max_ratio"]), default=None)
-        lines.append(f"| {name} | {over} | {c['runs_without_violation']}/{c['n_runs']} | {fmt(worst)} | "
-                     f"{fmt(_med([r['t_c_s'] for r in rows]))} | {fmt(_med([r['real_time_factor'] for r in rows]), '.4f')} | "
-                     f"{fmt(_med([r['command_expiries'] for r in rows]), '.0f')} | "
-                     f"{fmt(_med([r['braked_on_expiry_s'] for r in rows]), '.2f')} | "
-                     f"{fmt(_med([r['age_median_ms'] for r in rows]), '.2f')} | "
-                     f"{fmt(max((r['age_max_ms'] for r in rows if r['age_max_ms'] is not None), default=None), '.1f')} |")
+        lines.append(
+            f"| {name} | {over} | {c['runs_without_violation']}/{c['n_runs']} | {fmt(worst)} | "
+            f"{fmt(_med([r['t_c_s'] for r in rows]))} | {fmt(_med([r['real_time_factor'] for r in rows]), '.4f')} | "
+            f"{fmt(_med([r['command_expiries'] for r in rows]), '.0f')} | "
+            f"{fmt(_med([r['braked_on_expiry_s'] for r in rows]), '.2f')} | "
+            f"{fmt(_med([r['age_median_ms'] for r in rows]), '.2f')} | "
+            f"{fmt(max((r['age_max_ms'] for r in rows if r['age_max_ms'] is not None), default=None), '.1f')} |"
+        )
     if met is not None:
-        lines += ["", f"Target (no state over the bound in {runs} of {runs} runs with compensation): "
-                      f"**{'met' if met else 'not met'}**."]
+        lines += [
+            "",
+            f"Target (no state over the bound in {runs} of {runs} runs with compensation): "
+            f"**{'met' if met else 'not met'}**.",
+        ]
     return lines

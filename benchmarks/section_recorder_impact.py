@@ -12,8 +12,19 @@ import os
 import statistics
 from typing import Any, Dict, List, Optional
 
-from benchmarks.common import (MISSED_FACTOR, NOMINAL_PERIOD_MS, RunOptions, Section, fmt, load_rosutil,
-                               loop_cells, loop_figures, pooled_periods, reached_waypoints, run_helpers)
+from benchmarks.common import (
+    MISSED_FACTOR,
+    NOMINAL_PERIOD_MS,
+    RunOptions,
+    Section,
+    fmt,
+    load_rosutil,
+    loop_cells,
+    loop_figures,
+    pooled_periods,
+    reached_waypoints,
+    run_helpers,
+)
 
 NUMBER = "3b"
 KEY = "recorder_impact"

@@ -144,15 +144,19 @@ def before_after_lines(per_config: Dict[str, Dict[str, Any]]) -> List[str]:
                      f"{_pct(c.get('recorder'))} | **{_pct(a['cpu_total_pct'])}** | "
                      f"{' / '.join(_pct(x, '.1f') for x in a['paused_pct'])} | "
                      f"{' / '.join(fmt(x, '.0f') for x in a['bounds_per_s'])} | "
-                     f"{' / '.join(fmt(x, '.3f') for x in a['t_b_s'])} | {' / '.join(fmt(x, '.3f') for x in a['t_c_s'])} |")
-        for what, node_key, total_key in (("after / before", "cpu_pct", "cpu_total_pct"),
-                                          ("after / before, per simulated s", "cpu_per_sim_pct",
-                                           "cpu_per_sim_total_pct")):
+                     f"{' / '.join(fmt(x, '.3f') for x in a['t_b_s'])} | "
+                     f"{' / '.join(fmt(x, '.3f') for x in a['t_c_s'])} |")
+        for what, node_key, total_key in (
+            ("after / before", "cpu_pct", "cpu_total_pct"),
+            ("after / before, per simulated s", "cpu_per_sim_pct", "cpu_per_sim_total_pct"),
+        ):
             ca, cb = after[node_key], before[node_key]
-            L.append(f"| {key} | {what} | {_ratio(ca['controller'], cb['controller'])} | "
-                     f"{_ratio(ca['sim'], cb['sim'])} | {_ratio(ca['manager'], cb['manager'])} | "
-                     f"{_ratio(ca.get('recorder'), cb.get('recorder'))} | "
-                     f"**{_ratio(after[total_key], before[total_key])}** | | | | |")
+            L.append(
+                f"| {key} | {what} | {_ratio(ca['controller'], cb['controller'])} | "
+                f"{_ratio(ca['sim'], cb['sim'])} | {_ratio(ca['manager'], cb['manager'])} | "
+                f"{_ratio(ca.get('recorder'), cb.get('recorder'))} | "
+                f"**{_ratio(after[total_key], before[total_key])}** | | | | |"
+            )
     return L
 
 
@@ -162,14 +166,18 @@ def offline_lines(quick: bool) -> Tuple[List[str], List[Dict[str, Any]]]:
     0, 1 (the default allowance ``bounds_latency_s``) and 2 periods late."""
     lags = (0, 1) if quick else (0, 1, 2)
     runs = [offline_bound_stream(send_on_delta=on, lag=lag) for lag in lags for on in (False, True)]
-    L = ["| velocity_bounds | taken late by | messages / s | worst (controller bound - funnel), whole run | "
-         f"after the first {OFFLINE_START_S * 1e3:g} ms | B (s) | C (s) | max qdot / l |",
-         "|---|---|---|---|---|---|---|---|"]
+    L = [
+        "| velocity_bounds | taken late by | messages / s | worst (controller bound - funnel), whole run | "
+        f"after the first {OFFLINE_START_S * 1e3:g} ms | B (s) | C (s) | max qdot / l |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in runs:
-        L.append(f"| {'on delta' if r['send_on_delta'] else 'every state'} | {r['lag_periods']} period(s) | "
-                 f"{r['messages_per_s']:.1f} | {r['worst_excess_rad_s']:+.2e} rad/s at {r['worst_excess_t_s']:.3f} s | "
-                 f"{r['worst_excess_after_start_rad_s']:+.2e} rad/s | {fmt(r['t_b_s'], '.3f')} | "
-                 f"{fmt(r['t_c_s'], '.3f')} | {max(r['max_velocity_ratio']):.4f} |")
+        L.append(
+            f"| {'on delta' if r['send_on_delta'] else 'every state'} | {r['lag_periods']} period(s) | "
+            f"{r['messages_per_s']:.1f} | {r['worst_excess_rad_s']:+.2e} rad/s at {r['worst_excess_t_s']:.3f} s | "
+            f"{r['worst_excess_after_start_rad_s']:+.2e} rad/s | {fmt(r['t_b_s'], '.3f')} | "
+            f"{fmt(r['t_c_s'], '.3f')} | {max(r['max_velocity_ratio']):.4f} |"
+        )
     return L, runs
 
 
@@ -181,15 +189,24 @@ def run(opts: RunOptions) -> Section:
     rows, per_config = measure(CONFIGS, repeats, opts.quick)
     offline, offline_runs = offline_lines(opts.quick)
     s = Section(NUMBER, KEY, TITLE)
-    window = (f"a fixed {QUICK_WINDOW_S:g} s from {QUICK_DELAY_S:g} s after the (last) motion started "
-              "(`--quick`; the scripts are then interrupted)" if opts.quick else
-              f"from the manager's `motion started` (brake released) to its `reached {LAST_WAYPOINT}` line; with "
-              f"two robots one common window, from the later robot's start to the first `reached {LAST_WAYPOINT}`")
-    s.data = {"repeats": repeats, "window": window, "quick_window_s": QUICK_WINDOW_S if opts.quick else None,
-              "clk_tck": CLK_TCK, "runs": rows, "per_config": per_config, "offline_bound_stream": offline_runs,
-              "wall_s": time.monotonic() - t0,
-              "issue_12_table_pct": {"controller": 41.8, "sim": 33.6, "manager": 22.8, "recorder": 20.5,
-                                     "total": 118.7}}
+    window = (
+        f"a fixed {QUICK_WINDOW_S:g} s from {QUICK_DELAY_S:g} s after the (last) motion started "
+        "(`--quick`; the scripts are then interrupted)"
+        if opts.quick
+        else f"from the manager's `motion started` (brake released) to its `reached {LAST_WAYPOINT}` line; with "
+        f"two robots one common window, from the later robot's start to the first `reached {LAST_WAYPOINT}`"
+    )
+    s.data = {
+        "repeats": repeats,
+        "window": window,
+        "quick_window_s": QUICK_WINDOW_S if opts.quick else None,
+        "clk_tck": CLK_TCK,
+        "runs": rows,
+        "per_config": per_config,
+        "offline_bound_stream": offline_runs,
+        "wall_s": time.monotonic() - t0,
+        "issue_12_table_pct": {"controller": 41.8, "sim": 33.6, "manager": 22.8, "recorder": 20.5, "total": 118.7},
+    }
     L = [
         "`launch/paper_scenario.sh` as a user starts it (`config/two_link.yaml`, 1 kHz, every node on the "
         "EventsExecutor, controller `trigger: state`): one robot, and two robots started together in one domain "
@@ -202,7 +219,8 @@ def run(opts: RunOptions) -> Section:
         f"{'Median of ' + str(repeats) + ' runs' if repeats > 1 else 'One run'} per configuration "
         "(configurations interleaved).  **paused**: wall time minus simulated time between the robot's "
         "manager's `motion started` line and its last line of the window (joint states are stamped start + "
-        "simulated time), % of that wall time, per robot; **sim log**: the simulator's running total from its last `paused the "
+        "simulated time), % of that wall time, per robot; **sim log**: the simulator's running total from its "
+        "last `paused the "
         "simulated world ... in all` warning (throttled, a lower bound).",
         "",
         "| configuration | runs | controller | sim | manager | recorder | total | paused (% of window) | "
@@ -213,12 +231,15 @@ def run(opts: RunOptions) -> Section:
         a = per_config[key]
         if not a.get("runs"):
             errs = [r.get("error", "") for r in rows if r["config"] == key]
-            L.append(f"| {key} | 0 | error: {errs[0][:300]!r} | | | | | | | | | "
-                     f"{[r.get('load_avg_1min') for r in rows if r['config'] == key]} |")
+            L.append(
+                f"| {key} | 0 | error: {errs[0][:300]!r} | | | | | | | | | "
+                f"{[r.get('load_avg_1min') for r in rows if r['config'] == key]} |"
+            )
             continue
         c, runs = a["cpu_pct"], a["runs"]
-        paused = " / ".join(f"{fmt(p, '.0f')} (log {fmt(q, '.0f')})"
-                            for p, q in zip(a["paused_ms"], a["sim_log_paused_ms"]))
+        paused = " / ".join(
+            f"{fmt(p, '.0f')} (log {fmt(q, '.0f')})" for p, q in zip(a["paused_ms"], a["sim_log_paused_ms"])
+        )
         windows = fmt(a["window_s"], ".2f")
         t_last = " / ".join(fmt(t, ".2f") for t in a["t_last_s"])
         done = "- (window only)" if opts.quick else " / ".join(f"{n} of {runs}" for n in a["completed"])
@@ -226,26 +247,42 @@ def run(opts: RunOptions) -> Section:
             f"| {key} | {runs} | {_pct(c['controller'])} | {_pct(c['sim'])} | {_pct(c['manager'])} | "
             f"{_pct(c.get('recorder'))} | **{_pct(a['cpu_total_pct'])}** | "
             f"{' / '.join(_pct(x, '.2f') for x in a['paused_pct'])} | {paused} | {windows} / {t_last} | {done} | "
-            f"{', '.join(str(x) for x in a['load_avg_1min'])} |")
+            f"{', '.join(str(x) for x in a['load_avg_1min'])} |"
+        )
     one = per_config[CONFIGS[0][0]]
     if one.get("runs"):
-        L += ["", f"Where each node's CPU goes by thread ({CONFIGS[0][0]}, medians): the main thread runs the "
-              "executor and every Python callback; the others are Fast DDS's (`dds.*`: receive, events, shared "
-              "memory) and the executor's own.", "",
-              "| node | main thread | other threads | busiest other threads |", "|---|---|---|---|"]
+        L += [
+            "",
+            f"Where each node's CPU goes by thread ({CONFIGS[0][0]}, medians): the main thread runs the "
+            "executor and every Python callback; the others are Fast DDS's (`dds.*`: receive, events, shared "
+            "memory) and the executor's own.",
+            "",
+            "| node | main thread | other threads | busiest other threads |",
+            "|---|---|---|---|",
+        ]
         for n in one["cpu_pct"]:
             busiest = ", ".join(f"{t} {v:.1f} %" for t, v in one["threads_pct"][n].items() if v >= 0.1) or "-"
-            L.append(f"| {n} | {_pct(one['main_thread_pct'][n])} | {_pct(one['other_threads_pct'][n])} | "
-                     f"{busiest} |")
-    L += ["", "Issue 12 measured (default scenario, 6 s window): controller 41.8 %, sim 33.6 %, manager 22.8 %, "
-          "recorder 20.5 %, total 118.7 %; the simulated world paused for 14 % of the run."]
-    L += ["", "Before and after `velocity_bounds` on delta, from the table above (medians; velocity_bounds per "
-          "wall second since the motion started and B, C from the managers' summaries, per robot):", ""]
+            L.append(f"| {n} | {_pct(one['main_thread_pct'][n])} | {_pct(one['other_threads_pct'][n])} | {busiest} |")
+    L += [
+        "",
+        "Issue 12 measured (default scenario, 6 s window): controller 41.8 %, sim 33.6 %, manager 22.8 %, "
+        "recorder 20.5 %, total 118.7 %; the simulated world paused for 14 % of the run.",
+    ]
+    L += [
+        "",
+        "Before and after `velocity_bounds` on delta, from the table above (medians; velocity_bounds per "
+        "wall second since the motion started and B, C from the managers' summaries, per robot):",
+        "",
+    ]
     L += before_after_lines(per_config)
-    L += ["", "The offline paper scenario with the controller obeying the bound stream as its `BoundArbiter` "
-          "takes it (`offline_bound_stream`; each message taken when the controller's newest state is 0, 1 or 2 "
-          "periods newer than the state it was computed from; the manager's allowance `bounds_latency_s` is 1 "
-          "period): the worst excess of the controller's bound over the true funnel at the same state.", ""]
+    L += [
+        "",
+        "The offline paper scenario with the controller obeying the bound stream as its `BoundArbiter` "
+        "takes it (`offline_bound_stream`; each message taken when the controller's newest state is 0, 1 or 2 "
+        "periods newer than the state it was computed from; the manager's allowance `bounds_latency_s` is 1 "
+        "period): the worst excess of the controller's bound over the true funnel at the same state.",
+        "",
+    ]
     L += offline
     bad = [f"{r['config']} #{r['repeat'] + 1}: {r['error'][:300]}" for r in rows if "error" in r]
     if bad:

@@ -1,6 +1,7 @@
-"""Forwards to :mod:`constrained_smc_ros.ros.description_publisher` (the ``python -m constrained_smc_ros.description_publisher`` form)."""
+"""Forwards to :mod:`constrained_smc_ros.ros.description_publisher`: the form
+``python -m constrained_smc_ros.description_publisher``."""
 
 from constrained_smc_ros.ros.description_publisher import main
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -3,4 +3,4 @@
 from constrained_smc_ros.ros.manager_node import main
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -3,4 +3,4 @@
 from constrained_smc_ros.analysis.plot_run import main
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -18,7 +18,9 @@ os.environ.pop("ROS_LOCALHOST_ONLY", None)
 os.environ.setdefault("ROS_LOG_DIR", os.path.join(tempfile.gettempdir(), "csmc_ros_test_logs"))
 # ... and of every node process (ros_env copies this environment): participants announce
 # themselves every 0.5 s, not 3 s, so a missed first discovery costs no test 3 s
-os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(Path(__file__).resolve().parent / "support" / "fastdds_discovery.xml"))
+os.environ.setdefault(
+    "FASTRTPS_DEFAULT_PROFILES_FILE", str(Path(__file__).resolve().parent / "support" / "fastdds_discovery.xml")
+)
 
 from rosutil import DomainLease, ros_env  # noqa: E402
 

@@ -7,41 +7,38 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable, List, Optional, Sequence
 
-from constrained_smc_ros.parameters.shared import per_joint_values
+from constrained_smc_ros.core import checks
+from constrained_smc_ros.core.checks import per_joint_values
 
 
 class ParameterError(ValueError):
     """A parameter value that the node cannot run with; the message names the parameter."""
 
 
-def check_positive(name: str, value: Any) -> float:
-    """``value`` as a float > 0, else :class:`ParameterError`."""
+def as_parameter_error(check: Callable[..., Any], name: str, *args: Any) -> Any:
+    """``check(f"parameter '{name}'", *args)`` of :mod:`constrained_smc_ros.core.checks` (the one
+    family of value checks), its ``ValueError`` raised as :class:`ParameterError`."""
     try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"parameter '{name}' must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v <= 0.0:
-        raise ParameterError(f"parameter '{name}' must be > 0, got {value!r}")
-    return v
+        return check(f"parameter '{name}'", *args)
+    except ParameterError:
+        raise
+    except ValueError as exc:
+        raise ParameterError(str(exc)) from None
+
+
+def check_positive(name: str, value: Any) -> float:
+    """``value`` as a finite float > 0 (an int or a float, not a bool), else :class:`ParameterError`."""
+    return as_parameter_error(checks.positive, name, value)
 
 
 def check_non_negative(name: str, value: Any) -> float:
-    """``value`` as a float >= 0, else :class:`ParameterError`."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"parameter '{name}' must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0.0:
-        raise ParameterError(f"parameter '{name}' must be >= 0, got {value!r}")
-    return v
+    """``value`` as a finite float >= 0 (an int or a float, not a bool), else :class:`ParameterError`."""
+    return as_parameter_error(checks.non_negative, name, value)
 
 
 def check_finite(name: str, value: Any) -> float:
-    """``value`` as a finite float, else :class:`ParameterError`."""
-    v = float(value)
-    if not math.isfinite(v):
-        raise ParameterError(f"parameter '{name}' must be finite")
-    return v
+    """``value`` as a finite float (an int or a float, not a bool), else :class:`ParameterError`."""
+    return as_parameter_error(checks.real, name, value)
 
 
 def check_at_least_one(name: str, value: Any) -> int:
@@ -75,10 +72,10 @@ def check_array(name: str, value: Sequence[float], length: int, positive: bool =
 
 
 def check_per_joint(name: str, value: Any, n: int, minimum: float = 0.0, strict: bool = True) -> List[float]:
-    """:func:`~constrained_smc_ros.parameters.shared.per_joint_values` with :class:`ParameterError`."""
+    """:func:`~constrained_smc_ros.core.checks.per_joint_values` with :class:`ParameterError`."""
     try:
         return per_joint_values(name, value, n, minimum, strict)
-    except ValueError as exc:
+    except ValueError as exc:  # per_joint_values names the parameter itself
         raise ParameterError(str(exc)) from None
 
 

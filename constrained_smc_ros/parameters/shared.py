@@ -10,11 +10,11 @@ import math
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from constrained_smc_ros.core.checks import per_joint_values
-from constrained_smc_ros.models import RobotModel
+from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S
 from constrained_smc_ros.core.robustness import Uncertainty
 from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
+from constrained_smc_ros.models import RobotModel
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
-from constrained_smc_ros.core.paper import PAPER_MARGIN_RAD_S
 
 #: Algorithm 1 parameters (Section IV values) and the boundary layers of docs/eps_sweep.md.
 SMC_DEFAULTS: Dict[str, float] = {

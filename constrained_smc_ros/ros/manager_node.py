@@ -63,8 +63,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, String
 
 from constrained_smc_ros.core.bound_sender import FunnelStream
-from constrained_smc_ros.core.run_monitor import RunMonitor, start_offset, status_document
 from constrained_smc_ros.core.joint_names import joint_indices
+from constrained_smc_ros.core.run_monitor import RunMonitor, start_offset, status_document
 from constrained_smc_ros.core.sequencers import Sequencer
 from constrained_smc_ros.formats.cdr import JointState as CdrJointState
 from constrained_smc_ros.formats.cdr import JointStateReader, MalformedMessage

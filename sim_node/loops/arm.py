@@ -23,19 +23,32 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
+from constrained_smc_ros.analysis.trace import Trace
 from constrained_smc_ros.core.bounds import BoundArbiter
 from constrained_smc_ros.core.controller import ConstrainedController
-from constrained_smc_ros.parameters.shared import (ARM_DEFAULTS, SMC_DEFAULTS, effort_saturation, per_joint_values,
-                                        smc_from_values, uncertainty_from_values, velocity_ceiling)
-from constrained_smc_ros.models.presets import PRESET_URDFS, preset_urdf
 from constrained_smc_ros.core.gain_check import gains_for_model
-from constrained_smc_ros.core.robustness import nominal_terms, sample_configurations
-from constrained_smc_ros.analysis.trace import Trace
 from constrained_smc_ros.core.paper import DEG, GRAVITY_M_S2
+from constrained_smc_ros.core.robustness import nominal_terms, sample_configurations
 from constrained_smc_ros.core.sequencers import JointSpaceSequencer, JointSpaceTask
 from constrained_smc_ros.formats.waypoint_file import load_joint_waypoints
-from sim_node.loops.delay import (DelayedActuation, DelaySettings, add_delay_arguments, control_step, delay_from_args,
-                                  delay_metrics)
+from constrained_smc_ros.models.presets import PRESET_URDFS, preset_urdf
+from constrained_smc_ros.parameters.shared import (
+    ARM_DEFAULTS,
+    SMC_DEFAULTS,
+    effort_saturation,
+    per_joint_values,
+    smc_from_values,
+    uncertainty_from_values,
+    velocity_ceiling,
+)
+from sim_node.loops.delay import (
+    DelayedActuation,
+    DelaySettings,
+    add_delay_arguments,
+    control_step,
+    delay_from_args,
+    delay_metrics,
+)
 from sim_node.loops.report import finish, progress_metrics, timing_metrics
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"

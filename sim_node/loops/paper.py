@@ -18,13 +18,9 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional, Protocol, Sequence, Tuple
 
+from constrained_smc_ros.analysis.trace import Trace
 from constrained_smc_ros.core.bounds import BoundArbiter
 from constrained_smc_ros.core.controller import ConstrainedController
-from constrained_smc_ros.models import RobotModel
-from constrained_smc_ros.models.two_link import TwoLinkModel
-from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
-from constrained_smc_ros.analysis.trace import Trace
-from constrained_smc_ros.models.two_link_equations import TwoLinkParams, forward_kinematics
 from constrained_smc_ros.core.paper import (
     DEG,
     GRAVITY_M_S2,
@@ -35,11 +31,20 @@ from constrained_smc_ros.core.paper import (
     PAPER_WAYPOINTS,
 )
 from constrained_smc_ros.core.sequencers import WaypointSequencer, make_waypoints
-from sim_node.loops.delay import (DelayedActuation, DelaySettings, add_delay_arguments, control_step, delay_from_args,
-                                  delay_metrics)
+from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
+from constrained_smc_ros.models import RobotModel
+from constrained_smc_ros.models.two_link import TwoLinkModel
+from constrained_smc_ros.models.two_link_equations import TwoLinkParams, forward_kinematics
+from sim_node.loops.delay import (
+    DelayedActuation,
+    DelaySettings,
+    add_delay_arguments,
+    control_step,
+    delay_from_args,
+    delay_metrics,
+)
 from sim_node.loops.report import finish, progress_metrics, timing_metrics
 from sim_node.plants.two_link import FrictionParams, TwoLinkPlant, computed_torque_uncertainty
-
 
 
 @dataclass

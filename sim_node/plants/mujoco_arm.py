@@ -36,7 +36,8 @@
   under sinusoidal torques its velocity error against RK4 at 25 us is 3e-12 rad/s (6e-6 rad/s
   with 0.1 N m friction loss), against 8e-4 rad/s for MuJoCo's Euler at 1 ms and 4e-4 rad/s at
   0.5 ms: a truth model that is exact to well below the controller's margins.  ``euler`` and
-  ``implicitfast`` take less time per step and treat damping implicitly.  With ``rk4`` (explicit damping) a joint's damping rate ``b h / m_eff`` must stay
+  ``implicitfast`` take less time per step and treat damping implicitly.  With ``rk4`` (explicit
+  damping) a joint's damping rate ``b h / m_eff`` must stay
   below ``MAX_RK4_DAMPING_H``.
 
 Only hinge and slide joints (revolute, continuous, prismatic) are supported.  Units: rad, m,
@@ -84,10 +85,10 @@ class Mismatch:
     values.  Per-joint values are one number for every commanded joint, or one per commanded
     joint in ``command_joints`` order."""
 
-    damping: PerJoint = 0.0        # N m s/rad (N s/m)
+    damping: PerJoint = 0.0  # N m s/rad (N s/m)
     friction_loss: PerJoint = 0.0  # N m (N), MuJoCo frictionloss
-    armature: PerJoint = 0.0       # kg m^2 (kg)
-    mass_scale: float = 1.0        # every body's mass and inertia times this
+    armature: PerJoint = 0.0  # kg m^2 (kg)
+    mass_scale: float = 1.0  # every body's mass and inertia times this
 
 
 def per_joint(field: str, value: PerJoint, n: int) -> np.ndarray:
@@ -106,11 +107,14 @@ def per_joint(field: str, value: PerJoint, n: int) -> np.ndarray:
     return arr
 
 
-def check_settings(n: int, timestep: float, integrator: str, armature: PerJoint,
-                   mismatch: Mismatch) -> Tuple[np.ndarray, Mismatch]:
+def check_settings(
+    n: int, timestep: float, integrator: str, armature: PerJoint, mismatch: Mismatch
+) -> Tuple[np.ndarray, Mismatch]:
     """Check what needs no model, for ``n`` command joints: the armature per joint and the
     mismatch with one tuple of ``n`` values per per-joint term."""
-    if not (isinstance(timestep, (int, float)) and math.isfinite(timestep) and 0.0 < timestep <= MAX_TIMESTEP_S + 1e-15):
+    if not (
+        isinstance(timestep, (int, float)) and math.isfinite(timestep) and 0.0 < timestep <= MAX_TIMESTEP_S + 1e-15
+    ):
         raise PlantConfigError("timestep", f"must be > 0 and <= {MAX_TIMESTEP_S} s, got {timestep!r}")
     if integrator not in INTEGRATORS:
         raise PlantConfigError("integrator", f"must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
@@ -118,10 +122,12 @@ def check_settings(n: int, timestep: float, integrator: str, armature: PerJoint,
     if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0.0):
         raise PlantConfigError("mismatch.mass_scale", f"must be > 0, got {scale!r}")
     arm = per_joint("armature", armature, n)
-    return arm, Mismatch(damping=tuple(per_joint("mismatch.damping", mismatch.damping, n).tolist()),
-                         friction_loss=tuple(per_joint("mismatch.friction_loss", mismatch.friction_loss, n).tolist()),
-                         armature=tuple(per_joint("mismatch.armature", mismatch.armature, n).tolist()),
-                         mass_scale=float(scale))
+    return arm, Mismatch(
+        damping=tuple(per_joint("mismatch.damping", mismatch.damping, n).tolist()),
+        friction_loss=tuple(per_joint("mismatch.friction_loss", mismatch.friction_loss, n).tolist()),
+        armature=tuple(per_joint("mismatch.armature", mismatch.armature, n).tolist()),
+        mass_scale=float(scale),
+    )
 
 
 def _as_slice(index: np.ndarray) -> Union[slice, np.ndarray]:
@@ -160,11 +166,21 @@ class MujocoPlant:
     :meth:`from_mjcf_file`; step with :meth:`advance`; read :attr:`q`, :attr:`qd` (command
     joints) or :meth:`positions`, :meth:`velocities` (every joint, :attr:`joint_names` order)."""
 
-    def __init__(self, spec: mujoco.MjSpec, command_joints: Sequence[str],
-                 initial_positions: Optional[Sequence[float]] = None, *, timestep: float = MAX_TIMESTEP_S,
-                 integrator: str = "rk4", armature: PerJoint = 0.0, mismatch: Mismatch = Mismatch(),
-                 payload_link: Optional[str] = None, brake_deceleration: float = 20.0,
-                 source: str = "model", source_field: str = "robot_description") -> None:
+    def __init__(
+        self,
+        spec: mujoco.MjSpec,
+        command_joints: Sequence[str],
+        initial_positions: Optional[Sequence[float]] = None,
+        *,
+        timestep: float = MAX_TIMESTEP_S,
+        integrator: str = "rk4",
+        armature: PerJoint = 0.0,
+        mismatch: Mismatch = Mismatch(),
+        payload_link: Optional[str] = None,
+        brake_deceleration: float = 20.0,
+        source: str = "model",
+        source_field: str = "robot_description",
+    ) -> None:
         if not (math.isfinite(brake_deceleration) and brake_deceleration > 0.0):
             raise PlantConfigError("brake_deceleration", f"must be > 0, got {brake_deceleration!r}")
         command_joints = [str(j) for j in command_joints]
@@ -175,7 +191,9 @@ class MujocoPlant:
         n = len(command_joints)
         arm, mismatch = check_settings(n, timestep, integrator, armature, mismatch)
         scale = mismatch.mass_scale
-        damping, friction, arm_error = (np.array(v) for v in (mismatch.damping, mismatch.friction_loss, mismatch.armature))
+        damping, friction, arm_error = (
+            np.array(v) for v in (mismatch.damping, mismatch.friction_loss, mismatch.armature)
+        )
 
         self.payload_link = payload_link or None
         self._payload_body = -1
@@ -192,17 +210,23 @@ class MujocoPlant:
         m.opt.timestep = float(timestep)
         m.opt.integrator = INTEGRATORS[integrator]
         m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
-        bad = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt)
-               if int(m.jnt_type[j]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))]
+        bad = [
+            mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j)
+            for j in range(m.njnt)
+            if int(m.jnt_type[j]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+        ]
         if bad or m.njnt == 0:
-            raise PlantConfigError(source_field,
-                                   f"only hinge and slide joints are supported, {source} has {bad or 'no joints'}")
+            raise PlantConfigError(
+                source_field, f"only hinge and slide joints are supported, {source} has {bad or 'no joints'}"
+            )
         self.model = m
         self.joint_names: List[str] = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt)]
         self.command_joints = command_joints
         unknown = [j for j in command_joints if j not in self.joint_names]
         if unknown:
-            raise PlantConfigError("command_joints", f"names unknown joints {unknown}; the model's joints are {self.joint_names}")
+            raise PlantConfigError(
+                "command_joints", f"names unknown joints {unknown}; the model's joints are {self.joint_names}"
+            )
         jid = np.array([self.joint_names.index(j) for j in command_joints])
         self._cmd_q = m.jnt_qposadr[jid].copy()
         self._cmd_v = m.jnt_dofadr[jid].copy()
@@ -238,9 +262,14 @@ class MujocoPlant:
         if initial_positions is not None and len(initial_positions) > 0:
             qi = [float(v) for v in initial_positions]
             if len(qi) != n or not all(math.isfinite(v) for v in qi):
-                raise PlantConfigError("initial_positions", f"must be {n} finite numbers (one per command joint), got {qi}")
-            outside = [f"{name} {v:g} not in [{lo[j]:g}, {hi[j]:g}]" for name, v, j in zip(command_joints, qi, jid)
-                       if not (lo[j] - 1e-9 <= v <= hi[j] + 1e-9)]
+                raise PlantConfigError(
+                    "initial_positions", f"must be {n} finite numbers (one per command joint), got {qi}"
+                )
+            outside = [
+                f"{name} {v:g} not in [{lo[j]:g}, {hi[j]:g}]"
+                for name, v, j in zip(command_joints, qi, jid)
+                if not (lo[j] - 1e-9 <= v <= hi[j] + 1e-9)
+            ]
             if outside:
                 raise PlantConfigError("initial_positions", "outside the joint range: " + "; ".join(outside))
             q0[self._cmd_q] = qi
@@ -264,9 +293,12 @@ class MujocoPlant:
             worst = int(np.argmax(rate))
             if rate[worst] > MAX_RK4_DAMPING_H:
                 name = self.joint_names[list(self._all_v).index(worst)]
-                raise PlantConfigError("mismatch.damping", f"gives {m.dof_damping[worst]:g} on joint {name}, too much for rk4 at "
-                                       f"timestep {m.opt.timestep:g} s (b h / m_eff = {rate[worst]:.2f} > "
-                                       f"{MAX_RK4_DAMPING_H}); use a smaller timestep or integrator euler")
+                raise PlantConfigError(
+                    "mismatch.damping",
+                    f"gives {m.dof_damping[worst]:g} on joint {name}, too much for rk4 at "
+                    f"timestep {m.opt.timestep:g} s (b h / m_eff = {rate[worst]:.2f} > "
+                    f"{MAX_RK4_DAMPING_H}); use a smaller timestep or integrator euler",
+                )
         mujoco.mj_forward(m, d)
         self.data = d
         self.timestep = float(m.opt.timestep)
@@ -287,8 +319,16 @@ class MujocoPlant:
         self._all_vs = _as_slice(self._all_v)
         self._n_joints = m.njnt
         self._cmd_list = jid.tolist()
-        self._held_list = list(zip(held.tolist(), self._held_q.tolist(), self._held_v.tolist(),
-                                   self._hold_kp.tolist(), self._hold_kd.tolist(), self._hold_q.tolist()))
+        self._held_list = list(
+            zip(
+                held.tolist(),
+                self._held_q.tolist(),
+                self._held_v.tolist(),
+                self._hold_kp.tolist(),
+                self._hold_kd.tolist(),
+                self._hold_q.tolist(),
+            )
+        )
 
     # -- construction ----------------------------------------------------------------------------
     @classmethod

@@ -179,12 +179,15 @@ def test_preset_completes_within_its_bounds_and_effort_limits(node_env, domain_i
     assert list(reached) == ["B", "C"] and max(worst) < 1.0, (reached, worst)
     reference = offline_reference(robot)
     print(f"{robot}: from the bag: reached {({n: round(t, 3) for n, t in reached.items()})} s after the first "
-          f"torque, max |qdot_j|/min(l_j, limit_j) {[round(float(w), 4) for w in worst]}; offline {reference['t_waypoints']} s, {reference['max_velocity_ratio']}")
+          f"torque, max |qdot_j|/min(l_j, limit_j) {[round(float(w), 4) for w in worst]}; "
+          f"offline {reference['t_waypoints']} s, {reference['max_velocity_ratio']}")
     for name in ("B", "C"):
         t_off = reference["t_waypoints"][name]
         assert abs(reached[name] - t_off) <= 0.05 * t_off, (name, reached[name], t_off)
     # the manager's summary covers the whole motion: its clock started with the first torque
-    assert abs(s["t0_stamp_s"] - t_motion) < 0.01, f"the manager's clock started {s['t0_stamp_s'] - t_motion:.3f} s late"
+    assert abs(s["t0_stamp_s"] - t_motion) < 0.01, (
+        f"the manager's clock started {s['t0_stamp_s'] - t_motion:.3f} s late"
+    )
     efforts = [max(abs(r[4][j]) for r in moving) for j in range(len(joints))]
     assert all(e <= lim for e, lim in zip(efforts, effort_limits)), (efforts, effort_limits)
     # the controller accepted the stream (the finger joints included): no joint state rejected
@@ -203,8 +206,12 @@ class LatestState:
 
         self._raw: List[bytes] = []
         probe.subscriptions["joint_states"] = probe.node.create_subscription(
-            JointState, "joint_states", self._on_raw, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT),
-            raw=True)
+            JointState,
+            "joint_states",
+            self._on_raw,
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT),
+            raw=True,
+        )
 
     def _on_raw(self, raw: bytes) -> None:
         self._raw[:] = [raw]
@@ -228,19 +235,39 @@ def test_panda_override_on_all_joints_is_obeyed_within_0_5_s_and_released(node_e
     joints = PRESET_JOINTS["panda"]
     start = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
     waypoints = tmp_path / "long_move.yaml"
-    waypoints.write_text(yaml.safe_dump({
-        "joints": joints, "start": start, "tolerance_rad": 0.01, "funnel": {"a": 26.26, "b": 10.0},
-        "waypoints": [{"name": "B", "positions": [q + 1.5 for q in start]}]}))
+    waypoints.write_text(
+        yaml.safe_dump(
+            {
+                "joints": joints,
+                "start": start,
+                "tolerance_rad": 0.01,
+                "funnel": {"a": 26.26, "b": 10.0},
+                "waypoints": [{"name": "B", "positions": [q + 1.5 for q in start]}],
+            }
+        )
+    )
     bag = tmp_path / "bag"
     probe = Probe(domain_id)
     proc = None
     setter = None
     try:
         latest = LatestState(probe)
-        setter = bound_publisher("setter", node_env, tmp_path, "velocity_bounds_override", "sensor",
-                                 "-", ",".join([str(bound)] * 7), "-")
-        proc = launch(node_env, tmp_path, "--urdf", str(preset_urdf_path("panda")), "--waypoints", str(waypoints),
-                      "--params", str(CONFIG / "panda.yaml"), *MISMATCH, "--bag", str(bag))
+        setter = bound_publisher(
+            "setter", node_env, tmp_path, "velocity_bounds_override", "sensor", "-", ",".join([str(bound)] * 7), "-"
+        )
+        proc = launch(
+            node_env,
+            tmp_path,
+            "--urdf",
+            str(preset_urdf_path("panda")),
+            "--waypoints",
+            str(waypoints),
+            "--params",
+            str(CONFIG / "panda.yaml"),
+            *MISMATCH,
+            "--bag",
+            str(bag),
+        )
         procs = [proc, setter]
         # nothing to limit yet, said once the controller has matched the setter
         wait_output(setter, "ready", timeout=60, procs=procs)
@@ -253,8 +280,12 @@ def test_panda_override_on_all_joints_is_obeyed_within_0_5_s_and_released(node_e
         t_clear_wall = time.time()
         stamp_clear = latest.get()[0]
         publish_next(setter, 3, procs)  # empty data: clear
-        wait_for(lambda: latest.get()[0] > stamp_clear and latest.get()[1] > bound + 0.1, 30,
-                 "a joint faster than the override again", procs=procs)
+        wait_for(
+            lambda: latest.get()[0] > stamp_clear and latest.get()[1] > bound + 0.1,
+            30,
+            "a joint faster than the override again",
+            procs=procs,
+        )
         assert proc.wait(timeout=60) == 0, proc.output()[-3000:]
     finally:
         for p in ([setter] if setter else []) + ([proc] if proc else []):
@@ -273,8 +304,10 @@ def test_panda_override_on_all_joints_is_obeyed_within_0_5_s_and_released(node_e
     during = [r for r in rows if t_set <= r[0] <= t_clear]
     over = [r[0] for r in during if fastest(r) >= bound]
     transient = (max(over) - t_set) if over else 0.0
-    print(f"override on 7 joints obeyed {transient * 1e3:.1f} ms after it was published (fastest joint at "
-          f"{fastest(during[0]):.2f} rad/s then); held {t_clear - t_set:.2f} s")
+    print(
+        f"override on 7 joints obeyed {transient * 1e3:.1f} ms after it was published (fastest joint at "
+        f"{fastest(during[0]):.2f} rad/s then); held {t_clear - t_set:.2f} s"
+    )
     assert fastest(during[0]) > 0.4  # the arm was moving faster than the override when it came
     assert transient < 0.5
     # every state from t_set + 0.5 s to the clear: all seven joints under the override
@@ -290,22 +323,34 @@ def test_panda_override_on_all_joints_is_obeyed_within_0_5_s_and_released(node_e
 
 
 # -- argument errors ---------------------------------------------------------------------------------------
-@pytest.mark.parametrize("args, message", [
-    (["--robot", "kuka"], "error: unknown robot 'kuka': the presets are panda and ur5"),
-    (["--urdf", "robot.urdf"], "error: --urdf needs --waypoints FILE too"),
-    (["--waypoints", "config/panda_waypoints.yaml"], "error: --waypoints needs --urdf FILE too"),
-    (["--urdf", "/nonexistent/robot.urdf", "--waypoints", "config/panda_waypoints.yaml"],
-     "error: URDF file /nonexistent/robot.urdf not found"),
-    (["--robot", "panda", "--params", "/nonexistent/params.yaml"],
-     "error: parameter file /nonexistent/params.yaml not found"),
-    (["--robot"], "error: --robot needs a value"),
-    (["--robot", "panda", "--mass-scale", "0"], "error: --mass-scale must be a number > 0, got '0'"),
-    (["--urdf", "UR5", "--waypoints", "config/panda_waypoints.yaml"],
-     "error: joints ['panda_joint1', 'panda_joint2'"),
-    (["--robot", "panda", "--sync", "free"], "error: --sync must be lockstep or realtime, got 'free'"),
-    (["--robot", "panda", "--jitter-ms", "-1"], "error: --jitter-ms must be a number of milliseconds >= 0, got '-1'"),
-    (["--robot", "panda", "--sensor-delay-ms"], "error: --sensor-delay-ms needs a value"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--robot", "kuka"], "error: unknown robot 'kuka': the presets are panda and ur5"),
+        (["--urdf", "robot.urdf"], "error: --urdf needs --waypoints FILE too"),
+        (["--waypoints", "config/panda_waypoints.yaml"], "error: --waypoints needs --urdf FILE too"),
+        (
+            ["--urdf", "/nonexistent/robot.urdf", "--waypoints", "config/panda_waypoints.yaml"],
+            "error: URDF file /nonexistent/robot.urdf not found",
+        ),
+        (
+            ["--robot", "panda", "--params", "/nonexistent/params.yaml"],
+            "error: parameter file /nonexistent/params.yaml not found",
+        ),
+        (["--robot"], "error: --robot needs a value"),
+        (["--robot", "panda", "--mass-scale", "0"], "error: --mass-scale must be a number > 0, got '0'"),
+        (
+            ["--urdf", "UR5", "--waypoints", "config/panda_waypoints.yaml"],
+            "error: joints ['panda_joint1', 'panda_joint2'",
+        ),
+        (["--robot", "panda", "--sync", "free"], "error: --sync must be lockstep or realtime, got 'free'"),
+        (
+            ["--robot", "panda", "--jitter-ms", "-1"],
+            "error: --jitter-ms must be a number of milliseconds >= 0, got '-1'",
+        ),
+        (["--robot", "panda", "--sensor-delay-ms"], "error: --sensor-delay-ms needs a value"),
+    ],
+)
 def test_argument_errors_exit_2_with_one_line(tmp_path, args, message):
     args = [str(preset_urdf_path("ur5")) if a == "UR5" else a for a in args]
     lines = script_error_lines(LAUNCH, args, tmp_path)

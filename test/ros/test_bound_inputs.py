@@ -17,11 +17,6 @@ import yaml
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray, Float64MultiArray
 
-from controller_harness import ERROR, Robot, start_controller, wait_diag
-from rosutil import NodeProcess, Probe, wait_for
-from system_util import WAYPOINTS, joint_state_row, start_system
-
-pytestmark = pytest.mark.ros
 from bound_harness import (
     CONTROLLER,
     FALLBACK,
@@ -34,6 +29,11 @@ from bound_harness import (
     rows_after,
     wait_output,
 )
+from controller_harness import ERROR, Robot, start_controller, wait_diag
+from rosutil import NodeProcess, Probe, wait_for
+from system_util import WAYPOINTS, joint_state_row, start_system
+
+pytestmark = pytest.mark.ros
 
 
 # -- the start-up race ------------------------------------------------------------------------------------

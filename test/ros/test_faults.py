@@ -25,7 +25,6 @@ from system_util import funnel_ratios, joint_state_row, read_summary, start_syst
 
 sys.path.insert(0, str(REPO / "benchmarks"))
 
-pytestmark = pytest.mark.ros
 from controller_harness import (
     CONTROLLER,
     ERROR,
@@ -49,6 +48,8 @@ from controller_harness import (
     start_controller,
     wait_diag,
 )
+
+pytestmark = pytest.mark.ros
 
 
 # -- bounds ----------------------------------------------------------------------------------------

@@ -60,12 +60,29 @@ def test_colcon_build_gives_ros2_run_layout_and_nodes_join_the_graph(tmp_path, n
             assert path.is_file() and os.access(path, os.X_OK), path
             run_env = {**env, "AMENT_PREFIX_PATH": str(install / "constrained_smc_ros"),
                        "PYTHONPATH": str(site)}
-            procs.append(NodeProcess(exe, [str(path), "--ros-args", "--params-file", str(share / "config" / "two_link.yaml"),
-                                           "-p", "keep_running:=true"] if exe == "manager_node" else
-                                     [str(path), "--ros-args", "--params-file", str(share / "config" / "two_link.yaml")],
-                                     run_env, tmp_path))
-        wait_for(lambda: set(EXECUTABLES.values()) <= set(probe.node.get_node_names()), 30,
-                 "the three installed nodes in the graph", procs=procs)
+            procs.append(
+                NodeProcess(
+                    exe,
+                    [
+                        str(path),
+                        "--ros-args",
+                        "--params-file",
+                        str(share / "config" / "two_link.yaml"),
+                        "-p",
+                        "keep_running:=true",
+                    ]
+                    if exe == "manager_node"
+                    else [str(path), "--ros-args", "--params-file", str(share / "config" / "two_link.yaml")],
+                    run_env,
+                    tmp_path,
+                )
+            )
+        wait_for(
+            lambda: set(EXECUTABLES.values()) <= set(probe.node.get_node_names()),
+            30,
+            "the three installed nodes in the graph",
+            procs=procs,
+        )
     finally:
         for p in procs:
             p.stop()
@@ -75,9 +92,13 @@ def test_colcon_build_gives_ros2_run_layout_and_nodes_join_the_graph(tmp_path, n
 
 def test_pip_install_puts_index_marker_package_xml_config_and_scripts(tmp_path):
     prefix = tmp_path / "prefix"
-    res = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--quiet",
-                          "--prefix", str(prefix), str(REPO)], capture_output=True, text=True, timeout=300,
-                         cwd=tmp_path)
+    res = subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--no-deps", "--quiet", "--prefix", str(prefix), str(REPO)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
     assert res.returncode == 0, res.stderr[-3000:]
     share = prefix / "share"
     assert (share / "ament_index" / "resource_index" / "packages" / "constrained_smc_ros").is_file()
@@ -85,5 +106,6 @@ def test_pip_install_puts_index_marker_package_xml_config_and_scripts(tmp_path):
     assert (share / "constrained_smc_ros" / "config" / "two_link.yaml").is_file()
     for exe in list(EXECUTABLES) + ["recorder_node", "plot_run", "offline_scenario", "mujoco_sim", "offline_arm"]:
         assert (prefix / "bin" / exe).is_file(), f"console script {exe} missing"
-    assert list(prefix.glob("lib/python3*/site-packages/constrained_smc_ros/core/_algorithm1.*.so")), \
+    assert list(prefix.glob("lib/python3*/site-packages/constrained_smc_ros/core/_algorithm1.*.so")), (
         "the compiled loop was not built"
+    )

@@ -66,7 +66,9 @@ def set_params(robot: Robot, *pairs, atomic: bool = False):
 
 
 def get_double(robot: Robot, name: str) -> float:
-    return call(robot, GetParameters, NODE + "/get_parameters", GetParameters.Request(names=[name])).values[0].double_value
+    return (
+        call(robot, GetParameters, NODE + "/get_parameters", GetParameters.Request(names=[name])).values[0].double_value
+    )
 
 
 # -- start-up -------------------------------------------------------------------------------------------
@@ -113,11 +115,21 @@ def test_invalid_parameters_stop_a_node_at_start_up_with_one_error_line(node_env
         first.setdefault(case[0], case)
     cases_dir = tmp_path / "cases"
     cases_dir.mkdir()
-    helper = NodeProcess("startup_errors", [PYTHON, str(REPO / "test" / "support" / "startup_errors.py"), str(cases_dir),
-                                            *[v for module, arg, _ in STARTUP_CASES for v in (module, arg)]],
-                         node_env, tmp_path)
-    procs = [(case, NodeProcess.module(f"bad{i}", case[0], node_env, tmp_path, ["-p", case[1]]))
-             for i, case in enumerate(first.values())]
+    helper = NodeProcess(
+        "startup_errors",
+        [
+            PYTHON,
+            str(REPO / "test" / "support" / "startup_errors.py"),
+            str(cases_dir),
+            *[v for module, arg, _ in STARTUP_CASES for v in (module, arg)],
+        ],
+        node_env,
+        tmp_path,
+    )
+    procs = [
+        (case, NodeProcess.module(f"bad{i}", case[0], node_env, tmp_path, ["-p", case[1]]))
+        for i, case in enumerate(first.values())
+    ]
     results = []
     for case, p in procs + [(None, helper)]:
         try:
@@ -141,11 +153,19 @@ def test_invalid_parameters_stop_a_node_at_start_up_with_one_error_line(node_env
 def test_invalid_runtime_values_are_rejected_with_the_reason(node_env, domain_id, tmp_path):
     robot = Robot(domain_id)
     ctrl = start_controller(node_env, tmp_path)
-    cases = [("mu_r", -1.0, "mu_r"), ("a0", 5.0, "a0"), ("eps_c", -0.1, "eps_c"), ("gamma_min", 5.0, "gamma_min"),
-             ("fallback_velocity_bound", 0.0, "fallback_velocity_bound"), ("bound_margin", math.nan, "bound_margin"),
-             ("max_velocity", [1.0], "max_velocity"), ("mu_c", "fast", "mu_c"),
-             ("rate_hz", 100.0, "rate_hz"), ("state_timeout", 0.0, "state_timeout"),
-             ("diagnostics_period", 0.5, "diagnostics_period")]
+    cases = [
+        ("mu_r", -1.0, "mu_r"),
+        ("a0", 5.0, "a0"),
+        ("eps_c", -0.1, "eps_c"),
+        ("gamma_min", 5.0, "gamma_min"),
+        ("fallback_velocity_bound", 0.0, "fallback_velocity_bound"),
+        ("bound_margin", math.nan, "bound_margin"),
+        ("max_velocity", [1.0], "max_velocity"),
+        ("mu_c", "fast", "mu_c"),
+        ("rate_hz", 100.0, "rate_hz"),
+        ("state_timeout", 0.0, "state_timeout"),
+        ("diagnostics_period", 0.5, "diagnostics_period"),
+    ]
     try:
         running(robot, ctrl)
         good = expected_tau()
@@ -177,8 +197,8 @@ def test_valid_runtime_gain_and_eps_changes_take_effect_at_the_next_step(node_en
         after = robot.cmds(t_done)
         stale = [c for c in after if abs(c[0] - old[0]) < 1e-9]
         # only commands already in flight when the response was sent carry the old gains
-        assert len(stale) <= 3 and after[:len(stale)] == stale, after[:6]
-        for c in after[len(stale):]:
+        assert len(stale) <= 3 and after[: len(stale)] == stale, after[:6]
+        for c in after[len(stale) :]:
             assert_close(c, new)
         assert get_double(robot, "mu_r") == 5.0
     finally:
@@ -230,18 +250,28 @@ def test_lifecycle_configure_checks_activate_commands_deactivate_sends_a_safe_co
 # -- shutdown -------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_sigint_and_sigterm_exit_0_within_1_s_and_the_controller_sends_a_last_safe_command(
-        node_env, domain_id, tmp_path, sig):
+    node_env, domain_id, tmp_path, sig
+):
     probe = Probe(domain_id)
     procs = {}
     try:
         rows = probe.collect(JointState, "joint_states", 100, joint_state_row)
         from std_msgs.msg import Float64MultiArray
+
         cmds = probe.collect(Float64MultiArray, "effort_controller/commands", 100, lambda m: tuple(m.data))
-        procs = start_system(node_env, tmp_path, manager_args=["-p", "keep_running:=true"],
-                             before_manager=lambda ps: probe.wait_matched("joint_states", procs=ps))
+        procs = start_system(
+            node_env,
+            tmp_path,
+            manager_args=["-p", "keep_running:=true"],
+            before_manager=lambda ps: probe.wait_matched("joint_states", procs=ps),
+        )
         plist = list(procs.values())
-        wait_for(lambda: rows and rows[-1][0] - rows[0][0] > 1.0 and abs(rows[-1][3]) > 0.2 and len(cmds) > 100,
-                 40, "motion and commands", procs=plist)
+        wait_for(
+            lambda: rows and rows[-1][0] - rows[0][0] > 1.0 and abs(rows[-1][3]) > 0.2 and len(cmds) > 100,
+            40,
+            "motion and commands",
+            procs=plist,
+        )
         times = {}
         for name in ("controller", "sim", "manager"):
             p = procs[name]
@@ -256,8 +286,9 @@ def test_sigint_and_sigterm_exit_0_within_1_s_and_the_controller_sends_a_last_sa
                 def last_error() -> float:
                     with probe.lock:
                         last, states = cmds[-1], list(rows)
-                    return min(max(abs(a - b) for a, b in zip(last, gravity(r[1], r[2], MODEL)))
-                               for r in states[-2000:])
+                    return min(
+                        max(abs(a - b) for a, b in zip(last, gravity(r[1], r[2], MODEL))) for r in states[-2000:]
+                    )
 
                 wait_for(lambda: last_error() < 1e-9, 2, "a last command g(q) of a recent pose")
         print({k: round(v, 3) for k, v in times.items()})

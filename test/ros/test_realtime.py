@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+
 from controller_harness import CONTROLLER, Robot, close_all
 from rosutil import NodeProcess, wait_for
 

@@ -44,7 +44,9 @@ def start_system(env: Dict[str, str], log_dir: Path, ns: str = "", summary: Opti
         margs = remap + list(manager_args)
         if summary is not None:
             margs += ["-p", f"summary_path:={summary}"]
-        procs["manager"] = NodeProcess.module(f"manager{tag}", "constrained_smc_ros.ros.manager_node", env, log_dir, margs)
+        procs["manager"] = NodeProcess.module(
+            f"manager{tag}", "constrained_smc_ros.ros.manager_node", env, log_dir, margs
+        )
     return procs
 
 
@@ -52,8 +54,7 @@ def joint_state_row(msg) -> Tuple[float, float, float, float, float, Tuple[float
     """(stamp s, q1, q2, qd1, qd2, effort) of a JointState in joint1, joint2 order."""
     i = [list(msg.name).index(j) for j in ("joint1", "joint2")]
     stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-    return (stamp, msg.position[i[0]], msg.position[i[1]], msg.velocity[i[0]], msg.velocity[i[1]],
-            tuple(msg.effort))
+    return (stamp, msg.position[i[0]], msg.position[i[1]], msg.velocity[i[0]], msg.velocity[i[1]], tuple(msg.effort))
 
 
 def funnel_ratios(rows: Sequence[Tuple]) -> Tuple[List[float], List[str], List[Tuple[float, float]]]:
@@ -97,15 +98,21 @@ def assert_bag_holds_every_state(bag: Path, ns: str = "") -> int:
             st = reader.deserialize(raw, c.msgtype).header.stamp
             stamps.append(st.sec * 1_000_000_000 + st.nanosec)
         conns = [c for c in reader.connections if c.topic == f"{ns}/sim_status"]
-        statuses = [json.loads(reader.deserialize(raw, c.msgtype).data)
-                    for c, _, raw in reader.messages(connections=conns)]
+        statuses = [
+            json.loads(reader.deserialize(raw, c.msgtype).data) for c, _, raw in reader.messages(connections=conns)
+        ]
     assert stamps and len(set(stamps)) == len(stamps), f"{len(stamps) - len(set(stamps))} duplicate stamps"
-    marks = [(s["joint_states_published"], s["last_joint_state_stamp_ns"]) for s in statuses
-             if s.get("last_joint_state_stamp_ns") is not None and s["last_joint_state_stamp_ns"] >= stamps[0]]
+    marks = [
+        (s["joint_states_published"], s["last_joint_state_stamp_ns"])
+        for s in statuses
+        if s.get("last_joint_state_stamp_ns") is not None and s["last_joint_state_stamp_ns"] >= stamps[0]
+    ]
     assert len(marks) >= 2, f"{len(marks)} simulator statuses after the bag's first state"
     (n_a, s_a), (n_b, s_b) = marks[0], marks[-1]
     in_bag = sum(1 for t in stamps if s_a < t <= s_b)
-    assert in_bag == n_b - n_a, f"the simulator published {n_b - n_a} states between its statuses, the bag holds {in_bag}"
+    assert in_bag == n_b - n_a, (
+        f"the simulator published {n_b - n_a} states between its statuses, the bag holds {in_bag}"
+    )
     return in_bag
 
 
@@ -136,10 +143,14 @@ def all_finite(values) -> bool:
 def script_error_lines(script: Path, args: Sequence[str], tmp_path: Path) -> List[str]:
     """Run a launch script that must refuse ``args``: assert exit 2, nothing on stdout and no
     run folder (nothing started); return its stderr lines."""
-    env = {"PATH": "/usr/bin:/bin", "CSMC_PYTHON": sys.executable, "PYTHONPATH": str(REPO),
-           "CSMC_RUN_DIR": str(tmp_path / "run"), "HOME": str(tmp_path)}
-    res = subprocess.run(["bash", str(script), *args], cwd=REPO, env=env, capture_output=True, text=True,
-                         timeout=60)
+    env = {
+        "PATH": "/usr/bin:/bin",
+        "CSMC_PYTHON": sys.executable,
+        "PYTHONPATH": str(REPO),
+        "CSMC_RUN_DIR": str(tmp_path / "run"),
+        "HOME": str(tmp_path),
+    }
+    res = subprocess.run(["bash", str(script), *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
     assert res.returncode == 2 and res.stdout == "", (res.returncode, res.stdout, res.stderr)
     assert not (tmp_path / "run").exists()
     return res.stderr.splitlines()

@@ -248,11 +248,17 @@ def test_lockstep_without_delays_keeps_the_fast_path():
     assert drive.stats()["sync"] == "lockstep" and drive.stats()["command_validity_s"] is None
 
 
-@pytest.mark.parametrize("kw, cls", [
-    ({}, LockstepDrive), ({"actuation_delay_s": 0.001}, LockstepBusDrive),
-    ({"actuation_jitter_s": 0.001}, LockstepBusDrive), ({"sensor_delay_s": 0.001}, LockstepBusDrive), ({"sync": "realtime"}, RealtimeDrive),
-    ({"sync": "realtime", "sensor_delay_s": 0.001}, RealtimeDrive),
-])
+@pytest.mark.parametrize(
+    "kw, cls",
+    [
+        ({}, LockstepDrive),
+        ({"actuation_delay_s": 0.001}, LockstepBusDrive),
+        ({"actuation_jitter_s": 0.001}, LockstepBusDrive),
+        ({"sensor_delay_s": 0.001}, LockstepBusDrive),
+        ({"sync": "realtime"}, RealtimeDrive),
+        ({"sync": "realtime", "sensor_delay_s": 0.001}, RealtimeDrive),
+    ],
+)
 def test_make_drive_builds_the_class_of_the_sync_mode_and_fieldbus(kw, cls):
     drive = make_drive(FakePlant(), 3, DriveParams(H, PERIOD, **kw))
     assert type(drive) is cls and drive.realtime == (cls is RealtimeDrive)
@@ -326,8 +332,9 @@ def test_lockstep_with_an_actuation_delay_acts_later_in_simulated_time_and_still
 
 def test_jitter_keeps_each_delay_in_range_and_the_order():
     d, j = 0.001, 0.002
-    drive, plant, clock, events = make(sync="realtime", actuation_delay_s=d, actuation_jitter_s=j,
-                                       command_validity_s=1.0)
+    drive, plant, clock, events = make(
+        sync="realtime", actuation_delay_s=d, actuation_jitter_s=j, command_validity_s=1.0
+    )
     arrivals = []
     for k in range(200):
         clock.t += PERIOD
@@ -397,8 +404,13 @@ def test_realtime_an_expired_command_brakes_until_a_valid_one_acts():
 
 def test_realtime_validity_counts_the_emulated_bus_delays_as_planned():
     # a controller that answers at once is never expired by the delays the bus adds on purpose
-    drive, plant, clock, events = make(sync="realtime", actuation_delay_s=0.008, actuation_jitter_s=0.004,
-                                       sensor_delay_s=0.006, command_validity_s=0.003)
+    drive, plant, clock, events = make(
+        sync="realtime",
+        actuation_delay_s=0.008,
+        actuation_jitter_s=0.004,
+        sensor_delay_s=0.006,
+        command_validity_s=0.003,
+    )
     run(drive, clock, 300, answer=True)
     assert drive.counts.expiries == 0 and drive.counts.stale_commands == 0 and not plant.brake_engaged
 
@@ -416,7 +428,8 @@ def test_realtime_expiry_splits_the_catch_up_of_a_stalled_simulator():
     # the stale torque up to its expiry only, then the brake for the rest of the 80 ms
     assert released and braked and released[-1][0] + released[-1][1] * H == pytest.approx(last.t + validity, abs=H)
     assert braked[0][0] == pytest.approx(last.t + validity, abs=H) and min(t for t, _ in braked) > max(
-        t for t, _ in released)
+        t for t, _ in released
+    )
     assert plant.t == pytest.approx(last.t + 0.080, abs=1.01 * H)
     assert drive.counts.expiries == 1 and drive.dropped_time == 0.0
 
@@ -460,7 +473,9 @@ def test_stats_report_the_real_time_factor_and_the_time_paused():
     assert st["since"] == "first command" and st["wall_s"] == pytest.approx(0.2)
     assert st["paused_for_commands_s"] == pytest.approx(0.099, abs=2 * H)
     assert st["wall_s"] == pytest.approx(st["sim_s"] + st["paused_s"], abs=H)
-    assert st["real_time_factor"] == pytest.approx(st["sim_s"] / st["wall_s"], abs=1e-3) and st["real_time_factor"] < 0.6
+    assert (
+        st["real_time_factor"] == pytest.approx(st["sim_s"] / st["wall_s"], abs=1e-3) and st["real_time_factor"] < 0.6
+    )
     rt, plant, clock, _ = make(sync="realtime", command_validity_s=0.5)
     run(rt, clock, 1, answer=True)
     run(rt, clock, 200)
@@ -473,12 +488,18 @@ def test_stats_report_the_real_time_factor_and_the_time_paused():
     assert st["real_time_factor"] == pytest.approx(st["sim_s"] / st["wall_s"], abs=1e-4)
 
 
-@pytest.mark.parametrize("kw, match", [
-    ({"sync": "free"}, "sync"), ({"actuation_delay_s": -0.001}, "actuation_delay_s"),
-    ({"actuation_jitter_s": math.nan}, "actuation_jitter_s"), ({"sensor_delay_s": math.inf}, "sensor_delay_s"),
-    ({"command_validity_s": 0.0}, "command_validity_s"), ({"realtime_max_catch_up_s": -1.0}, "realtime_max_catch_up_s"),
-    ({"sync": "realtime", "command_validity_s": 0.001}, "command_validity_s"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"sync": "free"}, "sync"),
+        ({"actuation_delay_s": -0.001}, "actuation_delay_s"),
+        ({"actuation_jitter_s": math.nan}, "actuation_jitter_s"),
+        ({"sensor_delay_s": math.inf}, "sensor_delay_s"),
+        ({"command_validity_s": 0.0}, "command_validity_s"),
+        ({"realtime_max_catch_up_s": -1.0}, "realtime_max_catch_up_s"),
+        ({"sync": "realtime", "command_validity_s": 0.001}, "command_validity_s"),
+    ],
+)
 def test_bad_sync_and_fieldbus_params(kw, match):
     with pytest.raises(ValueError, match=match):
         DriveParams(H, PERIOD, **kw)
@@ -521,8 +542,11 @@ def _paper_loop_with_a_stall(stall_from_s: float, stall_s: float, until_s: float
         s = drive.tick()
         w1, w2 = seq.target.q
         for q1, q2, v1, v2 in steps:
-            worst = max(worst, abs(v1) / ((PAPER_FUNNEL_A_C * (w1 - q1) ** 2 + PAPER_FUNNEL_B_C) * DEG),
-                        abs(v2) / ((PAPER_FUNNEL_A_C * (w2 - q2) ** 2 + PAPER_FUNNEL_B_C) * DEG))
+            worst = max(
+                worst,
+                abs(v1) / ((PAPER_FUNNEL_A_C * (w1 - q1) ** 2 + PAPER_FUNNEL_B_C) * DEG),
+                abs(v2) / ((PAPER_FUNNEL_A_C * (w2 - q2) ** 2 + PAPER_FUNNEL_B_C) * DEG),
+            )
         if s is None:
             continue
         q, qd = tuple(s.position), tuple(s.velocity)

@@ -82,7 +82,14 @@ def test_every_joint_is_published_and_the_others_are_held():
 
 
 def test_command_joints_in_any_order_are_indexed_by_name():
-    order = ["elbow_joint", "shoulder_pan_joint", "wrist_3_joint", "shoulder_lift_joint", "wrist_1_joint", "wrist_2_joint"]
+    order = [
+        "elbow_joint",
+        "shoulder_pan_joint",
+        "wrist_3_joint",
+        "shoulder_lift_joint",
+        "wrist_1_joint",
+        "wrist_2_joint",
+    ]
     q0 = [0.5, -0.3, 0.2, -1.0, 0.1, 0.4]
     plant = MujocoPlant.from_urdf(UR5, order, q0)
     assert list(plant.q) == q0
@@ -130,8 +137,9 @@ def test_one_rk4_step_is_the_urdf_rigid_body_dynamics():
     assert np.abs(plant.qd - v1[iv]).max() < 1e-9
 
 
-@pytest.mark.parametrize("urdf, arm, link", [(PANDA, PANDA_ARM, "panda_link8"), (UR5, UR5_ARM, "wrist_3_link")],
-                         ids=["panda", "ur5"])
+@pytest.mark.parametrize(
+    "urdf, arm, link", [(PANDA, PANDA_ARM, "panda_link8"), (UR5, UR5_ARM, "wrist_3_link")], ids=["panda", "ur5"]
+)
 def test_payload_torques_are_jacobian_transpose_times_the_wrench(urdf, arm, link):
     """The wrench at the link's origin gives qfrc = J(q)^T [F; T], J = Pinocchio's frame
     Jacobian at that link, LOCAL_WORLD_ALIGNED."""
@@ -183,8 +191,9 @@ def test_a_weight_at_the_flange_accelerates_the_arm_as_m_inverse_jt_f():
 
 def test_mismatch_armature_and_mass_scale():
     arm = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]
-    plant = MujocoPlant.from_urdf(UR5, UR5_ARM, armature=arm, mismatch=Mismatch(
-        damping=0.1, friction_loss=[0.2], armature=0.05, mass_scale=1.1))
+    plant = MujocoPlant.from_urdf(
+        UR5, UR5_ARM, armature=arm, mismatch=Mismatch(damping=0.1, friction_loss=[0.2], armature=0.05, mass_scale=1.1)
+    )
     nominal = MujocoPlant.from_urdf(UR5, UR5_ARM)
     m = plant.model
     dof = m.jnt_dofadr
@@ -219,20 +228,23 @@ def test_brake_decelerates_every_joint_then_holds():
     assert plant.efforts([1e3] * 7) == [0.0] * 9
 
 
-@pytest.mark.parametrize("kwargs, field", [
-    ({"command_joints": ["panda_joint1", "nope"]}, "command_joints"),
-    ({"command_joints": ["panda_joint1", "panda_joint1"]}, "command_joints"),
-    ({"initial_positions": [0.0] * 6}, "initial_positions"),
-    ({"initial_positions": [0.0] * 7}, "initial_positions"),  # joint 4 must be in [-3.07, -0.07]
-    ({"timestep": 2e-3}, "timestep"),
-    ({"integrator": "verlet"}, "integrator"),
-    ({"payload_link": "nowhere"}, "payload_link"),
-    ({"armature": [1.0, 2.0]}, "armature"),
-    ({"mismatch": Mismatch(damping=-0.1)}, "mismatch.damping"),
-    ({"mismatch": Mismatch(friction_loss=[0.1] * 8)}, "mismatch.friction_loss"),
-    ({"mismatch": Mismatch(mass_scale=0.0)}, "mismatch.mass_scale"),
-    ({"mismatch": Mismatch(damping=100.0)}, "mismatch.damping"),  # too stiff for explicit RK4 at 1 ms
-])
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        ({"command_joints": ["panda_joint1", "nope"]}, "command_joints"),
+        ({"command_joints": ["panda_joint1", "panda_joint1"]}, "command_joints"),
+        ({"initial_positions": [0.0] * 6}, "initial_positions"),
+        ({"initial_positions": [0.0] * 7}, "initial_positions"),  # joint 4 must be in [-3.07, -0.07]
+        ({"timestep": 2e-3}, "timestep"),
+        ({"integrator": "verlet"}, "integrator"),
+        ({"payload_link": "nowhere"}, "payload_link"),
+        ({"armature": [1.0, 2.0]}, "armature"),
+        ({"mismatch": Mismatch(damping=-0.1)}, "mismatch.damping"),
+        ({"mismatch": Mismatch(friction_loss=[0.1] * 8)}, "mismatch.friction_loss"),
+        ({"mismatch": Mismatch(mass_scale=0.0)}, "mismatch.mass_scale"),
+        ({"mismatch": Mismatch(damping=100.0)}, "mismatch.damping"),  # too stiff for explicit RK4 at 1 ms
+    ],
+)
 def test_bad_configuration_names_the_argument(kwargs, field):
     args = {"command_joints": PANDA_ARM, **kwargs}
     with pytest.raises(PlantConfigError) as err:

@@ -40,7 +40,8 @@ def test_accel_eq58(qd: Tuple[float, float], fy: float) -> None:
 
 
 def test_friction_terms_eq67() -> None:
-    """Friction changes the acceleration by B^-1 (-f_v qdot - f_s sgn(qdot)); sgn(0) = 0 (no stiction torque at rest)."""
+    """Friction changes the acceleration by B^-1 (-f_v qdot - f_s sgn(qdot)); sgn(0) = 0 (no stiction
+    torque at rest)."""
     q, tau = (0.2, -0.5), (10.0, 5.0)
     with_f = TwoLinkPlant(q, friction=FrictionParams(0.2, 0.4))
     without = TwoLinkPlant(q, friction=NO_FRICTION)
@@ -56,7 +57,8 @@ def test_friction_terms_eq67() -> None:
 def test_payload_torque_eq71_and_sign() -> None:
     q1, q2, f = 0.4, -0.9, 784.8
     assert payload_torque(q1, q2, f, P) == pytest.approx(
-        (f * (0.6 * math.cos(q1) + 0.4 * math.cos(q1 + q2)), f * 0.4 * math.cos(q1 + q2)))
+        (f * (0.6 * math.cos(q1) + 0.4 * math.cos(q1 + q2)), f * 0.4 * math.cos(q1 + q2))
+    )
     # with g(q) on the left of (58) and xi on the right, +F_y pushes the end effector up (+y):
     # arm stretched along +x, gravity compensated, at rest -> joint 1 accelerates counter-clockwise.
     plant = TwoLinkPlant((0.0, 0.0), friction=NO_FRICTION)
@@ -104,10 +106,12 @@ def test_advance_equals_reference_rk4() -> None:
         a3, b3 = ref.accel(q1 + 0.5 * h * k2[0], q2 + 0.5 * h * k2[1], *k3, *tau)
         k4 = (v1 + h * a3, v2 + h * b3)
         a4, b4 = ref.accel(q1 + h * k3[0], q2 + h * k3[1], *k4, *tau)
-        q1, q2, v1, v2 = (q1 + h / 6 * (v1 + 2 * k2[0] + 2 * k3[0] + k4[0]),
-                          q2 + h / 6 * (v2 + 2 * k2[1] + 2 * k3[1] + k4[1]),
-                          v1 + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4),
-                          v2 + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4))
+        q1, q2, v1, v2 = (
+            q1 + h / 6 * (v1 + 2 * k2[0] + 2 * k3[0] + k4[0]),
+            q2 + h / 6 * (v2 + 2 * k2[1] + 2 * k3[1] + k4[1]),
+            v1 + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4),
+            v2 + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4),
+        )
     plant.advance(*tau, h, 50)
     assert plant.state == (q1, q2, v1, v2)
     assert plant.t == pytest.approx(50 * h)
@@ -144,14 +148,17 @@ def test_released_brake_follows_torque() -> None:
     assert plant.qd1 > 0.0
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"q0": (math.nan, 0.0)}, "initial angles"),
-    ({"brake_decel_rad_s2": 0.0}, "brake_decel"),
-    ({"brake_decel_rad_s2": math.inf}, "brake_decel"),
-    ({"payload_sign": 0.5}, "payload_sign"),
-    ({"friction": FrictionParams(-0.1, 0.4)}, "f_v"),
-    ({"friction": FrictionParams(0.2, math.nan)}, "f_s"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"q0": (math.nan, 0.0)}, "initial angles"),
+        ({"brake_decel_rad_s2": 0.0}, "brake_decel"),
+        ({"brake_decel_rad_s2": math.inf}, "brake_decel"),
+        ({"payload_sign": 0.5}, "payload_sign"),
+        ({"friction": FrictionParams(-0.1, 0.4)}, "f_v"),
+        ({"friction": FrictionParams(0.2, math.nan)}, "f_s"),
+    ],
+)
 def test_plant_validation(kwargs: dict, match: str) -> None:
     kw = {"q0": (0.0, 0.0), **kwargs}
     with pytest.raises(ValueError, match=match):
