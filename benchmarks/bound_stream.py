@@ -23,7 +23,7 @@ OFFLINE_MAX_VELOCITY = math.pi
 OFFLINE_BOUNDS_TIMEOUT_S = 0.1
 OFFLINE_FALLBACK = 0.2
 #: the start of the motion, left out of ``worst_excess_after_start_rad_s``: the first message is
-#: computed at rest, where no acceleration is known yet (docs/cpu_profile.md)
+#: computed at rest, where no acceleration is known yet (docs/studies/cpu_profile.md)
 OFFLINE_START_S = 0.01
 
 

@@ -5,7 +5,7 @@ friction, 80 kg payload at B, funnel bound eq. 61, eta = l - 4 deg/s eq. 66) for
 a grid at 1 kHz and 500 Hz, prints a Markdown table and the chosen defaults, then runs the
 chosen defaults at 100 Hz.
 
-Selection rule (also in docs/eps_sweep.md):
+Selection rule (also in docs/studies/eps_sweep.md):
 
 1. feasible: completed (B and C reached, no bound violation) at 1 kHz AND at 500 Hz;
 2. distance to the bound: ``worst = max over both rates and both joints of max |qdot_j|/l_j``;

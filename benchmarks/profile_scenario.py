@@ -1,4 +1,4 @@
-"""Profiles of the nodes of ``launch/paper_scenario.sh`` during the motion (docs/cpu_profile.md).
+"""Profiles of the nodes of ``launch/paper_scenario.sh`` during the motion (docs/studies/cpu_profile.md).
 
 Not part of the report (``run.py`` does not import it).  The command line of five tools, one
 module each (every command takes ``--out DIR``, default ``/tmp/csmc_profiles``):

@@ -14,9 +14,8 @@ act (its send + the least actuation delay), and starts from the nearer of two ve
 bound: the sampled one and the predicted one (the state at the instant the law's prediction is
 for), so that the old command's action until the new one takes effect is covered whichever way
 it goes.  Not covered: a drive that braked meanwhile (its previous command expired) takes the
-velocity from the sampled one toward zero, which the predictor does not know of; starting from
-zero as a third velocity covers it but made loaded realtime runs brake for most of their time
-(docs/timing.md "Open"):
+velocity from the sampled one toward zero, which the predictor does not know of
+(docs/studies/delay_compensation.md has the measurements of this rule and its alternatives):
 
 * under computed torque (eq. 62) the joint accelerates at ``nu_j + d_j`` with ``|d_j| <= Psi_j``
   (the channel's disturbance bound ``psi_max``, which covers the model error of a held torque
@@ -31,7 +30,7 @@ rate ``-nu_j + Psi_j - ldot_c2``.  The hold is the smallest of these times over 
 both bounds, at most ``cap_s``, at least 0.  While the law tracks below its manifold the
 headroom is at least the margin, so the hold is at least ``margin / (k_r + Psi + eta_dot_max)``:
 1.3 ms at the paper's gains, more than one 1 ms period, and a command that arrives on time is
-not cut.  docs/timing.md compares this rule with the alternatives.
+not cut.
 
 No ROS and no I/O in this module.  Units: rad/s, rad/s^2, s.
 """

@@ -36,7 +36,7 @@ Jitter: with a delay anywhere in ``[D, D + J]`` configure ``actuation_delay_s = 
 switches in flight then happen up to ``J`` earlier than predicted and the predicted velocity is
 off by about ``J`` times the acceleration's changes over the horizon, which the constraint law's
 small accelerations near its manifold keep well inside the margin (``docs/theory.md``, "Delay,
-prediction and jitter"; measured in ``docs/timing.md``).
+prediction and jitter"; the measurements: ``docs/studies/delay_compensation.md``).
 
 No ROS and no I/O in this module.  Units: rad (m), rad/s, rad/s^2, N m (N), s.
 """

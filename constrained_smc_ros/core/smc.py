@@ -38,7 +38,7 @@ MODE_NAMES = ("tracking", "c1", "c2")
 _SQRT2 = math.sqrt(2.0)
 
 #: Boundary layers of the smooth sign approximations used by the offline run, the nodes and
-#: config/two_link.yaml; chosen by the sweep in docs/eps_sweep.md (the paper gives none).
+#: config/two_link.yaml; chosen by the sweep in docs/studies/eps_sweep.md (the paper gives none).
 DEFAULT_EPS = {"eps_r": 0.05, "eps_b": 0.1, "eps_c": 0.005, "eps_q": 0.1}
 
 

@@ -2,7 +2,7 @@
 
 rclpy builds a Python message object for every message it takes (a ``JointState``, its
 ``Header``, ``Time`` and arrays; a ``Float64MultiArray`` with its layout), a large part of what
-a 1 kHz stream costs a receiving node (docs/cpu_profile.md).  A raw subscription hands the
+a 1 kHz stream costs a receiving node (docs/studies/cpu_profile.md).  A raw subscription hands the
 callback the serialized bytes instead, and this module takes from them what the nodes use:
 
 * :class:`JointStateReader`: the stamp, the names (parsed once per distinct name list and cached

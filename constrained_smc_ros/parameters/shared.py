@@ -16,7 +16,7 @@ from constrained_smc_ros.core.smc import DEFAULT_EPS, SmcParams
 from constrained_smc_ros.models import RobotModel
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
 
-#: Algorithm 1 parameters (Section IV values) and the boundary layers of docs/eps_sweep.md.
+#: Algorithm 1 parameters (Section IV values) and the boundary layers of docs/studies/eps_sweep.md.
 SMC_DEFAULTS: Dict[str, float] = {
     "mu_r": 3.0,
     "mu_c": 2.0,

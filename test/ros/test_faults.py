@@ -222,7 +222,7 @@ def test_rates_are_estimated_when_missing_and_rises_are_rate_limited(node_env, d
 
 
 def test_bound_step_recovery_is_within_tau_f():
-    """The bound-step study in small (docs/robustness.md): after a downward step the velocity is
+    """The bound-step study in small (docs/studies/bound_step.md): after a downward step the velocity is
     admissible again, and for the exact law sigma_c <= 0, well within tau_f = sqrt(2) Delta / mu_c."""
     from bound_step import LAWS, LOOPS, run_step
 
