@@ -24,6 +24,8 @@ runs the sections in order; each section is a module ``benchmarks/section_*.py``
    namespaced robots, with and without recording, and the simulated world's paused time.
 11. ``realtime`` (``section_realtime``): free-running ROS runs (``--sync realtime``), plain and with
     2 ms + 0..1 ms of fieldbus delay, with and without compensation: states over the bound per run.
+11b. ``realtime_load`` (``section_realtime_load``): the fieldbus runs with a core kept busy, with the
+    launch scripts' real-time scheduling (``--rt auto``) and without it (``--rt off``).
 10. ``delay`` (``section_delay``): the paper's scenario offline with an actuation delay and jitter,
    with and without the controller's prediction over it (max ratio, T / T_min), and the
    predictor's cost.
@@ -74,6 +76,7 @@ from benchmarks import (  # noqa: E402
     section_node_loop,
     section_offline,
     section_realtime,
+    section_realtime_load,
     section_recorder_impact,
     section_robustness,
     section_scenario_cpu,
@@ -99,6 +102,7 @@ SECTIONS: List[Tuple[Union[int, str], Callable[[RunOptions], Section]]] = [
         section_scenario_cpu,
         section_delay,
         section_realtime,
+        section_realtime_load,
     )
 ]
 
