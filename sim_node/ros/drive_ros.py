@@ -105,6 +105,7 @@ class DriveTopics:
         self._js = JointState()
         self._js.name = list(joint_names)
         self._published = 0  # joint states published since the start
+        self._republished = 0  # of them, a paused world's last state published again (same stamp)
         self._last_stamp_ns: Optional[int] = None  # the stamp of the newest one (ns)
         # inputs take publishers of any usual QoS (docs/topics.md)
         self.incidents = incidents if incidents is not None else QosIncidents(self._log)
@@ -149,10 +150,12 @@ class DriveTopics:
 
     def publish_status(self) -> None:
         """The drive's counters as JSON on ``sim_status``, with ``joint_states_published`` (since
-        the start) and ``last_joint_state_stamp_ns`` (the newest one's stamp, ns; null before the
-        first): a recorder can check that it holds every state between two statuses."""
+        the start), ``joint_states_republished`` (of them, a paused world's last state sent again
+        with its stamp) and ``last_joint_state_stamp_ns`` (the newest one's stamp, ns; null before
+        the first): a recorder can check that it holds every state between two statuses."""
         stats = self.drive.stats()
         stats["joint_states_published"] = self._published
+        stats["joint_states_republished"] = self._republished
         stats["last_joint_state_stamp_ns"] = self._last_stamp_ns
         self._status_pub.publish(String(data=json.dumps(stats)))
 
@@ -177,4 +180,6 @@ class DriveTopics:
         js.effort = s.effort
         self.pub.publish(js)
         self._published += 1
+        if s.stamp_ns == self._last_stamp_ns:
+            self._republished += 1
         self._last_stamp_ns = s.stamp_ns

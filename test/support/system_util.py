@@ -85,9 +85,10 @@ def bag_joint_states(bag: Path, topic: str = "/joint_states") -> List[Tuple]:
 
 
 def assert_bag_holds_every_state(bag: Path, ns: str = "") -> int:
-    """The bag's joint states have distinct stamps, and between the simulator's first status
-    after the bag's first state and its last status the bag holds exactly the states the simulator
-    says it published (its ``joint_states_published`` and ``last_joint_state_stamp_ns``).
+    """Between the simulator's first status after the bag's first joint state and its last
+    status, the bag holds exactly the joint states the simulator says it published
+    (``joint_states_published``, up to ``last_joint_state_stamp_ns``), and a stamp twice exactly
+    as often as it says it sent a paused world's state again (``joint_states_republished``).
     Returns the number of joint states in that window."""
     from rosbags.highlevel import AnyReader
 
@@ -98,22 +99,20 @@ def assert_bag_holds_every_state(bag: Path, ns: str = "") -> int:
             st = reader.deserialize(raw, c.msgtype).header.stamp
             stamps.append(st.sec * 1_000_000_000 + st.nanosec)
         conns = [c for c in reader.connections if c.topic == f"{ns}/sim_status"]
-        statuses = [
-            json.loads(reader.deserialize(raw, c.msgtype).data) for c, _, raw in reader.messages(connections=conns)
-        ]
-    assert stamps and len(set(stamps)) == len(stamps), f"{len(stamps) - len(set(stamps))} duplicate stamps"
-    marks = [
-        (s["joint_states_published"], s["last_joint_state_stamp_ns"])
-        for s in statuses
-        if s.get("last_joint_state_stamp_ns") is not None and s["last_joint_state_stamp_ns"] >= stamps[0]
-    ]
+        statuses = [json.loads(reader.deserialize(raw, c.msgtype).data)
+                    for c, _, raw in reader.messages(connections=conns)]
+    assert stamps, "no joint state in the bag"
+    marks = [(s["joint_states_published"], s.get("joint_states_republished", 0), s["last_joint_state_stamp_ns"])
+             for s in statuses
+             if s.get("last_joint_state_stamp_ns") is not None and s["last_joint_state_stamp_ns"] >= stamps[0]]
     assert len(marks) >= 2, f"{len(marks)} simulator statuses after the bag's first state"
-    (n_a, s_a), (n_b, s_b) = marks[0], marks[-1]
-    in_bag = sum(1 for t in stamps if s_a < t <= s_b)
-    assert in_bag == n_b - n_a, (
-        f"the simulator published {n_b - n_a} states between its statuses, the bag holds {in_bag}"
-    )
-    return in_bag
+    (n_a, r_a, s_a), (n_b, r_b, s_b) = marks[0], marks[-1]
+    window = [t for t in stamps if s_a < t <= s_b]
+    twice = len(window) - len(set(window))
+    assert len(window) == n_b - n_a, (
+        f"the simulator published {n_b - n_a} states between its statuses, the bag holds {len(window)}")
+    assert twice == r_b - r_a, f"{twice} duplicate stamps; the simulator sent {r_b - r_a} states again"
+    return len(window)
 
 
 def fifo_allowed() -> bool:

@@ -28,21 +28,27 @@ def _joint_state(stamp_ns: int):
                                            position=np.zeros(2), velocity=np.zeros(2), effort=np.zeros(2))
 
 
-def _write(bag: Path, n: int, drop: Optional[int] = None, twice: Optional[int] = None) -> None:
+def _write(bag: Path, n: int, drop: Optional[int] = None, twice: Optional[int] = None,
+           resent: Optional[int] = None) -> None:
     """``n`` joint states 1 ms apart and a sim_status every 100 of them, as the simulator counts
-    them; the bag leaves out state ``drop`` or holds state ``twice`` twice."""
+    them; the bag leaves out state ``drop`` or holds state ``twice`` twice; state ``resent`` is
+    one the simulator sent twice (a paused world's republish) and counts so."""
     with Writer(bag, version=8, storage_plugin=StoragePlugin.MCAP) as w:
         js = w.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=TS)
         st = w.add_connection("/sim_status", "std_msgs/msg/String", typestore=TS)
         t = T0_NS
+        sent = again = 0
         for k in range(n):
             stamp = T0_NS + k * PERIOD_NS
-            copies: List[int] = [] if k == drop else [stamp] * (2 if k == twice else 1)
+            sent += 2 if k == resent else 1
+            again += 1 if k == resent else 0
+            copies: List[int] = [] if k == drop else [stamp] * (2 if k in (twice, resent) else 1)
             for s in copies:
                 t += 1000
                 w.write(js, t, TS.serialize_cdr(_joint_state(s), "sensor_msgs/msg/JointState"))
             if (k + 1) % 100 == 0:
-                doc = {"joint_states_published": k + 1, "last_joint_state_stamp_ns": stamp}
+                doc = {"joint_states_published": sent, "joint_states_republished": again,
+                       "last_joint_state_stamp_ns": stamp}
                 t += 1000
                 w.write(st, t, TS.serialize_cdr(TS.types["std_msgs/msg/String"](data=json.dumps(doc)),
                                                 "std_msgs/msg/String"))
@@ -62,5 +68,10 @@ def test_a_lost_state_fails(tmp_path: Path) -> None:
 
 def test_a_state_recorded_twice_fails(tmp_path: Path) -> None:
     _write(tmp_path / "bag", 1000, twice=500)
-    with pytest.raises(AssertionError, match="1 duplicate stamps"):
+    with pytest.raises(AssertionError, match="published 900 states between its statuses, the bag holds 901"):
         assert_bag_holds_every_state(tmp_path / "bag")
+
+
+def test_a_state_the_simulator_sent_again_passes(tmp_path: Path) -> None:
+    _write(tmp_path / "bag", 1000, resent=500)
+    assert assert_bag_holds_every_state(tmp_path / "bag") == 901
