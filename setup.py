@@ -13,7 +13,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.urdf")),
+        ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.urdf")
+                                              + glob("config/*.json")),
         ("share/" + package_name + "/launch", glob("launch/*.sh")),
     ],
     # Algorithm 1's hot loop in C (constrained_smc_ros/core/compiled.py): optional, the package falls
@@ -35,6 +36,7 @@ setup(
             "manager_node = constrained_smc_ros.ros.manager_node:main",
             "recorder_node = constrained_smc_ros.ros.recorder_node:main",
             "description_publisher = constrained_smc_ros.ros.description_publisher:main",
+            "live_view = constrained_smc_ros.ros.live_view:main",
             "plot_run = constrained_smc_ros.analysis.plot_run:main",
             "offline_scenario = sim_node.loops.paper:main",
             "offline_arm = sim_node.loops.arm:main",

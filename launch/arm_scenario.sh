@@ -8,7 +8,7 @@
 #            [--mass-scale S] [--joint-friction-nm F] [--joint-damping D]
 #            [--bag DIR | --no-bag] [--any-host] [--timeout S]
 #            [--sync lockstep|realtime] [--actuation-delay-ms MS] [--jitter-ms MS] [--sensor-delay-ms MS]
-#            [--transport-ms MS] [--delay-compensation on|off] [--rt auto|on|off]
+#            [--transport-ms MS] [--delay-compensation on|off] [--rt auto|on|off] [--live [PORT]]
 #
 # --robot: config/ROBOT.yaml and config/ROBOT_waypoints.yaml, the URDF from example-robot-data.
 # --urdf/--waypoints: your arm; parameters config/arm_defaults.yaml unless --params (docs/your_robot.md).
@@ -28,6 +28,8 @@
 # ros2_control runs its loop): auto (default; CSMC_RT=1 means on, CSMC_RT=0 off) where the machine permits it
 # and the kernel throttles real-time processes, else normal scheduling; the run's third line
 # says which and why.  on: exit 2 where it cannot; off: normal scheduling.
+# --live [PORT]: also run the live view (a Foxglove WebSocket server on ws://localhost:PORT,
+# default 8765; docs/plots.md) at normal priority; the run's fourth line says where to connect.
 # The URDF reaches the nodes on the latched robot_description topic (description_publisher, as
 # robot_state_publisher publishes it).  Discovery stays on localhost unless --any-host.  Waits for
 # the manager to finish, stops every node with SIGINT (also on Ctrl-C or when a node dies),
@@ -66,6 +68,7 @@ while [ $# -gt 0 ]; do
     --bag) value "$@"; bag="$2"; record=1; shift 2 ;;
     --no-bag) record=0; shift ;;
     --any-host) any_host=1; shift ;;
+    --live) csmc_live_option "$@"; shift "$live_shift" ;;
     --timeout) value "$@"; timeout_s="$2"; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     *) fail "unknown argument '$1' (see --help)" ;;
@@ -168,7 +171,7 @@ sim_args = ["-p", f"command_joints:={names}", "-p", f"initial_positions:={[float
 velocity = [limit(j, "velocity") for j in joints]
 effort = [limit(j, "effort") or None for j in joints]
 mgr_args = ["-p", f"waypoints_file:={os.path.abspath(waypoints)}", "-p", f"velocity_limits:={velocity!r}"]
-out = {"urdf": urdf, "effort_json": json.dumps(effort), "robot_line":
+out = {"urdf": urdf, "joints_json": names, "effort_json": json.dumps(effort), "robot_line":
        f"robot: {root.get('name')} ({urdf}), joints {joints}; waypoints {os.path.abspath(waypoints)}; parameters "
        f"{os.path.abspath(config)}; true plant: mass x {mismatch['mass_scale']:g}, friction {mismatch['friction_loss']} "
        f"N m, damping {mismatch['damping']} N m s/rad" + (f"; payload {payload.mass_kg:g} kg at {link} from "
@@ -200,6 +203,7 @@ if [ "$record" = 1 ]; then
 fi
 # the URDF, latched: the simulator and the controller build their models when it arrives
 csmc_start description constrained_smc_ros.ros.description_publisher --ros-args "${remap[@]}" -p "urdf_file:=$urdf"
+[ "$live" = 1 ] && csmc_start_live --ros-args "${remap[@]}" -p "joints:=$joints_json"
 csmc_start_rt sim sim_node.ros.mujoco_sim_node "${ros_args[@]}" "${sim_args[@]}"
 csmc_start_rt controller constrained_smc_ros.ros.controller_node "${ros_args[@]}" "${ctrl_args[@]}"
 csmc_recorder_gate

@@ -5,8 +5,9 @@
 # The sourcing script calls csmc_defaults first: share (the package folder), ns (namespace, "" or
 # /NAME), domain, rate, any_host (0/1), record (0/1), bag ("" = in the run folder), timeout_s,
 # sync (lockstep/realtime), act_ms, jitter_ms, sensor_ms (the emulated fieldbus, ms), rt
-# (auto/on/off: real-time scheduling), which its options then change (csmc_bus_option parses
-# --sync, --actuation-delay-ms, --jitter-ms, --sensor-delay-ms and --rt).  After parsing them it calls, in this order:
+# (auto/on/off: real-time scheduling), live (0/1), live_port, which its options then change
+# (csmc_bus_option parses --sync, --actuation-delay-ms, --jitter-ms, --sensor-delay-ms and --rt;
+# csmc_live_option --live [PORT]).  After parsing them it calls, in this order:
 #   csmc_bus_args          -> sim_bus_args, ctrl_bus_args (-p ... for the simulator and controller),
 #                             bus_line; exits 2 on a bad value
 #   csmc_python            -> py (and PYTHONPATH for a checkout)
@@ -15,6 +16,7 @@
 #   csmc_processes         -> rt_prio (csmc_realtime), csmc_start, csmc_start_rt, csmc_stop_all, the
 #                             INT/TERM trap, the "run folder:", bus and "real-time:" lines
 #   csmc_start_recorder TOPICS   (if record=1; TOPICS the recorder's wait_for_topics)
+#   csmc_start_live ARGS...      (if live=1: the live view, normal priority; ARGS its -p/-r)
 #   csmc_start NAME MODULE ARGS...  for each node
 #   csmc_recorder_gate     -> mgr_args (min_subscribers 2 when recording)
 #   csmc_start manager ...; csmc_wait_manager  -> reason, manager_rc (every node stopped)
@@ -36,6 +38,8 @@ csmc_defaults() {  # the options both scripts share, before parsing
   sensor_ms=0
   transport_ms=0.5
   compensation=on
+  live=0
+  live_port=8765
   case "${CSMC_RT:-}" in 1) rt=on ;; 0) rt=off ;; *) rt=auto ;; esac
 }
 
@@ -51,6 +55,17 @@ csmc_bus_option() {  # option value: --sync, --actuation-delay-ms, --jitter-ms, 
     *) return 1 ;;
   esac
   [ -n "${2:-}" ] || { echo "error: $1 needs a value (see --help)" >&2; exit 2; }
+}
+
+csmc_live_option() {  # "$@" from --live: live=1, live_port (the next argument if it is a number),
+  live=1            # live_shift: the arguments taken (1 or 2)
+  live_shift=1
+  case "${2:-}" in
+    ''|-*) ;;
+    *[!0-9]*) echo "error: --live takes a TCP port number, got '$2'" >&2; exit 2 ;;
+    *) live_port="$2"; live_shift=2 ;;
+  esac
+  if [ "$live_port" -gt 65535 ]; then echo "error: --live port must be 0..65535, got '$live_port'" >&2; exit 2; fi
 }
 
 csmc_ms_to_s() {  # flag value -> seconds (6 decimals) on stdout; exits 2 unless a number >= 0
@@ -174,6 +189,9 @@ csmc_processes() {
   echo "run folder: $run_dir (ROS_DOMAIN_ID=$ROS_DOMAIN_ID${ns:+, namespace $ns})"
   echo "$bus_line"
   echo "$rt_line"
+  if [ "$live" = 1 ]; then
+    echo "live view: connect Foxglove to ws://localhost:$live_port (layout $share/config/foxglove_layout.json; docs/plots.md)"
+  fi
 }
 
 csmc_start() {  # name module args...: the node's output goes to the run folder and, prefixed, here
@@ -181,6 +199,25 @@ csmc_start() {  # name module args...: the node's output goes to the run folder 
   ${start_prio:-} "$py" -m "$module" "$@" > >(tee -a "$run_dir/$name.log" | sed -u "s/^/[$name] /") 2>&1 &
   pids+=($!)
   names+=("$name")
+}
+
+csmc_start_live() {  # args: the live view's --ros-args; normal scheduling, its own process; returns
+  # once its server listens, so that a client sees the run from its start
+  start_prio="" csmc_start live_view constrained_smc_ros.ros.live_view "$@" -p "port:=$live_port"
+  csmc_wait_started live_view "live view on ws://" "the live view"
+}
+
+csmc_wait_started() {  # name pattern what: wait (30 s at most) for the last node started to log
+  # pattern in run_dir/name.log; if it dies or does not, stop every node and exit 1
+  local pid="${pids[-1]}" ready_deadline=$((SECONDS + 30))
+  until grep -q "$2" "$run_dir/$1.log" 2>/dev/null; do
+    if ! kill -0 "$pid" 2>/dev/null || [ $SECONDS -ge $ready_deadline ] || [ "$interrupted" = 1 ]; then
+      echo "error: $3 did not start (see $run_dir/$1.log)" >&2
+      csmc_stop_all
+      exit 1
+    fi
+    sleep 0.05
+  done
 }
 
 csmc_start_rt() {  # csmc_start with real-time priority where csmc_realtime allows it
@@ -204,15 +241,7 @@ csmc_start_recorder() {  # wait_for_topics: the recorder subscribes before anyth
   start_prio="${rt_prio_recorder:-}" csmc_start recorder constrained_smc_ros.ros.recorder_node "${ros_args[@]}" -p "bag_path:=$bag" \
     -p "wait_for_topics:=$1"
   # the recorder subscribes before anything moves, so the bag holds the whole run
-  local recorder_pid="${pids[-1]}" ready_deadline=$((SECONDS + 30))
-  until grep -q "recording .* topics into" "$run_dir/recorder.log" 2>/dev/null; do
-    if ! kill -0 "$recorder_pid" 2>/dev/null || [ $SECONDS -ge $ready_deadline ] || [ "$interrupted" = 1 ]; then
-      echo "error: the recorder did not start (see $run_dir/recorder.log)" >&2
-      csmc_stop_all
-      exit 1
-    fi
-    sleep 0.05
-  done
+  csmc_wait_started recorder "recording .* topics into" "the recorder"
 }
 
 csmc_recorder_gate() {

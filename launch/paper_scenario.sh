@@ -7,6 +7,7 @@
 #                            [--sync lockstep|realtime] [--actuation-delay-ms MS] [--jitter-ms MS]
 #                            [--sensor-delay-ms MS]
 #                            [--transport-ms MS] [--delay-compensation on|off] [--rt auto|on|off]
+#                            [--live [PORT]]
 #
 # --sync: lockstep (default) pauses the simulated world for a late controller; realtime runs it
 # on the wall clock, never waiting (a command past the validity it carries brakes until a valid
@@ -25,6 +26,8 @@
 # ros2_control runs its loop): auto (default; CSMC_RT=1 means on, CSMC_RT=0 off) where the machine permits it
 # and the kernel throttles real-time processes, else normal scheduling; the run's third line
 # says which and why.  on: exit 2 where it cannot; off: normal scheduling.
+# --live [PORT]: also run the live view (a Foxglove WebSocket server on ws://localhost:PORT,
+# default 8765; docs/plots.md) at normal priority; the run's fourth line says where to connect.
 # Python: $CSMC_PYTHON, else the checkout's .venv (created on first use), else python3.
 set -u -o pipefail
 
@@ -44,6 +47,7 @@ while [ $# -gt 0 ]; do
     --bag) bag="${2:?--bag needs a directory}"; record=1; shift 2 ;;
     --no-bag) record=0; shift ;;
     --any-host) any_host=1; shift ;;
+    --live) csmc_live_option "$@"; shift "$live_shift" ;;
     --timeout) timeout_s="${2:?--timeout needs seconds}"; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     *) echo "error: unknown argument '$1' (see --help)" >&2; exit 2 ;;
@@ -71,6 +75,11 @@ fi
 csmc_processes
 if [ "$record" = 1 ]; then
   csmc_start_recorder "[joint_states, effort_controller/commands, controller_state, brake, /diagnostics]"
+fi
+if [ "$live" = 1 ]; then
+  live_args=(--ros-args -p "urdf_file:=$share/config/two_link_visual.urdf")
+  [ -n "$ns" ] && live_args+=(-r "__ns:=$ns")
+  csmc_start_live "${live_args[@]}"
 fi
 csmc_start_rt sim sim_node.ros.two_link_sim_node "${ros_args[@]}" "${sim_args[@]}"
 csmc_start_rt controller constrained_smc_ros.ros.controller_node "${ros_args[@]}" "${ctrl_args[@]}"

@@ -20,12 +20,13 @@ DOC = Path(__file__).resolve().parents[2] / "docs" / "parameters.md"
 def all_specs() -> List[NodeSpec]:
     """The spec of every node, in the order of the document."""
     from constrained_smc_ros.parameters.controller import CONTROLLER
+    from constrained_smc_ros.parameters.live_view import LIVE_VIEW
     from constrained_smc_ros.parameters.manager import MANAGER
     from constrained_smc_ros.parameters.mujoco_sim import MUJOCO_SIM
     from constrained_smc_ros.parameters.recorder import DESCRIPTION_PUBLISHER, RECORDER
     from constrained_smc_ros.parameters.two_link_sim import TWO_LINK_SIM
 
-    return [CONTROLLER, MANAGER, RECORDER, DESCRIPTION_PUBLISHER, TWO_LINK_SIM, MUJOCO_SIM]
+    return [CONTROLLER, MANAGER, RECORDER, DESCRIPTION_PUBLISHER, TWO_LINK_SIM, MUJOCO_SIM, LIVE_VIEW]
 
 
 def _value(v) -> str:

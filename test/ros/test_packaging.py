@@ -104,7 +104,8 @@ def test_pip_install_puts_index_marker_package_xml_config_and_scripts(tmp_path):
     assert (share / "ament_index" / "resource_index" / "packages" / "constrained_smc_ros").is_file()
     assert (share / "constrained_smc_ros" / "package.xml").is_file()
     assert (share / "constrained_smc_ros" / "config" / "two_link.yaml").is_file()
-    for exe in list(EXECUTABLES) + ["recorder_node", "plot_run", "offline_scenario", "mujoco_sim", "offline_arm"]:
+    for exe in list(EXECUTABLES) + ["recorder_node", "plot_run", "offline_scenario", "mujoco_sim", "offline_arm",
+                                   "live_view"]:
         assert (prefix / "bin" / exe).is_file(), f"console script {exe} missing"
     assert list(prefix.glob("lib/python3*/site-packages/constrained_smc_ros/core/_algorithm1.*.so")), (
         "the compiled loop was not built"

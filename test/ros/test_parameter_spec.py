@@ -93,6 +93,13 @@ def test_recorder_and_description_publisher_declare_their_specs(domain_id, tmp_p
     assert sorted(got) == DESCRIPTION_PUBLISHER.names() and got["urdf_file"][1].read_only
 
 
+def test_live_view_declares_its_spec(domain_id):
+    from constrained_smc_ros.parameters.live_view import LIVE_VIEW
+    from constrained_smc_ros.ros.live_view import LiveView
+
+    check(declared(LiveView, domain_id, ["port:=0"]), list(LIVE_VIEW.params), given=["port"])
+
+
 def test_simulators_declare_their_specs(domain_id):
     from sim_node.ros.two_link_sim_node import TwoLinkSimNode
 
