@@ -10,9 +10,11 @@ the parameter ``/robot_description`` (the Parameters capability) and the meshes 
 served through the asset handler (:mod:`constrained_smc_ros.formats.urdf_assets`).
 
 It never slows the control loop: it is its own process; its subscriptions are best effort, keep
-last 1 (the latched URDF: transient local), so no publisher waits for it; a message arriving
-sooner than its channel's period after the last one forwarded is dropped; the server buffers at
-most ``message_backlog`` messages per client and drops the oldest when a client does not read.
+last 1 (the latched URDF: transient local), so no publisher waits for it; a rate-limited stream is
+sampled, a timer taking the newest message every ``1/rate`` s from a reader that keeps only the
+newest (the process handles 50 messages per second, not 1000), and only while a client
+subscribes to its channel (joint_states and controller_state: or to the telemetry); the server buffers at most
+``message_backlog`` messages per client and drops the oldest when a client does not read.
 
 Run: ``python -m constrained_smc_ros.live_view --ros-args -p port:=8765``, then connect Foxglove to
 ``ws://localhost:8765`` (docs/plots.md).
@@ -23,7 +25,8 @@ from __future__ import annotations
 import importlib
 import json
 import time
-from typing import Dict, List, Optional
+from dataclasses import dataclass
+from typing import Callable, Dict, List, Optional
 
 import foxglove
 from foxglove.websocket import Capability
@@ -50,6 +53,18 @@ from constrained_smc_ros.ros.description_publisher import read_urdf
 from constrained_smc_ros.ros.params import declare_params
 from constrained_smc_ros.ros.qos import QOS_ANY, QOS_LATCHED
 from constrained_smc_ros.ros.spin import run_node
+
+
+@dataclass
+class _Stream:
+    """A rate-limited stream: its channel, the forwarding function and, while read, its reader."""
+
+    topic: str
+    msg_type: type
+    rate_hz: float
+    channel: foxglove.Channel
+    forward: Callable[[bytes], None]
+    sub: Optional[object] = None
 
 
 def _message_class(ros_type: str):
@@ -82,12 +97,26 @@ class LiveView(Node):
         self._listener = _Listener()
         self._assets = UrdfAssets(cfg.package_roots)
         self._channels: Dict[str, foxglove.Channel] = {}
-        self._gates: Dict[str, RateGate] = {}
+        self._forwarded: Dict[str, int] = {}
         self._subs = []
+        # the rate-limited streams' readers (best effort, keep last 1) belong to a node that is never
+        # spun: a timer per rate takes the newest sample; DDS overwrites the others in the reader.
+        # A stream is read only while a client subscribes to its channel (or, for joint_states and
+        # controller_state, to the telemetry)
+        self._sampler = Node(self.get_name() + "_sampler", context=self.context)
+        self._streams: List[_Stream] = []
         for topic, ros_type, stream in ROS_CHANNELS:
-            gate = RateGate(cfg.rates_hz[topic] if stream else 0.0)
-            self._add(topic, ros_type, QOS_ANY, lambda ch, t=topic, g=gate: self._forwarder(t, ch, g))
-            self._gates[topic] = gate
+            rate = cfg.rates_hz[topic] if stream else 0.0
+            channel = self._channel(topic, ros_type)
+            forward = self._forwarder(topic, channel)
+            if rate > 0:
+                self._streams.append(_Stream(topic, _message_class(ros_type), rate, channel, forward))
+            else:
+                self._subs.append(self.create_subscription(_message_class(ros_type), topic, forward, QOS_ANY,
+                                                           raw=True))
+        self._timers = [self.create_timer(1.0 / rate, lambda r=rate: self._take_newest(r))
+                        for rate in sorted({st.rate_hz for st in self._streams})]
+        self._timers.append(self.create_timer(0.2, self._read_wanted_streams))
         self._telemetry = foxglove.Channel(
             TELEMETRY_TOPIC, message_encoding="json", context=self._fox_context,
             schema=foxglove.Schema(name=TELEMETRY_SCHEMA_NAME, encoding="jsonschema",
@@ -102,7 +131,8 @@ class LiveView(Node):
             self._channel(topic, ros_type)
             self._set_description(serialize_message(String(data=text)), text)
         else:
-            self._add(topic, ros_type, QOS_LATCHED, lambda _ch: self._on_description)
+            self._channel(topic, ros_type)
+            self._subs.append(self.create_subscription(String, topic, self._on_description, QOS_LATCHED, raw=True))
         self._server = foxglove.start_server(
             name="constrained_smc_ros live_view", host=cfg.host, port=cfg.port, context=self._fox_context,
             capabilities=[Capability.Parameters], server_listener=self._listener,
@@ -123,23 +153,41 @@ class LiveView(Node):
         self._channels[topic] = channel
         return channel
 
-    def _add(self, topic: str, ros_type: str, qos, callback) -> None:
-        """A channel for ``topic`` and a raw subscription calling ``callback(channel)(bytes)``."""
-        callback = callback(self._channel(topic, ros_type))
-        self._subs.append(self.create_subscription(_message_class(ros_type), topic, callback, qos, raw=True))
-
-    def _forwarder(self, topic: str, channel: foxglove.Channel, gate: RateGate):
+    def _forwarder(self, topic: str, channel: foxglove.Channel) -> Callable[[bytes], None]:
+        """The function that forwards one serialized message of ``topic`` to its channel."""
         on_state = topic == "controller_state"
         on_joints = topic == "joint_states"
+        self._forwarded[topic] = 0
 
         def forward(raw: bytes) -> None:
             if on_joints:
                 self._last_js = raw
             if on_state:
                 self._on_controller_state(raw)
-            if gate(time.monotonic()) and channel.has_sinks():
+            if channel.has_sinks():
                 channel.log(raw, log_time=time.time_ns())
+                self._forwarded[topic] += 1
         return forward
+
+    def _take_newest(self, rate_hz: float) -> None:
+        """Take the newest sample of each stream read at ``rate_hz``, if there is one, and forward it."""
+        for st in self._streams:
+            if st.sub is not None and st.rate_hz == rate_hz:
+                with st.sub.handle:
+                    taken = st.sub.handle.take_message(st.msg_type, True)
+                if taken is not None:
+                    st.forward(taken[0])
+
+    def _read_wanted_streams(self) -> None:
+        """Create the reader of each stream a client now wants, destroy those nobody wants."""
+        telemetry = self._telemetry.has_sinks()
+        for st in self._streams:
+            want = st.channel.has_sinks() or (telemetry and st.topic in ("joint_states", "controller_state"))
+            if want and st.sub is None:
+                st.sub = self._sampler.create_subscription(st.msg_type, st.topic, st.forward, QOS_ANY, raw=True)
+            elif not want and st.sub is not None:
+                self._sampler.destroy_subscription(st.sub)
+                st.sub = None
 
     # --- telemetry ---------------------------------------------------------------------------
     def _indices(self, names) -> List[int]:
@@ -180,13 +228,16 @@ class LiveView(Node):
             channel.log(self._description, log_time=time.time_ns())
 
     def close(self) -> None:
-        """Stop the server (clients see the connection close)."""
+        """Stop the server (clients see the connection close) and drop the sampled readers."""
         self._server.stop()
+        if self._sampler is not None:
+            self._sampler.destroy_node()
+            self._sampler = None
 
     def on_exit(self) -> None:
         self.close()
-        dropped = {t: g.dropped for t, g in self._gates.items() if g.dropped}
-        self.get_logger().info(f"live view stopped; dropped by rate: {dropped}, meshes served {self._assets.served}")
+        self.get_logger().info(f"live view stopped; messages forwarded {self._forwarded}, "
+                               f"meshes served {self._assets.served}")
 
 
 def main(args: Optional[List[str]] = None) -> int:

@@ -11,6 +11,7 @@ import json
 import re
 import signal
 import socket
+import statistics
 import struct
 import sys
 import time
@@ -192,7 +193,7 @@ def test_paper_scenario_live_forwards_ros_messages_to_a_client_and_a_stalled_cli
     # the controller's loop, in its own /diagnostics, kept its period with the stalled client
     medians = [float(kv.value) for arr in got["/diagnostics"] for st in arr.status for kv in st.values
                if kv.key == "loop_period_median_ms"]
-    assert medians and max(medians) < 1.5, medians
+    assert medians and statistics.median(medians) < 1.2, medians
     assert "running" in {json.loads(m.data)["state"] for m in got["/manager_status"]}
     (values,) = result["params"]
     urdf = {p["name"]: p["value"] for p in values["parameters"]}["/robot_description"]
