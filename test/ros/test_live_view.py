@@ -13,6 +13,7 @@ import signal
 import socket
 import statistics
 import struct
+import subprocess
 import sys
 import time
 from typing import Any, Dict, List, Optional
@@ -238,3 +239,11 @@ def test_live_view_serves_the_panda_description_and_its_meshes(node_env, tmp_pat
     mesh = urdf_path.parents[3] / uri[len("package://example-robot-data/"):]
     assert status == 0 and data == mesh.read_bytes() and len(data) > 1000
     assert replies[8][0] == 1  # a file the URDF does not name is not served
+
+
+@pytest.mark.parametrize("args, message", [(["--live", "80a"], "--live takes a TCP port number"),
+                                           (["--live", "70000"], "--live port must be 0..65535")])
+def test_live_option_errors_exit_2_with_one_line(tmp_path, args, message):
+    res = subprocess.run(["bash", str(LAUNCH), *args], capture_output=True, text=True, timeout=30,
+                         env={"PATH": "/usr/bin:/bin", "CSMC_PYTHON": sys.executable, "CSMC_RUN_DIR": str(tmp_path)})
+    assert res.returncode == 2 and res.stderr.strip() == f"error: {message}, got '{args[1]}'", res.stderr
