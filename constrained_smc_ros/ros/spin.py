@@ -8,6 +8,7 @@ bad parameter at start-up prints one ``error:`` line naming it and exits 2.
 
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 from typing import Callable, List, Optional
@@ -81,5 +82,10 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
             executor.shutdown(timeout_sec=0.5)
         if node is not None:
             node.destroy_node()
+        # a node whose constructor raised (a bad parameter) is garbage with live rcl handles:
+        # destroy it now, while its context is valid, not at some later collection (in a process
+        # that starts another node after this one, that collection can come inside the next
+        # rclpy.init)
+        gc.collect()
         rclpy.try_shutdown()
     return code

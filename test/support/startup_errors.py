@@ -12,6 +12,7 @@ for an exception, the code for a ``SystemExit``.
 
 from __future__ import annotations
 
+import faulthandler
 import importlib
 import os
 import sys
@@ -20,6 +21,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / "config" / "two_link.yaml"
+#: seconds after which a case that has not returned dumps its threads' stacks
+CASE_DUMP_S = 20.0
 
 
 def run_case(module: str, arg: str, out: Path) -> int:
@@ -30,6 +33,9 @@ def run_case(module: str, arg: str, out: Path) -> int:
     os.dup2(fd, 1)
     os.dup2(fd, 2)
     os.close(fd)
+    # a case takes milliseconds: one still running after CASE_DUMP_S writes every thread's stack
+    # into its output, so that a hang shows where it is
+    faulthandler.dump_traceback_later(CASE_DUMP_S, file=sys.stderr)
     try:
         return int(importlib.import_module(module).main([module, "--ros-args", "--params-file", str(CONFIG),
                                                          "-p", arg]))
@@ -39,6 +45,7 @@ def run_case(module: str, arg: str, out: Path) -> int:
         traceback.print_exc()
         return 1
     finally:
+        faulthandler.cancel_dump_traceback_later()
         sys.stdout.flush()
         sys.stderr.flush()
         os.dup2(saved[0], 1)
