@@ -25,6 +25,7 @@ from constrained_smc_ros.core.build import (
 from constrained_smc_ros.core.command_validity import command_hold_s
 from constrained_smc_ros.core.controller import ConstrainedController
 from constrained_smc_ros.core.controller_health import LawHealth, PredictionHealth, SourceHealth
+from constrained_smc_ros.core.controller_state import STATE_FIELDS
 from constrained_smc_ros.core.delay_compensation import StatePredictor
 from constrained_smc_ros.core.joint_inputs import JointInputs
 from constrained_smc_ros.core.smc import MODE_NAMES
@@ -33,6 +34,9 @@ from constrained_smc_ros.parameters.shared import velocity_ceiling
 
 if TYPE_CHECKING:
     from constrained_smc_ros.parameters.controller import ControllerConfig
+
+#: values per joint in a controller_state row
+ROW = len(STATE_FIELDS)
 
 
 class ControlLoop:
@@ -188,13 +192,14 @@ class ControlLoop:
         return tuple(SourceHealth(n, a.waiting(n), a.timed_out(n, now), a.age_s(n, now)) for n in sources)
 
     def pack_state(self, buf: List[float], tau: Sequence[float]) -> None:
-        """The newest step as ``controller_state`` rows (core/controller_state.py STATE_FIELDS)."""
+        """The newest step as ``controller_state`` rows, one of :data:`ROW` values per joint in
+        :data:`~constrained_smc_ros.core.controller_state.STATE_FIELDS` order."""
         ctrl = self.ctrl
         up, lo = self.eff[0], self.eff[1]
         e = ctrl.last_eta
-        k = 0
+        k, n = 0, ROW
         for j, r in enumerate(ctrl.last):
-            buf[k:k + 10] = (float(r.mode), r.sigma_r, r.sigma_c1, r.sigma_c2, up[j], lo[j], e[2 * j], e[2 * j + 1],
-                             r.u, tau[j])
-            k += 10
+            buf[k:k + n] = (float(r.mode), r.sigma_r, r.sigma_c1, r.sigma_c2, up[j], lo[j], e[2 * j], e[2 * j + 1],
+                            r.u, tau[j])
+            k += n
 
