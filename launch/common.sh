@@ -224,15 +224,26 @@ csmc_start_rt() {  # csmc_start with real-time priority where csmc_realtime allo
   start_prio="$rt_prio" csmc_start "$@"
 }
 
-csmc_stop_all() {  # SIGINT to every node, SIGKILL to those still alive after 5 s
-  local p
-  for p in "${pids[@]}"; do kill -INT "$p" 2>/dev/null; done
-  local deadline=$((SECONDS + 5))
-  for p in "${pids[@]}"; do
+csmc_stop_all() {  # SIGINT to every node but the recorder, SIGKILL to those alive after 5 s; then
+  # the recorder, which writes what its readers still hold before it closes the bag (15 s at most)
+  local i
+  local -a others=() recorder=()
+  for i in "${!pids[@]}"; do
+    if [ "${names[$i]}" = recorder ]; then recorder+=("${pids[$i]}"); else others+=("${pids[$i]}"); fi
+  done
+  csmc_stop_pids 5 "${others[@]}"
+  csmc_stop_pids 15 "${recorder[@]}"
+  wait 2>/dev/null
+}
+
+csmc_stop_pids() {  # seconds pid...: SIGINT to each pid, SIGKILL to those still alive after seconds
+  local p deadline=$((SECONDS + $1))
+  shift
+  for p in "$@"; do kill -INT "$p" 2>/dev/null; done
+  for p in "$@"; do
     while kill -0 "$p" 2>/dev/null && [ $SECONDS -lt $deadline ]; do sleep 0.05; done
     kill -KILL "$p" 2>/dev/null
   done
-  wait 2>/dev/null
 }
 
 csmc_start_recorder() {  # wait_for_topics: the recorder subscribes before anything moves

@@ -6,7 +6,8 @@ last message published before the recorder started is recorded too.  Nothing dep
 number of joints: messages are recorded as they are, for any arm (``robot_description``, the
 URDF, is recorded too when a node publishes it).  Each message is stamped
 with its receive time (system clock, ns), as ``ros2 bag record`` does.  The bag is finalized
-(MCAP summary and ``metadata.yaml``) on SIGINT or SIGTERM.
+(MCAP summary and ``metadata.yaml``) on SIGINT or SIGTERM, once the messages its readers still
+hold are written (stop the publishers first to record a run to its end).
 
 Parameters (docs/parameters.md): ``bag_path`` (the output directory, new), ``stats_period_s``
 (period of ``~/stats``, 0 disables it) and ``wait_for_topics``.
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
 import time
 from typing import Callable, Dict, List, NamedTuple, Optional
@@ -30,6 +32,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import Connection, Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
@@ -48,16 +51,17 @@ class RecordedTopic(NamedTuple):
     depth: int
 
 
-#: what is recorded, with the QoS of docs/topics.md.  depth is the recorder's own reader queue: 1000 =
-#: 1 s at 1 kHz of slack when the recorder is starved of CPU (keep-last, so a stalled recorder never
-#: blocks a reliable publisher as keep-all would)
+#: what is recorded, with the QoS of docs/topics.md.  depth is the recorder's own reader queue: 10000 =
+#: 10 s at 1 kHz of slack when the recorder is starved of CPU (the middleware's thread fills it while
+#: the Python thread waits; keep-last, so a stalled recorder never blocks a reliable publisher as
+#: keep-all would)
 RECORDED_TOPICS: List[RecordedTopic] = [
-    RecordedTopic("joint_states", "sensor_msgs/msg/JointState", False, 1000),
+    RecordedTopic("joint_states", "sensor_msgs/msg/JointState", False, 10000),
     RecordedTopic("joint_reference", "sensor_msgs/msg/JointState", True, 1),
-    RecordedTopic("velocity_bounds", "std_msgs/msg/Float64MultiArray", False, 1000),
+    RecordedTopic("velocity_bounds", "std_msgs/msg/Float64MultiArray", False, 10000),
     RecordedTopic("velocity_bounds_override", "std_msgs/msg/Float64MultiArray", True, 1),
-    RecordedTopic("effort_controller/commands", "std_msgs/msg/Float64MultiArray", False, 1000),
-    RecordedTopic("controller_state", "std_msgs/msg/Float64MultiArray", False, 1000),
+    RecordedTopic("effort_controller/commands", "std_msgs/msg/Float64MultiArray", False, 10000),
+    RecordedTopic("controller_state", "std_msgs/msg/Float64MultiArray", False, 10000),
     RecordedTopic("payload", "geometry_msgs/msg/Wrench", True, 1),
     RecordedTopic("brake", "std_msgs/msg/Bool", True, 1),
     RecordedTopic("manager_status", "std_msgs/msg/String", True, 1),
@@ -173,9 +177,33 @@ class RunRecorder(Node):
             self.get_logger().info(f"closed {self.bag_path}: {sum(self.counts.values())} messages")
 
 
+#: after SIGINT/SIGTERM: write what the readers still hold until none arrives for QUIET_S, for
+#: DRAIN_LIMIT_S at most, then close the bag (the launcher stops the publishers first)
+QUIET_S = 0.5
+DRAIN_LIMIT_S = 10.0
+
+
+def _drain(executor: EventsExecutor, node: RunRecorder) -> None:
+    """Spin until no message has been written for :data:`QUIET_S` (or :data:`DRAIN_LIMIT_S`)."""
+    deadline = time.monotonic() + DRAIN_LIMIT_S
+    last_total, last_change = -1, time.monotonic()
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+        total = sum(node.counts.values())
+        now = time.monotonic()
+        if total != last_total:
+            last_total, last_change = total, now
+        elif now - last_change >= QUIET_S:
+            return
+
+
 def main(args: Optional[List[str]] = None) -> int:
-    """Record until SIGINT/SIGTERM; exit 0 after the bag is finalized, 1 if it could not be created."""
-    rclpy.init(args=args)
+    """Record until SIGINT/SIGTERM, then write what the readers still hold and finalize the bag;
+    exit 0 after the bag is finalized, 1 if it could not be created."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)  # the context outlives SIGINT
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(True))
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(True))
     try:
         node = RunRecorder()
     except (FileExistsError, OSError, ValueError) as exc:
@@ -185,9 +213,11 @@ def main(args: Optional[List[str]] = None) -> int:
     executor = EventsExecutor()  # raw single-argument callbacks work; spin() would never return
     executor.add_node(node)
     try:
-        while rclpy.ok():
+        while rclpy.ok() and not stop:
             executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        if rclpy.ok():
+            _drain(executor, node)
+    except ExternalShutdownException:
         pass
     finally:
         node.close()

@@ -242,7 +242,9 @@ def test_two_namespaces_in_one_domain_complete_without_crosstalk(node_env, domai
             assert summary["state"] == "done" and set(summary["reached"]) == {"B", "C"}, proc.output()[-3000:]
             assert "[manager] [INFO]" in proc.output() and f"{ns}.waypoint_manager" in proc.output()
             # the bound of each system, from every joint state its recorder wrote
-            rows = bag_joint_states(tmp_path / f"run{ns}" / "bag", f"/{ns}/joint_states")
+            bag = tmp_path / f"run{ns}" / "bag"
+            assert_bag_holds_every_state(bag, ns=f"/{ns}")  # none lost: the replay below sees the run
+            rows = bag_joint_states(bag, f"/{ns}/joint_states")
             worst, reached, _ = funnel_ratios(rows)
             assert len(rows) > 5000 and reached == ["B", "C"], (len(rows), reached)
             assert max(worst) < 1.0, f"{ns}: max |qdot_j|/l_j = {worst}"

@@ -29,9 +29,10 @@ N_JS = 300  # joint_states sent
 CS_EVERY = 4  # one controller_state per 4 joint_states
 N_CS = N_JS // CS_EVERY
 N_DIAG = 3
-#: the launch scripts send SIGINT to every node and SIGKILL to those still running this long after
-#: (launch/common.sh, csmc_stop_all): a recorder must have closed its bag by then (s)
+#: a recorder with nothing left to write must have closed its bag this soon after SIGINT (s); the
+#: launch scripts (launch/common.sh, csmc_stop_all) SIGKILL it 15 s after
 STOP_GRACE_S = 5.0
+N_BURST = 5000  # joint states sent as fast as the publisher can: 5 s of a 1 kHz stream
 
 
 # ---------------------------------------------------------------- bag_reader and bag_writer without ROS
@@ -222,6 +223,45 @@ def test_recorder_writes_what_was_published(domain_id: int, node_env, tmp_path: 
     assert np.all(np.arange(N_JS)[known] - held[known] < 2 * CS_EVERY)  # ... and at most one message behind
     modes = np.asarray(trace.mode)
     assert set(map(tuple, modes[known])) == {(1, 2)} and set(map(tuple, modes[~known])) <= {(-1, -1)}
+
+
+def test_a_burst_stopped_at_once_is_recorded_to_its_last_message(domain_id: int, node_env, tmp_path: Path) -> None:
+    """N_BURST joint states published faster than the recorder writes them, SIGINT right after the
+    last one: the recorder's queue holds the backlog and it writes all of it, in order, before it
+    closes the bag."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    bag = tmp_path / "bag"
+    probe = Probe(domain_id, "recorder_burst_publisher")
+    rec = None
+    try:
+        pub = probe.node.create_publisher(JointState, "joint_states", reliable(N_BURST))
+        stats = probe.collect(String, "run_recorder/stats", latched(), transform=lambda m: json.loads(m.data))
+        rec = start_recorder("recorder_burst", bag, node_env, tmp_path / "ros_logs")
+
+        def matched() -> bool:
+            with probe.lock:
+                last = stats[-1] if stats else None
+            return (last is not None and last["publishers"].get("/joint_states", 0) >= 1
+                    and pub.get_subscription_count() >= 1)
+
+        wait_for(matched, 20.0, "recorder matched to the publisher", procs=[rec])
+        for i in range(N_BURST):
+            js = JointState(name=["joint1"], position=[float(i)])
+            js.header.stamp.sec, js.header.stamp.nanosec = divmod(i * 1_000_000, 1_000_000_000)
+            pub.publish(js)
+        rec.send(signal.SIGINT)
+        assert rec.wait(timeout=20.0) == 0, rec.output()
+    finally:
+        if rec is not None:
+            rec.close()
+        probe.close()
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == "/joint_states"]
+        got = [ts.deserialize_cdr(raw, c.msgtype).position[0] for c, _, raw in reader.messages(connections=conns)]
+    assert got == [float(i) for i in range(N_BURST)], (len(got), got[:3], got[-3:])
 
 
 def test_recorder_sigterm_finalizes_an_empty_bag(domain_id: int, node_env, tmp_path: Path) -> None:
