@@ -29,7 +29,7 @@ _RULES: List[Tuple[str, Any]] = [
     ("executor: spin_once (C++)", lambda f, n: f == "~" and "spin_once" in n),
     ("publish (C: Python->C, CDR, DDS write)", lambda f, n: (f == "~" and "Publisher" in n and "publish" in n)
      or f.endswith("rclpy/publisher.py")),
-    ("serialize_message (InputTopic dedup)", lambda f, n: f.endswith("rclpy/serialization.py")
+    ("serialize_message", lambda f, n: f.endswith("rclpy/serialization.py")
      or (f == "~" and "serialize" in n)),
     ("message objects (Python __init__, properties, __eq__)",
      lambda f, n: re.search(r"/(\w+_msgs|builtin_interfaces|rcl_interfaces)/msg/_\w+\.py$", f) is not None),

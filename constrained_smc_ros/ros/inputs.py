@@ -19,7 +19,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
+from rclpy.subscription import Subscription
 
 from constrained_smc_ros.ros.qos import QOS_ANY, QOS_COMMAND, QOS_LATCHED, QosIncidents
 
@@ -39,12 +39,14 @@ class InputTopic:
     single message (an override) is delivered reliably rather than best effort.  A stream
     (joint states, torques) has only the catch-all reader.  Every reader keeps the newest message.
 
-    With several readers a message matched by more than one arrives more than once: a message
-    equal to one that another reader passed on within ``dedup_window_s``, and that this reader
-    has not delivered yet, is that message's copy and is dropped.  (A value that comes back later
-    through the same reader, A B A, is passed on again.)  The window is long because a copy can
-    come late: a transient-local reader that the writer has matched but that has not yet matched
-    the writer gets the sample as history once it does, seconds later on a loaded host.
+    With several readers a message matched by more than one arrives more than once.  A sample is
+    known by its identity, the writer's source timestamp (ns) and publication sequence number,
+    which every reader sees alike: a sample whose identity was passed on within
+    ``dedup_window_s`` is a copy and is dropped, and every other sample is passed on, whatever
+    its content (equal values published twice, or by two publishers, are two messages).  The
+    window is long because a copy can come late: a transient-local reader that the writer has
+    matched but that has not yet matched the writer gets the sample as history once it does,
+    seconds later on a loaded host.
     """
 
     def __init__(self, node: Node, msg_type, topic: str, callback: Callable[[Any], None], *,
@@ -67,35 +69,32 @@ class InputTopic:
             return
         if raw:
             raise ValueError(f"{topic}: a raw (serialized) input has one reader: not latched or reliable")
-        # messages passed on: [message, monotonic time, readers that delivered it, its CDR bytes]
-        recent: deque = deque(maxlen=16)
+        # identities of the samples passed on, and (monotonic time, identity) oldest first to expire them
+        passed: set = set()
+        order: deque = deque()
         window = float(dedup_window_s)
 
-        def reader(k: int) -> Callable[[Any], None]:
-            def on_message(msg) -> None:
-                now = time.monotonic()
-                raw = None
-                for entry in recent:
-                    if k in entry[2] or now - entry[1] >= window:
-                        continue
-                    if entry[0] != msg:  # NaN != NaN: compare the serialized bytes as well
-                        if raw is None:
-                            raw = serialize_message(msg)
-                        if entry[3] is None:
-                            entry[3] = serialize_message(entry[0])
-                        if entry[3] != raw:
-                            continue
-                    entry[2].add(k)  # this reader's copy of a sample already passed on
-                    self.copies_dropped += 1
-                    return
-                recent.append([msg, now, {k}, raw])
-                callback(msg)
-            return on_message
+        def on_message(msg, info: Optional[Dict[str, Any]] = None) -> None:
+            if info is None:  # rclpy's EventsExecutor passes the pair (message, message info)
+                msg, info = msg
+            now = time.monotonic()
+            while order and now - order[0][0] >= window:
+                passed.discard(order.popleft()[1])
+            key = (info["source_timestamp"], info["publication_sequence_number"])
+            if key in passed:  # another reader's copy of a sample already passed on
+                self.copies_dropped += 1
+                return
+            passed.add(key)
+            order.append((now, key))
+            callback(msg)
 
         for k, qos in enumerate(profiles):
             events = SubscriptionEventCallbacks(incompatible_qos=(on_qos if k == 0 and on_qos else _ignore_event))
-            self.subscriptions.append(node.create_subscription(msg_type, topic, reader(k), qos,
-                                                               event_callbacks=events))
+            sub = node.create_subscription(msg_type, topic, on_message, qos, event_callbacks=events)
+            # with the message info: rclpy infers it only for a callback that cannot take one
+            # argument, and its two executors call such a callback differently (see on_message)
+            sub._callback_type = Subscription.CallbackType.WithMessageInfo
+            self.subscriptions.append(sub)
 
     def publishers(self, node: Node) -> Tuple[int, List[str]]:
         """From the ROS graph: the number of publishers of this topic's type, and the types of

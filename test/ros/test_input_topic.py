@@ -27,8 +27,8 @@ PROFILES = {"latched": (LATCHED, 3), "default": (10, 2), "sensor": (qos_profile_
 class Listener:
     """An InputTopic (latched, reliable) in its own context, recording what it passes on."""
 
-    def __init__(self, domain_id: int) -> None:
-        self.probe = Probe(domain_id, name="listener")
+    def __init__(self, domain_id: int, executor: str = "single") -> None:
+        self.probe = Probe(domain_id, name="listener", executor=executor)
         self.got: List[List[float]] = []
         self._lock = threading.Lock()
 
@@ -49,8 +49,9 @@ class Listener:
         self.probe.close()
 
 
-def test_every_profile_is_heard_once_in_order_including_nan_and_repeated_values(domain_id):
-    listener = Listener(domain_id)
+@pytest.mark.parametrize("executor", ["single", "events"])
+def test_every_profile_is_heard_once_in_order_including_nan_and_repeated_values(domain_id, executor):
+    listener = Listener(domain_id, executor)
     talker = Probe(domain_id, name="talker")
     try:
         pubs = {name: talker.node.create_publisher(Float64MultiArray, "bounds", qos)
@@ -64,7 +65,8 @@ def test_every_profile_is_heard_once_in_order_including_nan_and_repeated_values(
             wait_for(lambda: sub.get_publisher_count() == want, 30, f"reader matched {want} publishers")
         sequence = [("latched", [0.5]), ("default", [0.4]), ("sensor", [0.5]),   # A B A through other readers
                     ("latched", [math.nan, 1.0]), ("default", [math.nan, 1.0]),  # NaN: equal bytes, not ==
-                    ("default", [0.4]), ("latched", []), ("sensor", [0.3])]
+                    ("default", [0.4]), ("latched", []), ("sensor", [0.3]),
+                    ("latched", [0.7]), ("latched", [0.7]), ("sensor", [0.7])]  # repeated: 3 messages
         expected: List[List[float]] = []
         copies = 0
         for name, data in sequence:

@@ -128,11 +128,15 @@ class Probe:
     """An rclpy node in the test process, in the test's domain, spun by a background thread.
 
     ``fifo_priority`` > 0: the spinning thread runs at that SCHED_FIFO priority where allowed (an
-    observer of 1 kHz streams beside a real-time control loop; the launch scripts' recorder has 5)."""
+    observer of 1 kHz streams beside a real-time control loop; the launch scripts' recorder has 5).
+    ``executor``: ``single`` (SingleThreadedExecutor) or ``events`` (rclpy's EventsExecutor, the
+    nodes' default)."""
 
-    def __init__(self, domain_id: int, name: str = "test_probe", fifo_priority: int = 0) -> None:
+    def __init__(self, domain_id: int, name: str = "test_probe", fifo_priority: int = 0,
+                 executor: str = "single") -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
+        from rclpy.experimental import EventsExecutor
         from rclpy.node import Node
 
         self.rclpy = rclpy
@@ -140,7 +144,8 @@ class Probe:
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.node = Node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        executors = {"single": SingleThreadedExecutor, "events": EventsExecutor}
+        self.executor = executors[executor](context=self.context)
         self.executor.add_node(self.node)
         self.lock = threading.Lock()
         self.subscriptions: Dict[str, object] = {}
