@@ -107,7 +107,7 @@ class _RunWriter:
         if with_state:
             rows = [[tr.mode[k][j], tr.sigma_r[k][j], tr.sigma_c1[k][j], tr.sigma_c2[k][j],
                      tr.l_upper[k][j], tr.l_lower[k][j], tr.eta_upper[k][j], tr.eta_lower[k][j],
-                     0.0, tr.tau[k][j]] for j in range(tr.n_joints)]
+                     0.0, tr.tau[k][j], 0.0] for j in range(tr.n_joints)]  # nu and position_limited: 0
             self.put("controller_state", t, self.T["std_msgs/msg/Float64MultiArray"](
                 layout=self.layout, data=np.array(rows, dtype=float).ravel()))
 

@@ -228,6 +228,20 @@ class BoundArbiter:
         # no measurement yet: nan, so that the bound is not extrapolated against it
         src.t_data = t_s if data_time is None else (data_time if math.isfinite(data_time) else math.nan)
 
+    def set_state_bounds(self, name: str, t_s: float, bounds: List[float], rates: List[float]) -> None:
+        """Source ``name`` is a law of the state (the position limits): its 2N bounds (upper then
+        lower, rad/s, inf = none on that side) and their 2N rates (rad/s^2), computed at ``t_s``
+        from the state the step runs on.  They are used as given, never estimated or followed
+        along their rate; the lists are read, not copied, by the next :meth:`effective`."""
+        src = self.sources[name]
+        src.bounds = bounds
+        src.rates = rates
+        src.estimated = False
+        src.received += 1
+        src.t_prev = src.t_last
+        src.t_last = t_s
+        src.t_data = math.nan  # never extrapolated: the bound is of the state itself
+
     def expect(self, name: str, expected: bool) -> None:
         """Mark source ``name`` as expected (required by configuration, or it has a publisher):
         until its first valid message it counts as ``fallback``."""

@@ -17,6 +17,7 @@ from constrained_smc_ros.core.bounds import BoundArbiter
 from constrained_smc_ros.core.controller import ConstrainedController
 from constrained_smc_ros.core.delay_compensation import StatePredictor
 from constrained_smc_ros.core.gain_check import gains_for_model
+from constrained_smc_ros.core.position_limits import PositionLimitBounds, decelerations, law_floor
 from constrained_smc_ros.core.robustness import nominal_terms, sample_configurations
 from constrained_smc_ros.core.smc import SmcParams
 from constrained_smc_ros.models import RobotModel
@@ -101,10 +102,33 @@ def build_controller(cfg: "ControllerConfig", model: RobotModel, smc: Sequence[S
     return ControllerParts(ctrl, predictor, log)
 
 
+#: the arbiter's name of the position-limit bound (core/position_limits.py)
+POSITION_SOURCE = "position_limits"
+
+
+def build_position_limits(enabled: bool, margin_rad: float, deceleration: float, model: RobotModel,
+                          smc: Sequence[SmcParams], bound_margin: Sequence[float],
+                          two_link_range: Optional[Tuple[Sequence[float], Sequence[float]]] = None
+                          ) -> Optional[PositionLimitBounds]:
+    """The position-limit bound of ``model``'s joints (its :attr:`~RobotModel.position_range`, or
+    ``two_link_range`` where given), on the law's gains ``smc`` and ``bound_margin`` (rad/s);
+    None when off or no joint has a finite limit.  ``ValueError`` for a bad deceleration or a
+    range no wider than twice the margin."""
+    if not enabled:
+        return None
+    lower, upper = two_link_range if two_link_range is not None else model.position_range
+    limits = PositionLimitBounds(model.joint_names, lower, upper, margin_rad,
+                                 decelerations(deceleration, [p.eta_dot_max for p in smc]),
+                                 law_floor(bound_margin, [p.eta_min for p in smc]))
+    return limits if limits.active else None
+
+
 def build_arbiter(cfg: "ControllerConfig") -> BoundArbiter:
-    """The bound arbiter of the two bound topics, each required one expected from the start."""
+    """The bound arbiter of the two bound topics, each required one expected from the start, and
+    of the position limits (a bound of the state, set every step)."""
     arbiter = BoundArbiter(len(cfg.joints), list(cfg.maxv), min(p.eta_dot_max for p in cfg.smc),
-                           {"velocity_bounds": cfg.t_funnel, "velocity_bounds_override": cfg.t_override},
+                           {"velocity_bounds": cfg.t_funnel, "velocity_bounds_override": cfg.t_override,
+                            POSITION_SOURCE: 0.0},
                            fallback=cfg.fallback)
     for name in cfg.required:
         arbiter.expect(name, True)

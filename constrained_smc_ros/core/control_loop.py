@@ -15,11 +15,13 @@ from typing import TYPE_CHECKING, List, Optional, Sequence, Tuple
 
 from constrained_smc_ros.core import compiled
 from constrained_smc_ros.core.build import (
+    POSITION_SOURCE,
     GainDerivation,
     LogLine,
     apply_runtime,
     build_arbiter,
     build_controller,
+    build_position_limits,
     lock_uncontrolled,
 )
 from constrained_smc_ros.core.command_validity import command_hold_s
@@ -28,6 +30,7 @@ from constrained_smc_ros.core.controller_health import LawHealth, PredictionHeal
 from constrained_smc_ros.core.controller_state import STATE_FIELDS
 from constrained_smc_ros.core.delay_compensation import StatePredictor
 from constrained_smc_ros.core.joint_inputs import JointInputs
+from constrained_smc_ros.core.position_limits import PositionLimitBounds
 from constrained_smc_ros.core.smc import MODE_NAMES
 from constrained_smc_ros.models import RobotModel
 from constrained_smc_ros.parameters.shared import velocity_ceiling
@@ -57,6 +60,7 @@ class ControlLoop:
         self.locks_pending = False  # lock the uncontrolled joints at their first measured positions
         self.pending_payload: Optional[Tuple[float, float, float]] = None  # a payload before the model
         self.stale_logged = 0  # the predictor's stale stamps already reported
+        self.position_limits: Optional[PositionLimitBounds] = None  # after install_model, if any joint has limits
 
     def install_model(self, model: RobotModel) -> List[LogLine]:
         """Derive and check the gains on ``model``, build the controller and its predictor; the
@@ -68,6 +72,7 @@ class ControlLoop:
         self.model, self.ctrl, self.predictor = model, parts.controller, parts.predictor
         self.stale_logged = 0
         self.apply(cfg)
+        self.clamp_reference()  # a set-point that came before the model
         self.locks_pending = bool(getattr(model, "locked_joint_names", ()))
         if self.pending_payload is not None and cfg.payload_link:
             model.set_payload(cfg.payload_link, self.pending_payload)
@@ -104,9 +109,23 @@ class ControlLoop:
         return replace(cfg, smc=tuple(self.gains.gains(cfg, self.model, self.inputs.q)[0]))
 
     def apply(self, cfg: "ControllerConfig") -> None:
-        """Make ``cfg`` the configuration; its runtime values act from the next step."""
+        """Make ``cfg`` the configuration; its runtime values act from the next step.
+        ``ValueError`` if the position limits refuse them (a deceleration above eta_dot_max)."""
+        if self.model is not None:
+            limits = build_position_limits(cfg.position_limits, cfg.position_margin, cfg.position_decel, self.model,
+                                           cfg.smc, cfg.margin, cfg.position_range)
+            if limits is not None and self.position_limits is not None:
+                limits.clamps = self.position_limits.clamps
+            self.position_limits = limits
         self.psi = apply_runtime(cfg, self.ctrl, self.arbiter, self.model)
         self.cfg = cfg
+
+    def clamp_reference(self) -> List[int]:
+        """Clamp the newest set-point to the position ranges less the margin (in place); the
+        joints clamped."""
+        if self.position_limits is None or self.inputs.w is None:
+            return []
+        return self.position_limits.clamp(self.inputs.w)
 
     def lock_joints(self, names: Sequence[str], positions: Sequence[float]) -> LogLine:
         """Once: lock the uncontrolled joints at the positions of the first joint state."""
@@ -144,6 +163,10 @@ class ControlLoop:
             # the bound at the instant the law's state is predicted for: a falling bound is
             # followed along its rate that far (only ever lowers it)
             t_bound = stamp + pred.last_horizon_s
+        limits = self.position_limits
+        if limits is not None:  # a bound of the state the law runs on
+            b, r = limits.bounds(q, qd)
+            self.arbiter.set_state_bounds(POSITION_SOURCE, now, b, r)
         eff = self.arbiter.effective(now, t_bound)
         self.eff = eff
         up, lo, upd, lod = eff
@@ -169,6 +192,13 @@ class ControlLoop:
         """A torque sent at system time ``t_wall`` (s): the predictor accounts for it in flight."""
         if self.predictor is not None:
             self.predictor.record(t_wall, tau)
+
+    def position_clamps(self) -> Tuple[Tuple[str, int], ...]:
+        """(joint, set-points clamped so far) of each joint with a position limit."""
+        p = self.position_limits
+        if p is None:
+            return ()
+        return tuple((p.names[j], p.clamps[j]) for j in p.limited)
 
     def law_health(self) -> Optional[LawHealth]:
         """The law's part of the health status; None without a controller."""
@@ -197,9 +227,12 @@ class ControlLoop:
         ctrl = self.ctrl
         up, lo = self.eff[0], self.eff[1]
         e = ctrl.last_eta
+        who = self.arbiter.limiting if self.position_limits is not None else None
+        nj = len(up)
         k, n = 0, ROW
         for j, r in enumerate(ctrl.last):
+            flags = 0.0 if who is None else float((who[j] == POSITION_SOURCE) + 2 * (who[nj + j] == POSITION_SOURCE))
             buf[k:k + n] = (float(r.mode), r.sigma_r, r.sigma_c1, r.sigma_c2, up[j], lo[j], e[2 * j], e[2 * j + 1],
-                            r.u, tau[j])
+                            r.u, tau[j], flags)
             k += n
 

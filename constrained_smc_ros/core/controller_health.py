@@ -77,6 +77,10 @@ class HealthSnapshot:
     loop: Tuple[float, float, int]  # period median, max (s), periods in the last second
     prediction: Optional[PredictionHealth]
     rejected: Tuple[Tuple[str, int], ...]
+    #: set-points clamped to the position ranges: (joint, total) per limited joint, and the joints
+    #: of the set-point in force that were clamped
+    position_clamps: Tuple[Tuple[str, int], ...] = ()
+    clamped_now: Tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -143,6 +147,10 @@ def controller_health(s: HealthSnapshot) -> Health:
         messages.append(f"bound too small for the margin: eta clamped in {clamp - c0} steps")
         log.append(("warn", f"eta clamped in {clamp - c0} steps: l - bound_margin <= eta_min; the manifold is held "
                             "above eta_min (eq. 10)"))
+    if s.clamped_now:
+        level = max(level, WARN)
+        messages.append("joint_reference outside the position range of " + ", ".join(s.clamped_now)
+                        + ": clamped to the range less position_limits.margin")
     median, worst, n = s.loop
     pred = s.prediction
     if pred is not None and pred.stale_age_count > pred.stale_logged:
@@ -190,4 +198,5 @@ def controller_health(s: HealthSnapshot) -> Health:
         values += [(f"{src.name}.age_s", f"{src.age_s:.4f}"), (f"{src.name}.waiting", str(src.waiting).lower())]
     values += [(f"incident.{k}", text) for k, text in enumerate(s.incidents)]
     values += [(f"rejected.{topic}", str(count)) for topic, count in s.rejected]
+    values += [(f"position_clamp_count.{joint}", str(count)) for joint, count in s.position_clamps]
     return Health(level, "; ".join(messages) or "ok", tuple(values), tuple(log))

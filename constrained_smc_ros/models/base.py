@@ -64,6 +64,14 @@ class RobotModel(ABC):
     position_upper: Tuple[float, ...]
 
     @property
+    def position_range(self) -> Tuple[Tuple[float, ...], Tuple[float, ...]]:
+        """``(lower, upper)`` per joint (rad): the range a controller keeps each joint in, the
+        description's soft limits where it gives them (URDF ``<safety_controller>``), else
+        ``position_lower``/``position_upper``."""
+        return (getattr(self, "soft_position_lower", self.position_lower),
+                getattr(self, "soft_position_upper", self.position_upper))
+
+    @property
     def nv(self) -> int:
         """Number of controlled joints."""
         return len(self.joint_names)

@@ -47,6 +47,31 @@ def _limit(value: float) -> float:
     return v if math.isfinite(v) and 0.0 < v < 1e10 else INF
 
 
+def soft_limits(urdf_xml: str, joints: Sequence[str]) -> Dict[str, Tuple[float, float]]:
+    """``<safety_controller soft_lower_limit soft_upper_limit>`` of each of ``joints`` (rad or m);
+    ``(-inf, inf)`` where a joint has none.  ``ValueError`` for a value that is not a number."""
+    import xml.etree.ElementTree as ET
+
+    out = {n: (-INF, INF) for n in joints}
+    try:
+        root = ET.fromstring(urdf_xml)
+    except ET.ParseError as exc:
+        raise ValueError(f"the URDF does not parse: {exc}") from None
+    for joint in root.iter("joint"):
+        name = joint.get("name")
+        sc = joint.find("safety_controller")
+        if name not in out or sc is None:
+            continue
+        try:
+            lo = float(sc.get("soft_lower_limit", "-inf"))
+            hi = float(sc.get("soft_upper_limit", "inf"))
+        except ValueError:
+            raise ValueError(f"joint {name!r}: <safety_controller> soft limits must be numbers") from None
+        if lo < hi:  # a degenerate pair (e.g. both 0, the attributes' defaults) says nothing
+            out[name] = (lo, hi)
+    return out
+
+
 class UrdfModel(RobotModel):
     """Pinocchio model of the ``joints`` of a URDF.
 
@@ -97,6 +122,7 @@ class UrdfModel(RobotModel):
         self._payload_force = (0.0, 0.0, 0.0)
         self._frame = None
         self.kinds = tuple(_kind(full.joints[known[n]]) for n in names)
+        self._soft = soft_limits(urdf_xml, names)
         self.set_locked_positions(locked_positions or {})
 
     # -- configuration (not the hot path) -----------------------------------------------------
@@ -137,6 +163,11 @@ class UrdfModel(RobotModel):
             lower.append(lo)
             upper.append(up)
         self.position_lower, self.position_upper = tuple(lower), tuple(upper)
+        # the range a controller keeps to: the <safety_controller> soft limits inside the hard ones
+        self.soft_position_lower = tuple(max(lo, self._soft[n][0]) if math.isfinite(lo) else lo
+                                         for n, lo in zip(self.joint_names, lower))
+        self.soft_position_upper = tuple(min(up, self._soft[n][1]) if math.isfinite(up) else up
+                                         for n, up in zip(self.joint_names, upper))
         self.damping = tuple(float(model.damping[iv]) for iv in self._iv)
         self.friction = tuple(float(model.friction[iv]) for iv in self._iv)
         # (damping, Coulomb friction) per joint that computed_torque adds; () when none is

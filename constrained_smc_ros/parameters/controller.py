@@ -133,6 +133,22 @@ CONTROLLER = NodeSpec("constrained_smc_controller", "constrained_smc_ros.control
     Param("effort_limits", "double_array", ARM_DEFAULTS["effort_limits"],
           "torque saturation (N m): one value or one per joint, 0 = none; or 'urdf' for the URDF's "
           "<limit effort>", unit="N m", rule=_PER_JOINT_RULE + ", all > 0 or all 0; or 'urdf' with model urdf"),
+    Param("position_limits.enabled", "bool", True,
+          "keep each joint inside its position range by a velocity bound that closes toward each limit "
+          "and a set-point clamped to the range less the margin (docs/position_limits.md); the range: the "
+          "URDF's (its <safety_controller> soft limits where given) or, model two_link, "
+          "position_limits.lower/upper"),
+    Param("position_limits.margin", "double", 0.005, "the stop points' distance inside each limit (rad)",
+          unit="rad", check=NON_NEGATIVE),
+    Param("position_limits.deceleration", "double", 0.0,
+          "deceleration a of the bound sqrt(l_f^2 + 2 a d) toward a limit (rad/s^2); 0 = eta_dot_max",
+          unit="rad/s^2", check=NON_NEGATIVE, rule=">= 0, <= eta_dot_max"),
+    Param("position_limits.lower", "double_array", None,
+          "model two_link: lower position limit per joint (rad); unset = none (the paper's model has none)",
+          unit="rad", rule="2 values, each < the upper; model two_link only"),
+    Param("position_limits.upper", "double_array", None,
+          "model two_link: upper position limit per joint (rad); unset = none", unit="rad",
+          rule="2 values; model two_link only"),
     Param("state_publish_divider", "integer", 10, "publish controller_state every n-th step", check=AT_LEAST_ONE),
     *(Param("model." + name, "double", default, f"nominal model {name}, Table II",
             rule="model two_link: " + MODEL_RULES[name]) for name, default in MODEL_DEFAULTS.items()),
@@ -188,6 +204,21 @@ class ControllerConfig:
     max_horizon: float
     actuation_delay_min: float
     validity_cap: float
+    position_limits: bool = True
+    position_margin: float = 0.005
+    position_decel: float = 0.0
+    position_range: Optional[Tuple[Tuple[float, ...], Tuple[float, ...]]] = None  # two_link: (lower, upper)
+
+
+def _positions(name: str, value: Any, n: int) -> Tuple[float, ...]:
+    """``n`` finite positions (rad), or :class:`ParameterError`."""
+    try:
+        out = tuple(float(x) for x in value)
+    except (TypeError, ValueError):
+        out = ()
+    if len(out) != n or not all(math.isfinite(x) for x in out):
+        raise ParameterError(f"parameter '{name}' must be {n} finite positions (rad), got {value!r}")
+    return out
 
 
 def controller_config(values: Mapping[str, Any], override_names: Sequence[str] = ()) -> ControllerConfig:
@@ -256,7 +287,22 @@ def controller_config(values: Mapping[str, Any], override_names: Sequence[str] =
     if actuation_delay > horizon:
         raise ParameterError(f"parameter 'actuation_delay' ({actuation_delay} s) must not exceed "
                              f"'max_prediction_horizon' ({horizon} s)")
+    lo, hi = v["position_limits.lower"], v["position_limits.upper"]
+    position_range = None
+    if lo is not None or hi is not None:
+        if kind != "two_link":
+            raise ParameterError("parameters 'position_limits.lower/upper' are for model two_link; model urdf "
+                                 "takes the URDF's limits")
+        if lo is None or hi is None:
+            raise ParameterError("parameters 'position_limits.lower' and 'position_limits.upper' go together")
+        lo, hi = _positions("position_limits.lower", lo, n), _positions("position_limits.upper", hi, n)
+        if not all(a < b for a, b in zip(lo, hi)):
+            raise ParameterError(f"parameter 'position_limits.lower' {list(lo)} must be below "
+                                 f"'position_limits.upper' {list(hi)} for every joint")
+        position_range = (tuple(lo), tuple(hi))
     return ControllerConfig(
+        position_limits=bool(v["position_limits.enabled"]), position_margin=v["position_limits.margin"],
+        position_decel=v["position_limits.deceleration"], position_range=position_range,
         kind=kind, check=v["robustness_check"], unc=unc, derive=bool(v["uncertainty.derive"]),
         samples=v["uncertainty.samples"], overridden=overridden, joints=tuple(joints), rate=rate,
         trigger_state=trigger_state, timer_period=watchdog, stale_steps=stale_steps, smc=tuple(smc),

@@ -97,6 +97,7 @@ class ConstrainedSmcController(LifecycleNode):
         self._ticks = array("d", [0.0] * 4096)
         self._pending_params: Optional[ControllerConfig] = None
         self._diag_prev = (0, 0, 0)  # (tick, saturation, clamp) counts at the previous report
+        self._clamped: List[int] = []  # joints of the set-point in force clamped to their position range
         self._io = []  # publishers and subscriptions made by configure, destroyed by cleanup
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._starting = bool(d["autostart"])
@@ -258,6 +259,8 @@ class ConstrainedSmcController(LifecycleNode):
         why = self._inp.accept_reference(msg.name, msg.position, msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
         if why:
             self._reject("joint_reference", why)
+        else:
+            self._clamped = self.loop.clamp_reference()
 
     def _on_bounds(self, source: str, msg: Float64MultiArray) -> None:
         try:
@@ -375,7 +378,8 @@ class ConstrainedSmcController(LifecycleNode):
             law=loop.law_health(), ticks=self._tick_count, saturations=ctrl.saturation_count if ctrl else 0,
             clamps=ctrl.clamp_count if ctrl else 0, prev=self._diag_prev,
             loop=loop_periods(self._ticks, self._tick_count),
-            prediction=loop.prediction_health(), rejected=tuple(self.rejected.items()))
+            prediction=loop.prediction_health(), rejected=tuple(self.rejected.items()),
+            position_clamps=loop.position_clamps(), clamped_now=tuple(self.joints[j] for j in self._clamped))
         health = controller_health(snap)
         self._diag_prev = (snap.ticks, snap.saturations, snap.clamps)
         if snap.prediction is not None:

@@ -25,6 +25,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from constrained_smc_ros.analysis.trace import Trace
 from constrained_smc_ros.core.bounds import BoundArbiter
+from constrained_smc_ros.core.build import POSITION_SOURCE, build_position_limits
 from constrained_smc_ros.core.controller import ConstrainedController
 from constrained_smc_ros.core.gain_check import gains_for_model
 from constrained_smc_ros.core.paper import DEG, GRAVITY_M_S2
@@ -32,6 +33,7 @@ from constrained_smc_ros.core.robustness import nominal_terms, sample_configurat
 from constrained_smc_ros.core.sequencers import JointSpaceSequencer, JointSpaceTask
 from constrained_smc_ros.formats.waypoint_file import load_joint_waypoints
 from constrained_smc_ros.models.presets import PRESET_URDFS, preset_urdf
+from constrained_smc_ros.parameters.controller import CONTROLLER
 from constrained_smc_ros.parameters.shared import (
     ARM_DEFAULTS,
     SMC_DEFAULTS,
@@ -90,11 +92,15 @@ class ArmScenario:
     record: bool = False
     announce_payload: bool = True  # False: the plant carries the payload, the model is not told
     delay: DelaySettings = field(default_factory=DelaySettings)  # the drive's delay, its compensation
+    #: (t_s, rad/s, rad/s^2): from t_s on every joint's bound falls at this rate (0: at once) to
+    #: this value, sent with its rate (4N) as velocity_bounds_override carries it
+    bound_cut: Optional[Tuple[float, float, float]] = None
 
 
 def build_controller(sc: ArmScenario, locked: Mapping[str, float]):
     """The controller side exactly as the node builds it: model, gains (derived and checked),
-    ceilings, effort limits.  Returns ``(model, ctrl, ceiling, checks)``."""
+    ceilings, effort limits, position limits (the goals checked against them).  Returns
+    ``(model, ctrl, ceiling, checks, limits)``, ``limits`` None without a finite position limit."""
     from constrained_smc_ros.models.urdf import UrdfModel
 
     p = {**SMC_DEFAULTS, **ARM_DEFAULTS, **sc.controller}  # the node's defaults, then the file's values
@@ -117,7 +123,26 @@ def build_controller(sc: ArmScenario, locked: Mapping[str, float]):
     smc, checks = gains_for_model(model, smc, unc, bool(p["uncertainty.derive"]), margin, 1.0 / float(p["rate_hz"]),
                                   ceiling, samples, terms, effort, (), str(p["robustness_check"]))
     ctrl = ConstrainedController(smc, model, margin, effort_limits_nm=effort)
-    return model, ctrl, ceiling, checks
+    pos = {name: p.get(name, CONTROLLER[name].default) for name in
+           ("position_limits.enabled", "position_limits.margin", "position_limits.deceleration")}
+    limits = build_position_limits(bool(pos["position_limits.enabled"]), float(pos["position_limits.margin"]),
+                                   float(pos["position_limits.deceleration"]), model, smc, [margin] * n)
+    if limits is not None:  # the goals, as the manager checks them at load
+        limits.check_waypoints([(w.name, w.q) for w in sc.task.goals])
+    return model, ctrl, ceiling, checks, limits
+
+
+def cut_bound(cut: Tuple[float, float, float], t_s: float, ceiling: Sequence[float]
+              ) -> Tuple[List[float], List[float]]:
+    """The bound cut ``(t_cut, value, rate)`` at ``t_s`` >= t_cut: per joint the bound (rad/s),
+    falling from the ceiling at ``rate`` (rad/s^2; 0: at once) to ``value``, and its rate."""
+    t_cut, value, rate = cut
+    bounds, rates = [], []
+    for c in ceiling:
+        b = value if rate <= 0.0 else max(value, c - rate * (t_s - t_cut))
+        bounds.append(b)
+        rates.append(-rate if value < b else 0.0)
+    return bounds, rates
 
 
 def build_plant(sc: ArmScenario):
@@ -140,7 +165,7 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
     """Run the closed loop; the metrics (keys of the two-link offline run) and, if recorded, the trace."""
     plant = build_plant(sc)
     locked = {name: q for name, q in zip(plant.joint_names, plant.positions()) if name not in sc.task.joints}
-    model, ctrl, ceiling, checks = build_controller(sc, locked)
+    model, ctrl, ceiling, checks, limits = build_controller(sc, locked)
     n = model.nv
     rate = float(sc.controller.get("rate_hz", 1000.0))
     period = 1.0 / rate
@@ -150,10 +175,14 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
         raise ValueError(f"the controller period {period} s must be a whole number of MuJoCo steps ({h} s)")
     seq = JointSpaceSequencer(sc.task)
     eta_dot_max = min(p.eta_dot_max for p in ctrl.params)
-    arbiter = BoundArbiter(n, ceiling, eta_dot_max, {"velocity_bounds": 0.0}, fallback=0.2)
+    arbiter = BoundArbiter(n, ceiling, eta_dot_max, {"velocity_bounds": 0.0, "velocity_bounds_override": 0.0,
+                                                     POSITION_SOURCE: 0.0}, fallback=0.2)
+    cut = sc.bound_cut
+    margins = [math.inf] * n  # least distance of each joint to its limits (rad)
+    pos_steps = [0] * n  # control steps in which a position limit's bound was in force, per joint
     payload = sc.task.payload
     a_c, b_c = sc.task.funnel_a, sc.task.funnel_b
-    limits = model.velocity_limits
+    vel_limits = model.velocity_limits
     sc.delay.validate()
     actuation = DelayedActuation(sc.delay, h) if sc.delay.active else None
     predictor = sc.delay.predictor(model, period)
@@ -184,7 +213,18 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
         w = list(seq.target.q)
         bounds, rates = seq.funnel(q, qd)  # eq. (61) per joint
         arbiter.update("velocity_bounds", t, bounds + bounds + rates + rates)
+        if cut is not None and t >= cut[0]:
+            b_cut, r_cut = cut_bound(cut, t, ceiling)
+            arbiter.update("velocity_bounds_override", t, b_cut + b_cut + r_cut + r_cut)
+        if limits is not None:  # as the controller node: a bound of the state, the set-point clamped
+            limits.clamp(w)
+            arbiter.set_state_bounds(POSITION_SOURCE, t, *limits.bounds(q, qd))
         up, lo, upd, lod = arbiter.effective(t)
+        if limits is not None:
+            who = arbiter.limiting
+            for j in limits.limited:
+                if who[j] == POSITION_SOURCE or who[n + j] == POSITION_SOURCE:
+                    pos_steps[j] += 1
         tau = control_step(ctrl.step, predictor, t, q, qd, w, up, lo, upd, lod)
         if not math.isfinite(math.fsum(tau)):
             raise FloatingPointError(f"non-finite torque at t={t:.4f} s: {tau}")
@@ -198,19 +238,31 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
         else:  # the command takes effect when due; the plant holds the previous one until then
             actuation.send(t, tau)
             runs = actuation.chunks(k * n_sub, n_sub)
+        cut_now = cut_bound(cut, t, ceiling) if cut is not None and t >= cut[0] else None
         for applied, n_steps in runs:
             if actuation is not None:
                 plant.brake_engaged = applied is None
             for _ in range(n_steps):
                 advance(applied if applied is not None else zeros, h, 1)
-                # monitor every step: |qdot_j| < min(l_j, URDF limit_j), l_j of the active waypoint (eq. 61)
+                # monitor every step: |qdot_j| < min(l_j, URDF limit_j, the position limit's bound
+                # on the side it moves to), l_j of the active waypoint (eq. 61)
                 bad = False
                 q, qd = plant.command_state()  # the state of the next control step too
-                for j, (x, v, wj, lj) in enumerate(zip(q, qd, w, limits)):
+                pos_b = limits.bounds(q, qd)[0] if limits is not None else None
+                for j, (x, v, wj, lj) in enumerate(zip(q, qd, w, vel_limits)):
                     e = wj - x
                     lim = (a_c * e * e + b_c) * DEG
                     if lim > lj:
                         lim = lj
+                    if cut_now is not None and cut_now[0][j] < lim:
+                        lim = cut_now[0][j]
+                    if pos_b is not None:
+                        lp = pos_b[j] if v > 0.0 else pos_b[n + j]
+                        if lp < lim:
+                            lim = lp
+                        d = x - limits.lower[j] if x - limits.lower[j] < limits.upper[j] - x else limits.upper[j] - x
+                        if d < margins[j]:
+                            margins[j] = d
                     if v < 0.0:
                         v = -v
                     if v > ratio[j] * lim:
@@ -227,6 +279,10 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
         **progress_metrics(seq.reached, seq.done, [w.name for w in seq.waypoints], violations, t_payload),
         "max_velocity_ratio": [round(r, 6) for r in ratio],
         "violation_plant_steps": violations,
+        # least distance of each joint to its position limits over the run (rad, negative past one;
+        # null without limits)
+        "min_position_margin_rad": [round(m, 6) if math.isfinite(m) else None for m in margins],
+        "position_limited_steps": pos_steps,
         "peak_torque_nm": [round(v, 3) for v in ctrl.peak_torque],
         "effort_limits_nm": [v for v in model.effort_limits],
         "saturation_steps": ctrl.saturation_count,
@@ -279,7 +335,20 @@ def scenario_from_args(args: argparse.Namespace) -> ArmScenario:
         controller["rate_hz"] = args.rate_hz
     if args.timestep_s is not None:
         sim["timestep"] = args.timestep_s
+    bound_cut = None
+    if args.bound_cut:
+        try:
+            values = [float(x) for x in args.bound_cut.split(",")]
+        except ValueError:
+            values = []
+        if len(values) not in (2, 3):
+            raise ValueError(f"--bound-cut must be T,BOUND[,RATE] (s, rad/s, rad/s^2), got {args.bound_cut!r}")
+        t_cut, b_cut, r_cut = values[0], values[1], values[2] if len(values) == 3 else 0.0
+        if not (all(math.isfinite(x) for x in values) and t_cut >= 0.0 and b_cut > 0.0 and r_cut >= 0.0):
+            raise ValueError(f"--bound-cut needs T >= 0 s, BOUND > 0 rad/s, RATE >= 0 rad/s^2, got {args.bound_cut!r}")
+        bound_cut = (t_cut, b_cut, r_cut)
     return ArmScenario(urdf=urdf, task=task, controller=controller, sim=sim, duration_s=args.duration_s,
+                       bound_cut=bound_cut,
                        record=bool(args.plot), announce_payload=not args.unannounced_payload,
                        delay=delay_from_args(args))
 
@@ -305,6 +374,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--timestep-s", type=float, help="the MuJoCo step instead of the file's (s, dividing the "
                     "control period; the grid a delayed command takes effect on)")
     ap.add_argument("--duration-s", type=float, default=60.0, help="cap on simulated time (s)")
+    ap.add_argument("--bound-cut", metavar="T,BOUND[,RATE]", help="from T s on, every joint's bound falls to "
+                    "BOUND rad/s at RATE rad/s^2 (default: at once), sent with its rate as velocity_bounds_override "
+                    "carries it")
     add_delay_arguments(ap)
     ap.add_argument("--json", action="store_true", help="print the metrics as one JSON line (last line)")
     ap.add_argument("--plot", metavar="FILE", help="write the joint velocities and their funnels (PNG, SVG, PDF)")

@@ -63,7 +63,7 @@ def test_a_control_step_is_the_controllers_step_under_the_ceiling():
     assert loop.valid_us > 0 and loop.eff[0] == pi
     buf = [0.0] * (2 * len(STATE_FIELDS))
     loop.pack_state(buf, tau)
-    assert buf[len(STATE_FIELDS) - 1] == tau[0] and buf[4] == math.pi
+    assert buf[STATE_FIELDS.index("tau")] == tau[0] and buf[4] == math.pi
     assert loop.safe_torque() == model.gravity(Q)
 
 
