@@ -25,7 +25,8 @@ _UNSET_TYPES = {"string_array": Parameter.Type.STRING_ARRAY, "double_array": Par
 
 def declare_param(node: Node, p: Param) -> Any:
     """Declare ``p`` on ``node`` and return its value (``[]`` for a list set to an empty list)."""
-    default = p.default if p.default is not None else _UNSET_TYPES[p.type]
+    # an unset parameter is declared with its type, or untyped where numbers may come as integers
+    default = p.default if p.default is not None else (None if p.dynamic_typing else _UNSET_TYPES[p.type])
     node.declare_parameter(p.name, default, ParameterDescriptor(
         description=p.description, read_only=p.is_read_only, dynamic_typing=p.dynamic_typing))
     value = node.get_parameter_or(p.name).value

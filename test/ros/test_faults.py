@@ -564,3 +564,35 @@ def test_each_command_carries_the_tag_of_the_state_it_was_built_from(node_env, d
                  procs=[ctrl])
     finally:
         close_all(robot, ctrl)
+
+
+# -- position limits -------------------------------------------------------------------------------
+def test_a_reference_beyond_a_position_limit_stops_the_joint_inside_and_is_reported(node_env, domain_id, tmp_path):
+    """The paper's robot with a position range given for it: a set-point beyond joint1's upper
+    limit (0.8 rad) is clamped to the limit less the margin; the joint stops there, never past
+    the limit, and /diagnostics counts the clamp and WARNs naming the joint while it is in force."""
+    upper = 0.8
+    robot = Robot(domain_id, w=None, feed=False)
+    procs: Dict[str, NodeProcess] = {}
+    try:
+        rows = robot.probe.collect(JointState, "joint_states", 100, joint_state_row)
+        procs = start_system(node_env, tmp_path, manager=False, controller_args=[
+            "-p", "position_limits.lower:=[-3.0, -3.0]", "-p", f"position_limits.upper:=[{upper}, 3.0]"])
+        plist = list(procs.values())
+        wait_for(lambda: len(rows) > 10, 30, "joint states from the simulator", procs=plist)
+        with robot.probe.lock:
+            q2 = rows[-1][2]
+        t0 = time.monotonic()
+        robot.publish_reference((1.5, q2))
+        stop = upper - 0.005
+        wait_for(lambda: abs(rows[-1][1] - stop) < 0.002 and abs(rows[-1][3]) < 0.01, 30,
+                 "joint1 at rest at its stop point", procs=plist)
+        counted = lambda lv, msg, vals: vals.get("position_clamp_count.joint1") == "1"  # noqa: E731
+        level, message, _ = wait_diag(robot, counted, 10, "the clamp counted", procs=plist, since=t0)
+        assert level == WARN and "joint_reference outside the position range of joint1" in message, message
+        with robot.probe.lock:
+            data = list(rows)
+        assert max(r[1] for r in data) < upper, max(r[1] for r in data)
+        assert any(r[3] > 0.3 for r in data), "joint1 never moved fast toward the limit"
+    finally:
+        close_all(robot, *procs.values())
