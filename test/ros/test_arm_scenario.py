@@ -24,6 +24,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
 from bound_harness import bound_publisher, publish_next, wait_output
+from constrained_smc_ros.core.controller_state import STATE_FIELDS
 from constrained_smc_ros.core.funnel import funnel_bound
 from constrained_smc_ros.core.sequencers import JointSpaceSequencer
 from constrained_smc_ros.formats.waypoint_file import load_joint_waypoints
@@ -37,6 +38,8 @@ LAUNCH = REPO / "launch" / "arm_scenario.sh"
 CONFIG = REPO / "config"
 MISMATCH = ["--mass-scale", "1.1", "--joint-friction-nm", "0.1", "--joint-damping", "0.1"]
 FINGERS = ["panda_finger_joint1", "panda_finger_joint2"]
+#: controller_state: values per joint, and where the bounds in force are in a row
+K, UP, LO = len(STATE_FIELDS), STATE_FIELDS.index("l_upper"), STATE_FIELDS.index("l_lower")
 
 
 def urdf_limits(path: Path, joints: Sequence[str]) -> Tuple[List[float], List[float]]:
@@ -315,9 +318,9 @@ def test_panda_override_on_all_joints_is_obeyed_within_0_5_s_and_released(node_e
     assert len(held) > 300 and held[-1][0] - held[0][0] > 0.3
     assert all(fastest(r) < bound for r in held), max(fastest(r) for r in held)
     # under the override its bound is in force on every joint (controller_state: l_upper, l_lower)
-    assert all(max(st[4::10] + st[5::10]) <= bound + 1e-9 for t, st in cstate if t_set_wall + 0.5 < t < t_clear_wall)
+    assert all(max(st[UP::K] + st[LO::K]) <= bound + 1e-9 for t, st in cstate if t_set_wall + 0.5 < t < t_clear_wall)
     # released: the controller's bound rises above the override, and the arm moves faster again
-    assert any(max(st[4::10]) > bound + 0.05 for t, st in cstate if t > t_clear_wall)
+    assert any(max(st[UP::K]) > bound + 0.05 for t, st in cstate if t > t_clear_wall)
     assert any(fastest(r) > bound + 0.1 for r in rows if r[0] > t_clear)
     print(f"after the override: reached {s['reached']} s, max |qdot_j|/min(l_j, limit_j) {s['max_velocity_ratio']}")
 

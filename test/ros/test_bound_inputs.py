@@ -29,11 +29,14 @@ from bound_harness import (
     rows_after,
     wait_output,
 )
+from constrained_smc_ros.core.controller_state import STATE_FIELDS
 from controller_harness import ERROR, Robot, start_controller, wait_diag
 from rosutil import NodeProcess, Probe, wait_for
 from system_util import WAYPOINTS, joint_state_row, start_system
 
 pytestmark = pytest.mark.ros
+#: controller_state: values per joint, and where the bounds in force are in a row
+K, UP, LO = len(STATE_FIELDS), STATE_FIELDS.index("l_upper"), STATE_FIELDS.index("l_lower")
 
 
 # -- the start-up race ------------------------------------------------------------------------------------
@@ -153,7 +156,7 @@ def test_an_override_of_each_profile_is_obeyed_within_0_5_s_held_and_released(no
             publish_next(setter, 3, plist)  # empty data: clear
             t_clear_wall = time.monotonic()
             # released: the controller's bound rises above the override, and joint 1 speeds up again
-            wait_for(lambda: any(st[4] > bound + 0.05 for t, st in list(cstate) if t > t_clear_wall), 10,
+            wait_for(lambda: any(st[UP] > bound + 0.05 for t, st in list(cstate) if t > t_clear_wall), 10,
                      f"{profile}: bound above the override", procs=plist)
             wait_for(lambda: any(abs(r[3]) > bound + 0.1 for r in rows_after(probe, rows, t_clear)), 20,
                      f"{profile}: joint 1 faster than the override again", procs=plist)
@@ -196,8 +199,8 @@ def test_a_latched_override_published_before_the_controller_starts_is_in_force_f
         assert all(abs(r[3]) < bound and abs(r[4]) < bound for r in moving)
         assert max(abs(r[3]) for r in moving) > 0.5 * bound  # it moved
         with probe.lock:  # the override itself is the bound (not only the fallback below it)
-            assert any(st[4] == bound and st[5] == bound for st in cstate)  # joint 1 (joint 2: its funnel is lower)
-            assert all(max(st[4], st[5], st[14], st[15]) <= bound for st in cstate)
+            assert any(st[UP] == bound and st[LO] == bound for st in cstate)  # joint 1 (joint 2: its funnel is lower)
+            assert all(max(st[UP], st[LO], st[K + UP], st[K + LO]) <= bound for st in cstate)
     finally:
         for p in ([setter] if setter else []) + list(procs.values()):
             p.stop(signal.SIGINT)

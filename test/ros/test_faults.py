@@ -18,6 +18,7 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 
+from constrained_smc_ros.core.controller_state import STATE_FIELDS
 from constrained_smc_ros.models.two_link_equations import gravity
 from constrained_smc_ros.ros.qos import QOS_COMMAND, QOS_LATCHED
 from rosutil import REPO, NodeProcess, Probe, wait_for
@@ -50,6 +51,9 @@ from controller_harness import (
 )
 
 pytestmark = pytest.mark.ros
+#: controller_state values per joint: joint 2's row starts at K (fields as STATE_FIELDS orders them:
+#: 0 mode, 4 l_upper, 5 l_lower, 6 eta_upper, 7 eta_lower)
+K = len(STATE_FIELDS)
 
 
 # -- bounds ----------------------------------------------------------------------------------------
@@ -79,7 +83,7 @@ def test_bad_bound_messages_are_rejected_counted_logged_and_the_last_valid_bound
         after = robot.ctrl_states(t_valid)
         assert len(after) > 10
         # the last valid bound (0.5) stays in effect on both joints and sides
-        assert all(s[4] == 0.5 and s[5] == 0.5 and s[14] == 0.5 and s[15] == 0.5 for s in after)
+        assert all(s[4] == 0.5 and s[5] == 0.5 and s[K + 4] == 0.5 and s[K + 5] == 0.5 for s in after)
         assert all_finite_commands(robot.cmds())
         out = ctrl.output()
         lines = [ln for ln in out.splitlines() if "rejected velocity_bounds" in ln]
@@ -113,7 +117,7 @@ def test_a_silent_funnel_times_out_to_the_fallback_while_the_override_holds(node
         robot.override_pub.publish(Float64MultiArray(data=[1.5, 1.5]))
         robot.bounds_pub.publish(Float64MultiArray(data=[1.0, 1.0]))  # once, then silent
         # silent for > 0.1 s: counts as fallback_velocity_bound = 0.2
-        wait_for(lambda: any(s[4] == 0.2 and s[14] == 0.2 for s in robot.ctrl_states(t0)), 10,
+        wait_for(lambda: any(s[4] == 0.2 and s[K + 4] == 0.2 for s in robot.ctrl_states(t0)), 10,
                  "fallback bound 0.2", procs=[ctrl])
         _, msg, values = wait_diag(robot, lambda lv, m, v: lv == WARN and "velocity_bounds timed out" in m, 5,
                                    "WARN: velocity_bounds timed out", procs=[ctrl], since=t0)
@@ -127,7 +131,7 @@ def test_a_silent_funnel_times_out_to_the_fallback_while_the_override_holds(node
             robot, lambda lv, m, v: lv == OK and float(v["velocity_bounds_override.age_s"]) > 2.0, 10,
             "OK with a 2 s old override", procs=[ctrl], since=t_held)
         assert values["bound.joint1.upper"] == "1.5" and values["bound.joint2.lower"] == "1.5"
-        assert all(s[4] == 1.5 and s[15] == 1.5 for s in robot.ctrl_states(t_held))
+        assert all(s[4] == 1.5 and s[K + 5] == 1.5 for s in robot.ctrl_states(t_held))
     finally:
         close_all(robot, ctrl)
 
@@ -144,7 +148,7 @@ def test_a_bound_too_small_for_the_margin_clamps_eta_and_is_reported(node_env, d
         wait_for(lambda: any(s[4] == 0.12 for s in robot.ctrl_states(t0)), 10, "bound 0.12", procs=[ctrl])
         s = [s for s in robot.ctrl_states(t0) if s[4] == 0.12][-1]
         assert s[6] == pytest.approx(floor) and s[7] == pytest.approx(floor)  # eta clamped to the floor
-        assert s[0] == 1.0 and s[10] == 2.0  # joint 1 on c1, joint 2 on c2
+        assert s[0] == 1.0 and s[K] == 2.0  # joint 1 on c1, joint 2 on c2
         _, msg, v = wait_diag(robot, lambda lv, m, v: lv == WARN and "eta clamped" in m, 5,
                               "WARN: eta clamped", procs=[ctrl], since=t0)
         assert int(v["eta_clamp_count"]) > 0 and v["eta.joint1.upper"] == f"{floor:.6g}"
