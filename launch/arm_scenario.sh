@@ -171,6 +171,20 @@ sim_args = ["-p", f"command_joints:={names}", "-p", f"initial_positions:={[float
 velocity = [limit(j, "velocity") for j in joints]
 effort = [limit(j, "effort") or None for j in joints]
 mgr_args = ["-p", f"waypoints_file:={os.path.abspath(waypoints)}", "-p", f"velocity_limits:={velocity!r}"]
+ctrl = ros_parameters(config, CONTROLLER_NODE)
+if ctrl.get("position_limits.enabled", True):  # the range the controller keeps: goals checked here
+    from constrained_smc_ros.core.position_limits import PositionRange
+    from constrained_smc_ros.formats.urdf_limits import position_range
+    try:
+        with open(urdf, encoding="utf-8") as f:
+            lower, upper = position_range(f.read(), joints)
+        margin = float(ctrl.get("position_limits.margin", 0.005))
+        PositionRange(joints, lower, upper, margin).check_waypoints([(w.name, w.q) for w in task.goals])
+    except (OSError, ValueError) as exc:
+        fail(f"{waypoints}: {exc}")
+    mgr_args += ["-p", f"position_lower:={[v if math.isfinite(v) else 0.0 for v in lower]!r}",
+                 "-p", f"position_upper:={[v if math.isfinite(v) else 0.0 for v in upper]!r}",
+                 "-p", f"position_margin:={margin!r}"]
 out = {"urdf": urdf, "joints_json": names, "effort_json": json.dumps(effort), "robot_line":
        f"robot: {root.get('name')} ({urdf}), joints {joints}; waypoints {os.path.abspath(waypoints)}; parameters "
        f"{os.path.abspath(config)}; true plant: mass x {mismatch['mass_scale']:g}, friction {mismatch['friction_loss']} "

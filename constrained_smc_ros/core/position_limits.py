@@ -31,82 +31,42 @@ from typing import List, Optional, Sequence, Tuple
 INF = math.inf
 
 
-class PositionLimitBounds:
-    """The position-limit bound of each joint with a finite range.
+class PositionRange:
+    """The position range of each joint, its stop points ``margin_rad`` inside, and the checks of
+    inputs against them.
 
     Args:
         names: joint names, in the controller's order (for messages).
         lower, upper: the range per joint (rad); ``-inf``/``inf`` where the joint has none.
         margin_rad: distance of the stop points inside the range (rad), >= 0.
-        deceleration: ``a`` per joint (rad/s^2), > 0.
-        floor_rad_s: ``l_f`` per joint (rad/s), > 0.
     """
 
-    def __init__(self, names: Sequence[str], lower: Sequence[float], upper: Sequence[float], margin_rad: float,
-                 deceleration: Sequence[float], floor_rad_s: Sequence[float]) -> None:
+    def __init__(self, names: Sequence[str], lower: Sequence[float], upper: Sequence[float],
+                 margin_rad: float) -> None:
         n = len(names)
-        if not (len(lower) == len(upper) == len(deceleration) == len(floor_rad_s) == n):
-            raise ValueError(f"position limits need {n} values per argument")
+        if not (len(lower) == len(upper) == n):
+            raise ValueError(f"position limits need {n} values per joint list")
         if not (math.isfinite(margin_rad) and margin_rad >= 0.0):
             raise ValueError(f"position limit margin must be >= 0 rad, got {margin_rad!r}")
         self.names = list(names)
         self.lower = tuple(float(x) for x in lower)
         self.upper = tuple(float(x) for x in upper)
         self.margin = float(margin_rad)
-        for j, (name, lo, hi, a, f) in enumerate(zip(names, self.lower, self.upper, deceleration, floor_rad_s)):
+        for name, lo, hi in zip(names, self.lower, self.upper):
             if math.isnan(lo) or math.isnan(hi) or lo == INF or hi == -INF:
                 raise ValueError(f"joint {name}: position range [{lo}, {hi}] is not a range")
             if math.isfinite(lo) and math.isfinite(hi) and hi - lo <= 2.0 * self.margin:
                 raise ValueError(f"joint {name}: position range [{lo:.6g}, {hi:.6g}] rad is not wider than twice "
                                  f"the margin {self.margin:g} rad")
-            if not (math.isfinite(a) and a > 0.0):
-                raise ValueError(f"joint {name}: position limit deceleration must be > 0 rad/s^2, got {a!r}")
-            if not (math.isfinite(f) and f > 0.0):
-                raise ValueError(f"joint {name}: position limit floor bound must be > 0 rad/s, got {f!r}")
         self.stop_lo = tuple(lo + self.margin for lo in self.lower)  # -inf stays -inf
         self.stop_hi = tuple(hi - self.margin for hi in self.upper)
-        self.two_a = tuple(2.0 * float(a) for a in deceleration)
-        self.a = tuple(float(a) for a in deceleration)
-        self.floor_sq = tuple(float(f) * float(f) for f in floor_rad_s)
-        self.floor = tuple(float(f) for f in floor_rad_s)
         self.limited = tuple(j for j in range(n) if math.isfinite(self.lower[j]) or math.isfinite(self.upper[j]))
         self.clamps = [0] * n  # set-points clamped, per joint
-        n2 = 2 * n
-        self._bounds = [INF] * n2  # upper then lower, rad/s
-        self._rates = [0.0] * n2  # their time derivatives, rad/s^2
 
     @property
     def active(self) -> bool:
         """Whether any joint has a finite limit."""
         return bool(self.limited)
-
-    def bounds(self, q: Sequence[float], qd: Sequence[float]) -> Tuple[List[float], List[float]]:
-        """``(bounds, rates)``: the 2N bounds (upper then lower magnitudes, rad/s; inf where a
-        joint has no limit on that side) and their 2N time derivatives (rad/s^2) at ``q``, ``qd``.
-        The two lists are this object's own, overwritten by the next call."""
-        b, r = self._bounds, self._rates
-        n = len(self.lower)
-        sqrt = math.sqrt
-        for j in self.limited:
-            x, v = q[j], qd[j]
-            hi = self.stop_hi[j]
-            if hi < INF:
-                d = hi - x
-                if d > 0.0:
-                    lu = sqrt(self.floor_sq[j] + self.two_a[j] * d)
-                    b[j], r[j] = lu, -self.a[j] * v / lu
-                else:
-                    b[j], r[j] = self.floor[j], 0.0
-            lo = self.stop_lo[j]
-            if lo > -INF:
-                d = x - lo
-                k = n + j
-                if d > 0.0:
-                    ll = sqrt(self.floor_sq[j] + self.two_a[j] * d)
-                    b[k], r[k] = ll, self.a[j] * v / ll
-                else:
-                    b[k], r[k] = self.floor[j], 0.0
-        return b, r
 
     def clamp(self, w: List[float]) -> List[int]:
         """Clamp the set-point ``w`` (rad, in place) to ``[s_lo, s_hi]`` per joint; the joints
@@ -149,6 +109,63 @@ class PositionLimitBounds:
         """Distance of each joint of ``q`` to the nearer of its limits (rad; inf without limits,
         negative past one)."""
         return [min(x - lo, hi - x) for x, lo, hi in zip(q, self.lower, self.upper)]
+
+
+class PositionLimitBounds(PositionRange):
+    """:class:`PositionRange` with the bound of each limited joint (module docstring).
+
+    Args:
+        names, lower, upper, margin_rad: as :class:`PositionRange`.
+        deceleration: ``a`` per joint (rad/s^2), > 0.
+        floor_rad_s: ``l_f`` per joint (rad/s), > 0.
+    """
+
+    def __init__(self, names: Sequence[str], lower: Sequence[float], upper: Sequence[float], margin_rad: float,
+                 deceleration: Sequence[float], floor_rad_s: Sequence[float]) -> None:
+        super().__init__(names, lower, upper, margin_rad)
+        n = len(names)
+        if not (len(deceleration) == len(floor_rad_s) == n):
+            raise ValueError(f"position limits need {n} decelerations and floor bounds")
+        for name, a, f in zip(names, deceleration, floor_rad_s):
+            if not (math.isfinite(a) and a > 0.0):
+                raise ValueError(f"joint {name}: position limit deceleration must be > 0 rad/s^2, got {a!r}")
+            if not (math.isfinite(f) and f > 0.0):
+                raise ValueError(f"joint {name}: position limit floor bound must be > 0 rad/s, got {f!r}")
+        self.two_a = tuple(2.0 * float(a) for a in deceleration)
+        self.a = tuple(float(a) for a in deceleration)
+        self.floor_sq = tuple(float(f) * float(f) for f in floor_rad_s)
+        self.floor = tuple(float(f) for f in floor_rad_s)
+        n2 = 2 * n
+        self._bounds = [INF] * n2  # upper then lower, rad/s
+        self._rates = [0.0] * n2  # their time derivatives, rad/s^2
+
+    def bounds(self, q: Sequence[float], qd: Sequence[float]) -> Tuple[List[float], List[float]]:
+        """``(bounds, rates)``: the 2N bounds (upper then lower magnitudes, rad/s; inf where a
+        joint has no limit on that side) and their 2N time derivatives (rad/s^2) at ``q``, ``qd``.
+        The two lists are this object's own, overwritten by the next call."""
+        b, r = self._bounds, self._rates
+        n = len(self.lower)
+        sqrt = math.sqrt
+        for j in self.limited:
+            x, v = q[j], qd[j]
+            hi = self.stop_hi[j]
+            if hi < INF:
+                d = hi - x
+                if d > 0.0:
+                    lu = sqrt(self.floor_sq[j] + self.two_a[j] * d)
+                    b[j], r[j] = lu, -self.a[j] * v / lu
+                else:
+                    b[j], r[j] = self.floor[j], 0.0
+            lo = self.stop_lo[j]
+            if lo > -INF:
+                d = x - lo
+                k = n + j
+                if d > 0.0:
+                    ll = sqrt(self.floor_sq[j] + self.two_a[j] * d)
+                    b[k], r[k] = ll, self.a[j] * v / ll
+                else:
+                    b[k], r[k] = self.floor[j], 0.0
+        return b, r
 
 
 def law_floor(margin_rad_s: Sequence[float], eta_min_rad_s: Sequence[float]) -> List[float]:

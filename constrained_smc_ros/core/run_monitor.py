@@ -10,7 +10,7 @@ status the manager publishes on ``manager_status`` and writes as its summary (ke
 from __future__ import annotations
 
 import math
-from typing import Dict, List, Mapping, Optional, Sequence
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 from constrained_smc_ros.core.sequencers import Sequencer
 
@@ -23,6 +23,24 @@ class RunMonitor:
         self.max_ratio = [0.0] * n
         self.peak_velocity = [0.0] * n
         self.peak_torque: Optional[List[float]] = None
+        #: least distance of each joint to its position range's limits (rad; None without ranges)
+        self.min_position_margin: Optional[List[float]] = None
+        self._range: Optional[Tuple[Sequence[float], Sequence[float]]] = None
+
+    def watch_positions(self, lower: Sequence[float], upper: Sequence[float]) -> None:
+        """Track each joint's least distance to ``lower``/``upper`` (rad; -inf/inf = none)."""
+        self._range = (list(lower), list(upper))
+        self.min_position_margin = [math.inf] * len(lower)
+
+    def update_positions(self, q: Sequence[float]) -> None:
+        """One joint state's positions (rad), if ranges are watched."""
+        if self._range is None:
+            return
+        m = self.min_position_margin
+        for j, (x, lo, hi) in enumerate(zip(q, *self._range)):
+            d = x - lo if x - lo < hi - x else hi - x
+            if d < m[j]:
+                m[j] = d
 
     def update(self, bounds: Sequence[float], qd: Sequence[float], eff: Optional[Sequence[float]]) -> None:
         """One joint state: velocities ``qd`` (rad/s) against ``bounds`` (rad/s), efforts ``eff``
@@ -86,6 +104,8 @@ def status_document(state: str, seq: Sequencer, monitor: RunMonitor, *, joints: 
         "peak_velocity_rad_s": [round(v, 5) for v in monitor.peak_velocity],
         "peak_torque_nm": None if monitor.peak_torque is None else [round(v, 4) for v in monitor.peak_torque],
         "velocity_limits_rad_s": None if limits is None else [v if math.isfinite(v) else None for v in limits],
+        "min_position_margin_rad": None if monitor.min_position_margin is None else
+        [round(v, 6) if math.isfinite(v) else None for v in monitor.min_position_margin],
         "payload_at": None if payload is None else payload.at,
         "payload_link": None if payload is None else payload.link,
         "rejected_joint_states": rejected,

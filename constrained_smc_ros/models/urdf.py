@@ -23,6 +23,7 @@ import pinocchio as pin
 
 from constrained_smc_ros.core import compiled
 from constrained_smc_ros.core.checks import vector
+from constrained_smc_ros.formats.urdf_limits import soft_limits
 from constrained_smc_ros.models.base import RobotModel
 
 INF = math.inf
@@ -45,31 +46,6 @@ def _limit(value: float) -> float:
     """Pinocchio fills a missing URDF limit with a huge number or 0; both mean none here."""
     v = float(value)
     return v if math.isfinite(v) and 0.0 < v < 1e10 else INF
-
-
-def soft_limits(urdf_xml: str, joints: Sequence[str]) -> Dict[str, Tuple[float, float]]:
-    """``<safety_controller soft_lower_limit soft_upper_limit>`` of each of ``joints`` (rad or m);
-    ``(-inf, inf)`` where a joint has none.  ``ValueError`` for a value that is not a number."""
-    import xml.etree.ElementTree as ET
-
-    out = {n: (-INF, INF) for n in joints}
-    try:
-        root = ET.fromstring(urdf_xml)
-    except ET.ParseError as exc:
-        raise ValueError(f"the URDF does not parse: {exc}") from None
-    for joint in root.iter("joint"):
-        name = joint.get("name")
-        sc = joint.find("safety_controller")
-        if name not in out or sc is None:
-            continue
-        try:
-            lo = float(sc.get("soft_lower_limit", "-inf"))
-            hi = float(sc.get("soft_upper_limit", "inf"))
-        except ValueError:
-            raise ValueError(f"joint {name!r}: <safety_controller> soft limits must be numbers") from None
-        if lo < hi:  # a degenerate pair (e.g. both 0, the attributes' defaults) says nothing
-            out[name] = (lo, hi)
-    return out
 
 
 class UrdfModel(RobotModel):

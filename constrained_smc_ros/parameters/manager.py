@@ -14,6 +14,7 @@ from constrained_smc_ros.core.paper import (
     PAPER_SWITCH_DISTANCE_M,
     PAPER_WAYPOINTS,
 )
+from constrained_smc_ros.core.position_limits import PositionRange
 from constrained_smc_ros.core.sequencers import JointSpaceSequencer, Sequencer, WaypointSequencer, make_waypoints
 from constrained_smc_ros.formats.waypoint_file import load_joint_waypoints
 from constrained_smc_ros.models.two_link_equations import TwoLinkParams
@@ -51,6 +52,16 @@ MANAGER = NodeSpec("waypoint_manager", "constrained_smc_ros.manager_node", (
     Param("velocity_limits", "any", None,
           "per joint (rad/s), e.g. the URDF's <limit velocity>; the velocity ratio is taken against "
           "min(l_j, limit_j); 0 = none for that joint", unit="rad/s", rule="one per joint, >= 0"),
+    Param("position_lower", "any", None,
+          "per joint (rad), e.g. the URDF's <limit lower> (its soft limit where given): with position_upper, a "
+          "goal outside the range less position_margin is refused at load, and the status reports "
+          "min_position_margin_rad; a joint with lower >= upper (0, 0) has no range", unit="rad",
+          rule="one per joint, with position_upper"),
+    Param("position_upper", "any", None, "per joint (rad), e.g. the URDF's <limit upper>", unit="rad",
+          rule="one per joint, with position_lower"),
+    Param("position_margin", "double", 0.005,
+          "a goal must lie this far inside its joint's range (rad): the controller's position_limits.margin",
+          unit="rad", check=NON_NEGATIVE),
     Param("keep_running", "bool", False, "stay alive after the last waypoint"),
     Param("summary_path", "string", "", "write the final status as JSON here"),
     Param("wait_for_brake_release", "bool", True, "start the clock at brake release"),
@@ -108,6 +119,9 @@ class ManagerConfig:
     start_timeout: float
     send_on_delta: bool
     send: SendOnDeltaParams
+    position_lower: Optional[Tuple[Any, ...]] = None
+    position_upper: Optional[Tuple[Any, ...]] = None
+    position_margin: float = 0.005
 
 
 def _paper(v: Mapping[str, Any]) -> PaperWaypoints:
@@ -138,13 +152,44 @@ def manager_config(values: Mapping[str, Any]) -> ManagerConfig:
     except ValueError as exc:
         raise ParameterError(f"parameters 'bounds_*': {exc}") from None
     limits = v["velocity_limits"]
+    lo, hi = v["position_lower"], v["position_upper"]
+    if (lo is None) != (hi is None):
+        raise ParameterError("parameters 'position_lower' and 'position_upper' go together")
     return ManagerConfig(
+        position_lower=None if lo is None else tuple(lo), position_upper=None if hi is None else tuple(hi),
+        position_margin=v["position_margin"],
         executor=str(v["executor"]), joints=None if joints is None else tuple(str(j) for j in joints),
         waypoints_file=str(v["waypoints_file"]), paper=paper,
         velocity_limits=None if limits is None else tuple(limits), keep_running=bool(v["keep_running"]),
         summary_path=str(v["summary_path"]), wait_for_brake=bool(v["wait_for_brake_release"]),
         status_period=v["status_period"], min_subscribers=int(v["min_subscribers"]),
         start_timeout=v["start_timeout"], send_on_delta=bool(v["bounds_send_on_delta"]), send=send)
+
+
+def manager_position_range(cfg: ManagerConfig, joints: Sequence[str], seq: Sequencer) -> Optional[PositionRange]:
+    """The joints' position ranges from ``position_lower``/``position_upper`` (None without them),
+    with the goals of ``seq`` checked against them: :class:`ParameterError` naming the waypoint,
+    the joint, the value and the range."""
+    if cfg.position_lower is None:
+        return None
+    n = len(joints)
+    try:
+        lo = [float(x) for x in cfg.position_lower]
+        hi = [float(x) for x in cfg.position_upper]
+    except (TypeError, ValueError):
+        lo = hi = []
+    if len(lo) != n or len(hi) != n or not all(math.isfinite(x) for x in lo + hi):
+        raise ParameterError(f"parameters 'position_lower', 'position_upper' must be {n} finite positions each "
+                             f"(rad), got {cfg.position_lower!r}, {cfg.position_upper!r}")
+    lower = [a if a < b else -math.inf for a, b in zip(lo, hi)]  # lower >= upper: no range
+    upper = [b if a < b else math.inf for a, b in zip(lo, hi)]
+    try:
+        rng = PositionRange(list(joints), lower, upper, cfg.position_margin)
+        rng.check_waypoints([(w.name, w.q) for w in seq.waypoints[1:]])
+    except ValueError as exc:
+        raise ParameterError(f"parameter 'waypoints_file': {exc}" if cfg.waypoints_file
+                             else f"waypoint parameters: {exc}") from None
+    return rng
 
 
 def check_velocity_limits(limits: Optional[Sequence[Any]], n: int) -> Optional[List[float]]:

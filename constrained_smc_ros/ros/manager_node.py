@@ -40,7 +40,8 @@ Cartesian), ``max_velocity_ratio`` (per joint, max |qdot_j| / l_j, with l_j lowe
 ``peak_torque_nm`` (per joint, max |effort_j| of the joint states since the start; None before an
 effort is seen), ``t_s``, ``t0_stamp_s``, ``completed``, ``joints``, ``waypoint_space``
 (cartesian or joint), ``waypoints_file``, ``payload_at``, ``payload_link``,
-``velocity_limits_rad_s``, ``rejected_joint_states``, ``simulator``: the newest
+``velocity_limits_rad_s``, ``min_position_margin_rad`` (per joint, None without position ranges),
+``rejected_joint_states``, ``simulator``: the newest
 ``sim_status`` of the simulator (its sync mode, fieldbus delays, ``real_time_factor`` and
 ``paused_s`` since its first command, command expiries: :meth:`sim_node.drive.drive.Drive.stats`;
 published every 0.1 s, so at most that old; None without a simulator that publishes it);
@@ -73,6 +74,7 @@ from constrained_smc_ros.parameters.manager import (
     PAPER,
     check_velocity_limits,
     manager_config,
+    manager_position_range,
     manager_sequencer,
 )
 from constrained_smc_ros.ros.inputs import InputTopic, Rejections, subscriber_nodes
@@ -120,6 +122,9 @@ class WaypointManager(Node):
         self._t0: Optional[float] = None
         self._t_now = 0.0
         self.monitor = RunMonitor(n, self.velocity_limits)
+        position_range = manager_position_range(cfg, self.joints, self.seq)  # goals checked at load
+        if position_range is not None:
+            self.monitor.watch_positions(position_range.lower, position_range.upper)
         self._distance = math.nan
         self._bounds = Float64MultiArray()
         self._funnel = FunnelStream(self.seq, cfg.send, enabled=cfg.send_on_delta)
@@ -270,6 +275,7 @@ class WaypointManager(Node):
             t = stamp - self._t0
             self._t_now = t
             self.monitor.update(self.seq.bounds(q), qd, eff)
+            self.monitor.update_positions(q)
             reached = self.seq.update(t, q)
             self._distance = self.seq.distance(q)
             if reached is not None:

@@ -161,6 +161,8 @@ def test_preset_completes_within_its_bounds_and_effort_limits(node_env, domain_i
     assert s["velocity_limits_rad_s"] == pytest.approx(velocity_limits)
     assert max(s["max_velocity_ratio"]) < 1.0, s["max_velocity_ratio"]
     assert s["rejected_joint_states"] == 0
+    # the URDF's ranges reached the manager: each joint kept inside its own (> 0.5 rad in these presets)
+    assert len(s["min_position_margin_rad"]) == len(joints) and min(s["min_position_margin_rad"]) > 0.2, s
     peaks = s["peak_torque_nm"]
     assert all(p <= lim for p, lim in zip(peaks, effort_limits)), (peaks, effort_limits)
     print(f"{robot}: reached {s['reached']} s; max |qdot_j|/min(l_j, limit_j) {s['max_velocity_ratio']}; "
@@ -352,9 +354,19 @@ def test_panda_override_on_all_joints_is_obeyed_within_0_5_s_and_released(node_e
             "error: --jitter-ms must be a number of milliseconds >= 0, got '-1'",
         ),
         (["--robot", "panda", "--sensor-delay-ms"], "error: --sensor-delay-ms needs a value"),
+        (
+            ["--urdf", "PANDA", "--waypoints", "OUTSIDE", "--params", "config/panda.yaml"],
+            "error: OUTSIDE: waypoint B: panda_joint4 = 0.5 rad is outside its range [-3.0718, -0.0698] rad less "
+            "the margin 0.005 rad",
+        ),
     ],
 )
 def test_argument_errors_exit_2_with_one_line(tmp_path, args, message):
-    args = [str(preset_urdf_path("ur5")) if a == "UR5" else a for a in args]
+    outside = tmp_path / "outside.yaml"  # B's panda_joint4 past the URDF's upper limit
+    outside.write_text((CONFIG / "panda_waypoints.yaml").read_text(encoding="utf-8").replace(
+        "positions: [0.6, -0.3, 0.4, -1.8, 0.5, 2.1, 0.2]", "positions: [0.6, -0.3, 0.4, 0.5, 0.5, 2.1, 0.2]"))
+    named = {"UR5": str(preset_urdf_path("ur5")), "PANDA": str(preset_urdf_path("panda")), "OUTSIDE": str(outside)}
+    message = message.replace("OUTSIDE", str(outside))
+    args = [named.get(a, a) for a in args]
     lines = script_error_lines(LAUNCH, args, tmp_path)
     assert len(lines) == 1 and lines[0].startswith(message), lines

@@ -22,6 +22,7 @@ from constrained_smc_ros.parameters.manager import (
     PAPER,
     check_velocity_limits,
     manager_config,
+    manager_position_range,
     manager_sequencer,
 )
 from constrained_smc_ros.parameters.shared import SMC_DEFAULTS
@@ -197,3 +198,35 @@ def test_mujoco_sim_config_checks_what_needs_no_model():
                           ({"robot_description": "<robot/>", "mjcf_file": "m.xml"}, "robot_description")):
         with pytest.raises(ParameterError, match=f"'{word}"):
             mujoco_sim_config({**own, **changes})
+
+
+def test_manager_position_ranges_refuse_goals_outside_and_track_margins():
+    from constrained_smc_ros.core.run_monitor import RunMonitor, status_document
+
+    file = {**defaults(MANAGER, ("",)), "waypoints_file": "config/panda_waypoints.yaml"}
+    lower = [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]
+    upper = [2.8973, 1.7628, 2.8973, -1.9, 2.8973, 3.7525, 0.0]  # joint4 up to -1.9 (B: -1.8); joint7: none
+    cfg = manager_config({**file, "position_lower": lower, "position_upper": upper})
+    joints, seq = manager_sequencer(cfg)
+    with pytest.raises(ParameterError, match=r"'waypoints_file': waypoint B: panda_joint4 = -1.8 rad is outside "
+                                             r"its range \[-3.0718, -1.9\] rad less the margin 0.005 rad"):
+        manager_position_range(cfg, joints, seq)
+    upper[3] = -0.0698
+    upper[6] = lower[6]  # lower >= upper: no range for joint7
+    cfg = manager_config({**file, "position_lower": lower, "position_upper": upper})
+    rng = manager_position_range(cfg, joints, seq)
+    assert rng.limited == (0, 1, 2, 3, 4, 5)
+    monitor = RunMonitor(7)
+    monitor.watch_positions(rng.lower, rng.upper)
+    monitor.update_positions(seq.waypoints[1].q)
+    monitor.update_positions([0.0, 0.0, 0.0, -0.1, 0.0, 0.0, 5.0])
+    doc = status_document("done", seq, monitor, joints=joints, distance=0.0, t_s=1.0, t0_stamp_s=0.0,
+                          waypoints_file="f", rejected=0, simulator=None, bounds_sent={}, bounds_per_s=None)
+    assert doc["min_position_margin_rad"][3] == pytest.approx(0.0302) and doc["min_position_margin_rad"][6] is None
+    assert doc["min_position_margin_rad"][0] == pytest.approx(2.2973)
+    assert manager_position_range(manager_config(file), joints, seq) is None
+    with pytest.raises(ParameterError, match="go together"):
+        manager_config({**file, "position_lower": lower})
+    with pytest.raises(ParameterError, match="7 finite positions"):
+        manager_position_range(manager_config({**file, "position_lower": lower[:6], "position_upper": upper}),
+                               joints, seq)

@@ -14,8 +14,9 @@ from hypothesis import strategies as st
 
 from constrained_smc_ros.core.bounds import BoundArbiter
 from constrained_smc_ros.core.position_limits import PositionLimitBounds, decelerations, law_floor
+from constrained_smc_ros.formats.urdf_limits import position_range, soft_limits
 from constrained_smc_ros.models.presets import preset_urdf
-from constrained_smc_ros.models.urdf import UrdfModel, soft_limits
+from constrained_smc_ros.models.urdf import UrdfModel
 from sim_node.loops import arm
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
@@ -45,9 +46,10 @@ def test_the_bound_is_the_speed_that_decelerates_to_the_floor_at_the_stop_point(
 def test_the_rate_is_the_time_derivative_along_the_motion(q: float, v: float, dt: float) -> None:
     pl = one_joint()
     b0, r0 = (list(x) for x in pl.bounds([q], [v]))
-    b1, _ = pl.bounds([q + v * dt], [v])
-    for i in (0, 1):
-        assert (b1[i] - b0[i]) / dt == pytest.approx(r0[i], rel=1e-3, abs=1e-3)
+    ahead = list(pl.bounds([q + v * dt], [v])[0])
+    behind = list(pl.bounds([q - v * dt], [v])[0])
+    for i in (0, 1):  # central difference: its error is O(dt^2)
+        assert (ahead[i] - behind[i]) / (2.0 * dt) == pytest.approx(r0[i], rel=1e-3, abs=1e-3)
         if abs(v) <= b0[i]:  # obeying the bound: its rate is at most a (eq. 11 with a <= etadot_M)
             assert abs(r0[i]) <= 6.0 + 1e-9
 
@@ -116,8 +118,11 @@ def test_urdf_soft_limits_narrow_the_range() -> None:
     joints = [f"panda_joint{i}" for i in range(1, 8)]
     lo, hi = UrdfModel(urdf, joints).position_range
     assert (lo[3], hi[3]) == (-3.0, -0.1) and (lo[0], hi[0]) == (-2.8973, 2.8973)
+    assert position_range(urdf, joints) == (list(lo), list(hi))  # the same without Pinocchio
     lo, hi = UrdfModel(preset_urdf("panda"), joints).position_range
     assert (lo[3], hi[3]) == (-3.0718, -0.0698)
+    ur5 = ["shoulder_pan_joint", "elbow_joint"]
+    assert position_range(preset_urdf("ur5"), ur5) == ([-6.28318530718, -3.14159265359], [6.28318530718, 3.14159265359])
 
 
 # ---------------------------------------------------------------- the presets, offline
