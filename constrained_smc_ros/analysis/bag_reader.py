@@ -365,6 +365,7 @@ def _held_fields(states: List[Tuple[int, Dict[str, np.ndarray]]], k_cs: np.ndarr
     mode = np.where(np.isfinite(mode), mode, -1).astype(int)
     cols = {f: field_of(f, nan_k) for f in ("sigma_r", "sigma_c1", "sigma_c2", "l_upper", "l_lower",
                                              "eta_upper", "eta_lower", "tau")}
+    cols["position_limited"] = field_of("position_limited", np.zeros(k))  # 0 in bags without the field
     return mode, cols
 
 
@@ -447,7 +448,9 @@ def read_trace(bag_path: PathLike, grid: str = "joint_states", window: str = "ru
     t0 = t_start if window == "run" else float(stamp[0])
     tl = (tg - t0).tolist()
     rows = {name: [tuple(r) for r in a.tolist()] for name, a in (
-        ("q", qg), ("qd", qdg), ("w", w), ("tau", effg), *((f, cols[f]) for f in cols if f != "tau"))}
+        ("q", qg), ("qd", qdg), ("w", w), ("tau", effg),
+        *((f, cols[f]) for f in cols if f not in ("tau", "position_limited")))}
+    trace.position_limited = [tuple(r) for r in np.nan_to_num(cols["position_limited"]).astype(int).tolist()]
     modes = [tuple(r) for r in mode.tolist()]
     for i in range(tg.size):
         qi = rows["q"][i]

@@ -105,9 +105,10 @@ class _RunWriter:
         self.put("joint_states", t, self._joint_state(self.extra + self.names, array(tr.q[k]), array(tr.q_dot[k]),
                                                       array(tr.tau[k]), (sec, int(round((t - sec) * 1e9)))))
         if with_state:
+            limited = tr.position_limited[k] if tr.position_limited else (0,) * tr.n_joints
             rows = [[tr.mode[k][j], tr.sigma_r[k][j], tr.sigma_c1[k][j], tr.sigma_c2[k][j],
                      tr.l_upper[k][j], tr.l_lower[k][j], tr.eta_upper[k][j], tr.eta_lower[k][j],
-                     0.0, tr.tau[k][j], 0.0] for j in range(tr.n_joints)]  # nu and position_limited: 0
+                     0.0, tr.tau[k][j], float(limited[j])] for j in range(tr.n_joints)]  # nu: not in a Trace
             self.put("controller_state", t, self.T["std_msgs/msg/Float64MultiArray"](
                 layout=self.layout, data=np.array(rows, dtype=float).ravel()))
 

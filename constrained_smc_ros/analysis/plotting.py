@@ -356,7 +356,8 @@ def make_modes(trace: Trace, title: Optional[str] = None) -> Figure:
 def make_joints(trace: Trace, velocity_limits: VelocityLimits = None, title: Optional[str] = None) -> Figure:
     """Build the N-joint velocity figure from :func:`joints_data` (not saved): one panel per
     joint, ``qdot_j`` inside its funnel ``+-l_j`` (dashed red) with the manifolds ``+-eta_j``
-    (dashed orange), the joint's velocity limit ``+-limit_j`` (dashed black) where given, and the
+    (dashed orange), the joint's velocity limit ``+-limit_j`` (dashed black) where given, the
+    spans in which the position limit's bound was the one in force (shaded purple), and the
     waypoint arrivals (dotted) and the payload (dash-dotted) as vertical lines."""
     d = joints_data(trace, velocity_limits)
     t = d["t_s"]
@@ -393,6 +394,11 @@ def make_joints(trace: Trace, velocity_limits: VelocityLimits = None, title: Opt
                 ax.set_ylim(-1.3 * funnel_top, 1.3 * funnel_top)
                 ax.text(0.99, 0.97, f"URDF limit +-{v:g} rad/s (off scale)", transform=ax.transAxes,
                         ha="right", va="top", fontsize="x-small")
+        limited = [row[j - 1] != 0 for row in trace.position_limited] if trace.position_limited else []
+        if len(limited) == len(t) and any(limited):  # the position limit's bound was the one in force
+            shade = ax.fill_between(t, 0.0, 1.0, where=limited, transform=ax.get_xaxis_transform(), step="mid",
+                                    color="tab:purple", alpha=0.15, linewidth=0.0)
+            legend.setdefault("position limit's bound in force", shade)
         _mark_events(ax, trace, label=first)
         ax.set_ylabel(r"$\dot q$ (rad/s)")
         ax.set_title(f"{labels[j - 1]}: velocity")

@@ -53,6 +53,9 @@ class Trace:
     waypoint_q: List[Row] = field(default_factory=list)
     #: the link the payload is applied at (None: the paper's end-effector force, or no payload)
     payload_link: Optional[str] = None
+    #: per sample and joint: 1 where the upper bound in force is the position limit's, 2 the lower,
+    #: 3 both, 0 neither (controller_state's position_limited); [] = not recorded
+    position_limited: List[Tuple[int, ...]] = field(default_factory=list)
 
     @classmethod
     def empty(cls, names: Sequence[str], xy: Sequence[Sequence[float]] = (), joint_names: Sequence[str] = (),

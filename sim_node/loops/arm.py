@@ -222,9 +222,12 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
         up, lo, upd, lod = arbiter.effective(t)
         if limits is not None:
             who = arbiter.limiting
+            flags = [(who[j] == POSITION_SOURCE) + 2 * (who[n + j] == POSITION_SOURCE) for j in range(n)]
             for j in limits.limited:
-                if who[j] == POSITION_SOURCE or who[n + j] == POSITION_SOURCE:
+                if flags[j]:
                     pos_steps[j] += 1
+            if trace is not None:
+                trace.position_limited.append(tuple(flags))
         tau = control_step(ctrl.step, predictor, t, q, qd, w, up, lo, upd, lod)
         if not math.isfinite(math.fsum(tau)):
             raise FloatingPointError(f"non-finite torque at t={t:.4f} s: {tau}")

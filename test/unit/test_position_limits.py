@@ -183,3 +183,30 @@ def test_a_goal_next_to_a_limit_is_reached_inside_the_range(tmp_path: Path, caps
     assert all(x is None or x >= 0.0 for x in margins) and 0.0 <= margins[joint] < 0.03, margins
     if fast and robot == "panda":  # the limit's bound was the one in force on the way in
         assert m["position_limited_steps"][joint] > 50, m["position_limited_steps"]
+
+
+def test_the_plot_and_the_bag_show_where_the_position_limit_was_in_force(tmp_path: Path) -> None:
+    from matplotlib.collections import PolyCollection
+
+    from constrained_smc_ros.analysis import plotting
+    from constrained_smc_ros.analysis.bag_reader import read_trace
+    from constrained_smc_ros.analysis.bag_writer import write_trace_bag
+
+    path = _goal_near_limit(tmp_path, "panda", "positions: [-0.3, -0.6, -0.3, -2.3, -0.4, 1.7, 1.1]",
+                            "positions: [-0.3, -0.6, -0.3, -0.0798, -0.4, 1.7, 1.1]", fast=True)
+    urdf = tmp_path / "panda.urdf"
+    urdf.write_text(preset_urdf("panda"), encoding="utf-8")
+    args = arm.build_parser().parse_args(["--urdf", str(urdf), "--waypoints", str(path), "--params",
+                                          str(CONFIG / "panda.yaml"), "--plot", str(tmp_path / "p.png")])
+    metrics, trace = arm.run_arm(arm.scenario_from_args(args))
+    assert len(trace.position_limited) == len(trace)
+    steps = sum(1 for row in trace.position_limited if row[3])
+    assert steps == metrics["position_limited_steps"][3] > 50
+    assert not any(row[j] for row in trace.position_limited for j in (0, 1, 2, 4, 5, 6))
+    fig = plotting.make_joints(trace)
+    shaded = [ax for ax in fig.axes if any(isinstance(c, PolyCollection) for c in ax.collections)]
+    assert [ax.get_title() for ax in shaded] == ["joint 4 (panda_joint4): velocity"]
+    assert "position limit's bound in force" in [t.get_text() for t in fig.legends[0].get_texts()]
+    bag = tmp_path / "bag"
+    write_trace_bag(trace, bag)
+    assert read_trace(bag, window="all").position_limited == trace.position_limited
