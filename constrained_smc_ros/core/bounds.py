@@ -2,7 +2,8 @@
 
 Message layout (``std_msgs/Float64MultiArray.data``, joint order, rad/s, positive magnitudes):
 ``N`` values: one symmetric bound per joint; ``2N``: upper bounds then lower-bound magnitudes;
-``4N``: upper, lower, then their time derivatives (rad/s^2); empty: clear the source.
+``4N``: upper, lower, then their time derivatives (rad/s^2); empty: clear the source.  A magnitude
+of 0 is a stop: the joint holds its position (:mod:`constrained_smc_ros.core.stop_hold`).
 
 The effective bound per joint and side is the minimum over the active sources and
 ``max_velocity``.  Its rate goes with it:
@@ -89,10 +90,10 @@ def _parse_2n(data: Sequence[float], n_joints: int) -> Optional[Tuple[List[float
         bounds, rates = values, None
     else:
         bounds, rates = values[:m], values[m:]
-    if min(bounds) <= 0.0:
+    if min(bounds) < 0.0:
         for i, v in enumerate(bounds):
-            if v <= 0.0:
-                raise ValueError(f"bound magnitude {i} must be > 0 rad/s, got {v}")
+            if v < 0.0:
+                raise ValueError(f"bound magnitude {i} must be >= 0 rad/s (0 = stop), got {v}")
     return bounds, rates
 
 

@@ -30,8 +30,9 @@ from constrained_smc_ros.core.controller_health import LawHealth, PredictionHeal
 from constrained_smc_ros.core.controller_state import STATE_FIELDS
 from constrained_smc_ros.core.delay_compensation import StatePredictor
 from constrained_smc_ros.core.joint_inputs import JointInputs
-from constrained_smc_ros.core.position_limits import PositionLimitBounds
+from constrained_smc_ros.core.position_limits import PositionLimitBounds, law_floor
 from constrained_smc_ros.core.smc import MODE_NAMES
+from constrained_smc_ros.core.stop_hold import StopHold
 from constrained_smc_ros.models import RobotModel
 from constrained_smc_ros.parameters.shared import velocity_ceiling
 
@@ -61,6 +62,7 @@ class ControlLoop:
         self.pending_payload: Optional[Tuple[float, float, float]] = None  # a payload before the model
         self.stale_logged = 0  # the predictor's stale stamps already reported
         self.position_limits: Optional[PositionLimitBounds] = None  # after install_model, if any joint has limits
+        self.hold: Optional[StopHold] = None  # after install_model: stopped joints hold their position
 
     def install_model(self, model: RobotModel) -> List[LogLine]:
         """Derive and check the gains on ``model``, build the controller and its predictor; the
@@ -100,6 +102,8 @@ class ControlLoop:
         """Commanding starts (again): no command is in flight (the drive braked meanwhile)."""
         if self.predictor is not None:
             self.predictor.reset()
+        if self.hold is not None:  # a stop is held from where the arm is when it comes
+            self.hold = StopHold(self.hold.floor)
 
     def runtime_config(self, cfg: "ControllerConfig") -> "ControllerConfig":
         """``cfg`` with the gains derived and checked as at start-up (once a model is installed);
@@ -112,6 +116,9 @@ class ControlLoop:
         """Make ``cfg`` the configuration; its runtime values act from the next step.
         ``ValueError`` if the position limits refuse them (a deceleration above eta_dot_max)."""
         if self.model is not None:
+            floor = law_floor(cfg.margin, [p.eta_min for p in cfg.smc])
+            if self.hold is None or self.hold.floor != tuple(floor):
+                self.hold = StopHold(floor)
             limits = build_position_limits(cfg.position_limits, cfg.position_margin, cfg.position_decel, self.model,
                                            cfg.smc, cfg.margin, cfg.position_range)
             if limits is not None and self.position_limits is not None:
@@ -167,10 +174,11 @@ class ControlLoop:
         if limits is not None:  # a bound of the state the law runs on
             b, r = limits.bounds(q, qd)
             self.arbiter.set_state_bounds(POSITION_SOURCE, now, b, r)
-        eff = self.arbiter.effective(now, t_bound)
+        # a joint whose bound is 0 (a stop) holds its position under the law's smallest bound
+        w, eff = self.hold.apply(self.arbiter.effective(now, t_bound), q, inp.w)
         self.eff = eff
         up, lo, upd, lod = eff
-        tau = ctrl.step(q, qd, inp.w, up, lo, upd, lod)
+        tau = ctrl.step(q, qd, w, up, lo, upd, lod)
         # its validity, from its state's sample time: the earliest it can act (age +
         # actuation_delay_min) plus how long it may act from there before a joint could reach its
         # bound, from the nearer of the sampled and the predicted velocity (at most to the instant

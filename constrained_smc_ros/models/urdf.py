@@ -272,6 +272,48 @@ class UrdfModel(RobotModel):
         iv = self._iv
         return [[float(m[a, b]) for b in iv] for a in iv]
 
+    def control_frames(self, links: Sequence[str] = ()) -> Tuple[int, ...]:
+        """Frame ids of the controlled joints' child links (chain order) and of ``links`` (e.g. the
+        tool or payload link), for :meth:`frame_points`."""
+        model = self.model
+        ids = []
+        for name in self.joint_names:
+            jid = model.getJointId(name)
+            body = [f for f in range(model.nframes) if model.frames[f].parentJoint == jid
+                    and model.frames[f].type == pin.FrameType.BODY]
+            if body:
+                ids.append(body[0])
+        for link in links:
+            if not model.existFrame(link):
+                raise ValueError(f"link {link!r} is not a frame of the URDF")
+            f = model.getFrameId(link)
+            if f not in ids:
+                ids.append(f)
+        return tuple(ids)
+
+    def frame_points(self, q: Sequence[float], frames: Sequence[int], midpoints: bool = True
+                     ) -> Tuple[List[Tuple[float, float, float]], List[List[List[float]]]]:
+        """Positions (m, world frame) of the origins of ``frames`` and, with ``midpoints``, of the
+        midpoint between each consecutive pair, with their 3 x N translational Jacobians (m/rad,
+        controlled joints' order).  A midpoint lies on the segment between two origins, both fixed
+        in the link between them, so its Jacobian is their mean."""
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, self._load_q(q))
+        pin.updateFramePlacements(model, data)
+        iv = self._iv
+        points, jacs = [], []
+        for f in frames:
+            jac = pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)
+            points.append(tuple(float(x) for x in data.oMf[f].translation))
+            jacs.append([[float(jac[r, k]) for k in iv] for r in range(3)])
+        if midpoints:
+            for a in range(len(frames) - 1):
+                pa, pb = points[a], points[a + 1]
+                ja, jb = jacs[a], jacs[a + 1]
+                points.append(tuple(0.5 * (x + y) for x, y in zip(pa, pb)))
+                jacs.append([[0.5 * (x + y) for x, y in zip(ra, rb)] for ra, rb in zip(ja, jb)])
+        return points, jacs
+
     def payload_jacobian(self, q: Sequence[float], link: Optional[str] = None) -> List[List[float]]:
         """Translational Jacobian (world frame) of ``link``, default the last controlled joint's
         child frame, m/rad."""

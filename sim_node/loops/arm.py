@@ -29,8 +29,12 @@ from constrained_smc_ros.core.build import POSITION_SOURCE, build_position_limit
 from constrained_smc_ros.core.controller import ConstrainedController
 from constrained_smc_ros.core.gain_check import gains_for_model
 from constrained_smc_ros.core.paper import DEG, GRAVITY_M_S2
+from constrained_smc_ros.core.position_limits import law_floor
 from constrained_smc_ros.core.robustness import nominal_terms, sample_configurations
+from constrained_smc_ros.core.separation import SeparationParams
 from constrained_smc_ros.core.sequencers import JointSpaceSequencer, JointSpaceTask
+from constrained_smc_ros.core.stop_hold import StopHold
+from constrained_smc_ros.formats.people_file import PeopleTrack, load_people
 from constrained_smc_ros.formats.waypoint_file import load_joint_waypoints
 from constrained_smc_ros.models.presets import PRESET_URDFS, preset_urdf
 from constrained_smc_ros.parameters.controller import CONTROLLER
@@ -52,6 +56,7 @@ from sim_node.loops.delay import (
     delay_metrics,
 )
 from sim_node.loops.report import finish, progress_metrics, timing_metrics
+from sim_node.loops.separation import SeparationLoop
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 CONTROLLER_NODE = "constrained_smc_controller"
@@ -95,6 +100,9 @@ class ArmScenario:
     #: (t_s, rad/s, rad/s^2): from t_s on every joint's bound falls at this rate (0: at once) to
     #: this value, sent with its rate (4N) as velocity_bounds_override carries it
     bound_cut: Optional[Tuple[float, float, float]] = None
+    people: Optional[PeopleTrack] = None  # people around the arm (a people file)
+    separation_monitor: bool = True  # with people: bound the joints by their separation (core/separation.py)
+    separation: SeparationParams = field(default_factory=SeparationParams)
 
 
 def build_controller(sc: ArmScenario, locked: Mapping[str, float]):
@@ -176,8 +184,13 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
     seq = JointSpaceSequencer(sc.task)
     eta_dot_max = min(p.eta_dot_max for p in ctrl.params)
     arbiter = BoundArbiter(n, ceiling, eta_dot_max, {"velocity_bounds": 0.0, "velocity_bounds_override": 0.0,
-                                                     POSITION_SOURCE: 0.0}, fallback=0.2)
+                                                     POSITION_SOURCE: 0.0, "separation": 0.0}, fallback=0.2)
+    floor = law_floor([float(margin) for margin in ctrl.margin], [p.eta_min for p in ctrl.params])
+    sep = SeparationLoop(sc.people, sc.separation, model, ceiling, floor, sc.separation_monitor,
+                         [sc.task.payload.link] if sc.task.payload is not None and sc.task.payload.link else []
+                         ) if sc.people else None
     cut = sc.bound_cut
+    hold = StopHold(floor)  # a joint told to stop (a bound 0) holds its position, as in the controller node
     margins = [math.inf] * n  # least distance of each joint to its limits (rad)
     pos_steps = [0] * n  # control steps in which a position limit's bound was in force, per joint
     payload = sc.task.payload
@@ -216,10 +229,16 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
         if cut is not None and t >= cut[0]:
             b_cut, r_cut = cut_bound(cut, t, ceiling)
             arbiter.update("velocity_bounds_override", t, b_cut + b_cut + r_cut + r_cut)
+        if sep is not None:  # the separation monitor's bound (and the run's separation figures)
+            sep_bound = sep.step(t, q, qd, period)
+            if sep_bound is not None:
+                arbiter.update("separation", t, sep_bound)
         if limits is not None:  # as the controller node: a bound of the state, the set-point clamped
             limits.clamp(w)
             arbiter.set_state_bounds(POSITION_SOURCE, t, *limits.bounds(q, qd))
         up, lo, upd, lod = arbiter.effective(t)
+        if sep is not None:
+            sep.note_limiting(arbiter.limiting, period)
         if limits is not None:
             who = arbiter.limiting
             flags = [(who[j] == POSITION_SOURCE) + 2 * (who[n + j] == POSITION_SOURCE) for j in range(n)]
@@ -228,7 +247,8 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
                     pos_steps[j] += 1
             if trace is not None:
                 trace.position_limited.append(tuple(flags))
-        tau = control_step(ctrl.step, predictor, t, q, qd, w, up, lo, upd, lod)
+        w_law, (up, lo, upd, lod) = hold.apply((up, lo, upd, lod), q, w)
+        tau = control_step(ctrl.step, predictor, t, q, qd, w_law, up, lo, upd, lod)
         if not math.isfinite(math.fsum(tau)):
             raise FloatingPointError(f"non-finite torque at t={t:.4f} s: {tau}")
         if trace is not None:
@@ -242,6 +262,8 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
             actuation.send(t, tau)
             runs = actuation.chunks(k * n_sub, n_sub)
         cut_now = cut_bound(cut, t, ceiling) if cut is not None and t >= cut[0] else None
+        # held until the next control step; a stopped joint's bound in force is l_f (core/stop_hold.py)
+        sep_now = [max(b, f) for b, f in zip(sep.bound, floor + floor)] if sep is not None and sep.bound else None
         for applied, n_steps in runs:
             if actuation is not None:
                 plant.brake_engaged = applied is None
@@ -259,6 +281,10 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
                         lim = lj
                     if cut_now is not None and cut_now[0][j] < lim:
                         lim = cut_now[0][j]
+                    if sep_now is not None:
+                        ls = sep_now[j] if v > 0.0 else sep_now[n + j]
+                        if ls < lim:
+                            lim = ls
                     if pos_b is not None:
                         lp = pos_b[j] if v > 0.0 else pos_b[n + j]
                         if lp < lim:
@@ -286,6 +312,7 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
         # null without limits)
         "min_position_margin_rad": [round(m, 6) if math.isfinite(m) else None for m in margins],
         "position_limited_steps": pos_steps,
+        "separation": sep.metrics() if sep is not None else None,
         "peak_torque_nm": [round(v, 3) for v in ctrl.peak_torque],
         "effort_limits_nm": [v for v in model.effort_limits],
         "saturation_steps": ctrl.saturation_count,
@@ -350,8 +377,11 @@ def scenario_from_args(args: argparse.Namespace) -> ArmScenario:
         if not (all(math.isfinite(x) for x in values) and t_cut >= 0.0 and b_cut > 0.0 and r_cut >= 0.0):
             raise ValueError(f"--bound-cut needs T >= 0 s, BOUND > 0 rad/s, RATE >= 0 rad/s^2, got {args.bound_cut!r}")
         bound_cut = (t_cut, b_cut, r_cut)
+    if args.no_separation_monitor and not args.people:
+        raise ValueError("--no-separation-monitor needs --people FILE")
+    people = load_people(args.people) if args.people else None
     return ArmScenario(urdf=urdf, task=task, controller=controller, sim=sim, duration_s=args.duration_s,
-                       bound_cut=bound_cut,
+                       bound_cut=bound_cut, people=people, separation_monitor=not args.no_separation_monitor,
                        record=bool(args.plot), announce_payload=not args.unannounced_payload,
                        delay=delay_from_args(args))
 
@@ -381,6 +411,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "BOUND rad/s at RATE rad/s^2 (default: at once), sent with its rate as velocity_bounds_override "
                     "carries it")
     add_delay_arguments(ap)
+    ap.add_argument("--people", metavar="FILE", help="people around the arm (YAML, docs/separation.md): the "
+                    "separation monitor bounds the joints")
+    ap.add_argument("--no-separation-monitor", action="store_true", help="with --people: the people move, "
+                    "nothing bounds the arm by them (the separation figures are still reported)")
     ap.add_argument("--json", action="store_true", help="print the metrics as one JSON line (last line)")
     ap.add_argument("--plot", metavar="FILE", help="write the joint velocities and their funnels (PNG, SVG, PDF)")
     return ap

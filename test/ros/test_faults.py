@@ -66,7 +66,7 @@ def test_bad_bound_messages_are_rejected_counted_logged_and_the_last_valid_bound
         robot.override_pub.publish(Float64MultiArray(data=[0.5, 0.5]))
         wait_for(lambda: any(s[4] == 0.5 for s in robot.ctrl_states()), 10, "override 0.5 in effect", procs=[ctrl])
         t_valid = time.monotonic()
-        bad_override = [[math.nan, 0.5], [math.inf, 0.5], [0.5, -0.1], [0.0, 0.5], [0.5, 0.5, 0.5],
+        bad_override = [[math.nan, 0.5], [math.inf, 0.5], [0.5, -0.1], [-1e-9, 0.5], [0.5, 0.5, 0.5],
                         [0.5, 0.5, 0.5, 0.5, math.nan, 0.0, 0.0, 0.0]]
         bad_funnel = [[math.nan, 1.0], [1.0, 1.0, 1.0, 1.0, 1.0], [-1.0, -1.0]]
         for i, data in enumerate(bad_override):

@@ -23,6 +23,7 @@ def test_parse_layouts() -> None:
     assert parse_bounds([0.5, 0.6], 2) == ([0.5, 0.6], [0.5, 0.6], None, None)
     assert parse_bounds([0.5, 0.6, 0.7, 0.8], 2) == ([0.5, 0.6], [0.7, 0.8], None, None)
     assert parse_bounds([0.5, 0.6, 0.7, 0.8, 1, -2, 3, -4], 2) == ([0.5, 0.6], [0.7, 0.8], [1.0, -2.0], [3.0, -4.0])
+    assert parse_bounds([0.0, 0.6], 2) == ([0.0, 0.6], [0.0, 0.6], None, None)  # 0: a stop
 
 
 @pytest.mark.parametrize("data, match", [
@@ -30,8 +31,8 @@ def test_parse_layouts() -> None:
     ([0.5, 0.6, 0.7], "3 values"),
     ([0.5, math.nan], "not finite"),
     ([0.5, math.inf, 1.0, 1.0], "not finite"),
-    ([0.5, 0.0], "must be > 0"),
-    ([0.5, 0.6, -0.1, 0.8], "must be > 0"),
+    ([0.5, -0.0001], "must be >= 0"),
+    ([0.5, 0.6, -0.1, 0.8], "must be >= 0"),
     ([0.5, 0.6, 0.7, 0.8, 0.0, math.nan, 0.0, 0.0], "not finite"),
 ])
 def test_parse_rejects(data: list, match: str) -> None:
@@ -98,7 +99,7 @@ def test_empty_message_clears_source() -> None:
     assert a.effective(10.0)[0] == [2.0, 3.0]
 
 
-@pytest.mark.parametrize("bad", [[math.nan, 0.5], [math.inf, 0.5], [0.0, 0.5], [-1.0, 0.5], [0.5], [0.1] * 3])
+@pytest.mark.parametrize("bad", [[math.nan, 0.5], [math.inf, 0.5], [-1e-12, 0.5], [-1.0, 0.5], [0.5], [0.1] * 3])
 def test_bad_message_rejected_and_last_valid_kept(bad: list) -> None:
     a = arb()
     a.update("a", 0.0, [0.5, 0.6])
@@ -276,3 +277,12 @@ def test_a_source_no_longer_expected_before_it_spoke_releases_the_fallback() -> 
     a.expect("a", False)  # its publisher left without a word
     assert not a.waiting("a")
     assert a.effective(100.0)[0] == [2.0, 3.0]
+
+
+def test_a_zero_bound_is_a_stop_and_passes_through_the_minimum() -> None:
+    a = arb()
+    a.update("a", 0.0, [0.0, 0.6])
+    assert a.effective(0.0)[0] == [0.0, 0.6] and a.limiting[0] == "a"
+    a.update("a", 0.01, [0.5, 0.6])  # released: the bound rises from 0 at the rise limit
+    up = a.effective(0.02)[0]
+    assert up[0] == pytest.approx(ETA_DOT_MAX * 0.02)

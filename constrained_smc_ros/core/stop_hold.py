@@ -1,0 +1,76 @@
+"""A joint told to stop holds its position.
+
+A bound message may give a joint a magnitude of 0 on either side: stop (docs/topics.md).
+Algorithm 1 cannot take it: its bounds are positive (eq. 10, ``eta > eta_m > 0``), and below the
+law's smallest manifold ``l_f = bound_margin + 1.02 eta_min`` it does not hold a bound (measured
+on the Panda preset: a far set-point under a bound of 1e-3 rad/s drifts at 0.016 rad/s, and bounds
+between 0.05 and 0.17 rad/s are exceeded; docs/separation.md).  A stopped joint therefore tracks
+the position at which its stop began, under the bound ``l_f``: the tracking law, in charge
+whenever its demand is under the bound, holds it there.  The hold ends once both of the joint's
+bounds are back at ``l_f`` or above (a rising bound comes back no faster than ``eta_dot_max``);
+until then the law runs on ``max(bound, l_f)``.
+
+No ROS and no I/O; units rad, rad/s, rad/s^2.
+"""
+
+from __future__ import annotations
+
+from typing import List, Optional, Sequence, Tuple
+
+
+class StopHold:
+    """Per joint, the position held while it is stopped.
+
+    Args:
+        floor_rad_s: ``l_f`` per joint (rad/s, > 0): the law's bound while a joint is held.
+    """
+
+    def __init__(self, floor_rad_s: Sequence[float]) -> None:
+        self.floor = tuple(float(f) for f in floor_rad_s)
+        if not all(f > 0.0 for f in self.floor):
+            raise ValueError(f"stop-hold floor bounds must be > 0 rad/s, got {list(floor_rad_s)}")
+        n = len(self.floor)
+        self.held: List[Optional[float]] = [None] * n
+        self.stops = 0  # stops begun so far (all joints)
+        self._w = [0.0] * n
+        self._b = [[0.0] * n for _ in range(4)]
+
+    def apply(self, bounds: Tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]],
+              q: Sequence[float], w: Sequence[float]):
+        """``(set-point, bounds)`` for the law from the effective ``bounds`` (upper, lower, their
+        rates) at the state ``q`` and the set-point ``w``: both unchanged (the same objects) while
+        no joint is held; else this object's own lists, a held joint at its held position with
+        bounds ``max(bound, l_f)`` and rates 0."""
+        up, lo, upd, lod = bounds
+        held, floor = self.held, self.floor
+        any_held = False
+        for j in range(len(floor)):
+            u, low, f = up[j], lo[j], floor[j]
+            if held[j] is None:
+                if u <= 0.0 or low <= 0.0:
+                    held[j] = q[j]
+                    self.stops += 1
+                    any_held = True
+            elif u >= f and low >= f:
+                held[j] = None
+            else:
+                any_held = True
+        if not any_held:
+            return w, bounds
+        out_w = self._w
+        bu, bl, bud, bld = self._b
+        for j in range(len(floor)):
+            h = held[j]
+            if h is None:
+                out_w[j], bu[j], bl[j], bud[j], bld[j] = w[j], up[j], lo[j], upd[j], lod[j]
+            else:
+                f = floor[j]
+                out_w[j] = h
+                bu[j] = up[j] if up[j] > f else f
+                bl[j] = lo[j] if lo[j] > f else f
+                bud[j] = bld[j] = 0.0
+        return out_w, (bu, bl, bud, bld)
+
+    def holding(self) -> Tuple[int, ...]:
+        """The joints held now."""
+        return tuple(j for j, h in enumerate(self.held) if h is not None)
