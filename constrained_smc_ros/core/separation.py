@@ -38,6 +38,8 @@ import math
 from dataclasses import dataclass
 from typing import List, NamedTuple, Optional, Sequence, Tuple
 
+from constrained_smc_ros.core.checks import non_negative, positive
+
 
 @dataclass(frozen=True)
 class SeparationParams:
@@ -60,13 +62,9 @@ class SeparationParams:
 
     def __post_init__(self) -> None:
         for name in ("person_speed_m_s", "reaction_time_s", "intrusion_m", "uncertainty_m", "link_radius_m"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"separation {name} must be >= 0, got {v!r}")
+            non_negative(name, getattr(self, name))
         for name in ("deceleration_m_s2", "stale_timeout_s"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f"separation {name} must be > 0, got {v!r}")
+            positive(name, getattr(self, name))
 
 
 class Person(NamedTuple):

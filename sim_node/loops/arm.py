@@ -435,8 +435,12 @@ def main(argv: Optional[List[str]] = None) -> int:
         model_limits = plotting.velocity_limits_from_urdf(sc.urdf)
         plotting.plot_joints(trace, args.plot, velocity_limits=model_limits)
     ratio = metrics["max_velocity_ratio"]
+    sep = metrics["separation"]
+    people = "" if sep is None else (
+        f"; people {sep['people']}: least S - S_p {sep['min_margin_m']} m, moving inside S_p(0) "
+        f"{sep['moving_inside_s']} s, slowed {sep['time_slowed_s']} s" + ("" if sep["monitor"] else " (no monitor)"))
     return finish(metrics, f"max |qdot_j|/min(l_j, limit_j) = {', '.join(f'{r:.3f}' for r in ratio)}; "
-                           f"peak torque {metrics['peak_torque_nm']} N m", args.json)
+                           f"peak torque {metrics['peak_torque_nm']} N m{people}", args.json)
 
 
 if __name__ == "__main__":
