@@ -37,6 +37,7 @@ setup(
             "recorder_node = constrained_smc_ros.ros.recorder_node:main",
             "description_publisher = constrained_smc_ros.ros.description_publisher:main",
             "live_view = constrained_smc_ros.ros.live_view:main",
+            "separation_monitor = constrained_smc_ros.ros.separation_monitor:main",
             "plot_run = constrained_smc_ros.analysis.plot_run:main",
             "offline_scenario = sim_node.loops.paper:main",
             "offline_arm = sim_node.loops.arm:main",

@@ -28,6 +28,8 @@
 # ros2_control runs its loop): auto (default; CSMC_RT=1 means on, CSMC_RT=0 off) where the machine permits it
 # and the kernel throttles real-time processes, else normal scheduling; the run's third line
 # says which and why.  on: exit 2 where it cannot; off: normal scheduling.
+# --people FILE: people around the arm (docs/separation.md): a simulated tracker publishes them and
+#   the separation monitor bounds the joints by their distance (velocity_bounds_separation).
 # --live [PORT]: also run the live view (a Foxglove WebSocket server on ws://localhost:PORT,
 # default 8765; docs/plots.md) at normal priority; the run's fourth line says where to connect.
 # The URDF reaches the nodes on the latched robot_description topic (description_publisher, as
@@ -48,6 +50,7 @@ config=""
 mass_scale=""
 friction=""
 damping=""
+people=""
 
 usage() { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "${BASH_SOURCE[0]}"; }
 fail() { echo "error: $*" >&2; exit 2; }
@@ -70,6 +73,7 @@ while [ $# -gt 0 ]; do
     --any-host) any_host=1; shift ;;
     --live) csmc_live_option "$@"; shift "$live_shift" ;;
     --timeout) value "$@"; timeout_s="$2"; shift 2 ;;
+    --people) value "$@"; people="$2"; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     *) fail "unknown argument '$1' (see --help)" ;;
   esac
@@ -94,6 +98,7 @@ fi
 [ -z "$urdf" ] || [ -f "$urdf" ] || fail "URDF file $urdf not found"
 [ -f "$waypoints" ] || fail "waypoint file $waypoints not found"
 [ -f "$config" ] || fail "parameter file $config not found"
+[ -z "$people" ] || [ -f "$people" ] || fail "people file $people not found"
 case "$domain" in ''|*[!0-9]*) fail "--domain-id must be a number 0..232, got '$domain'" ;; esac
 case "$timeout_s" in ''|*[!0-9]*) fail "--timeout must be whole seconds, got '$timeout_s'" ;; esac
 csmc_bus_args
@@ -192,7 +197,14 @@ out = {"urdf": urdf, "joints_json": names, "effort_json": json.dumps(effort), "r
                                                           f"{payload.at}" if link else "")}
 for key, value in out.items():
     print(f"{key}={shlex.quote(value)}")
-for key, values in (("ctrl_args", ctrl_args), ("sim_args", sim_args), ("mgr_args0", mgr_args)):
+margin = float(ctrl.get("bound_margin", 0.06981317007977318))
+eta_min = float(ctrl.get("eta_min", 0.1))
+maxv = ctrl.get("max_velocity", [3.141592653589793])
+maxv = [float(x) for x in (maxv if isinstance(maxv, list) else [maxv])]
+sep_args = ["-p", f"floor_bound:={margin + 1.02 * eta_min!r}", "-p", f"max_velocity:={maxv!r}"]
+if link:
+    sep_args += ["-p", f"control_links:={json.dumps([link])}"]
+for key, values in (("ctrl_args", ctrl_args), ("sim_args", sim_args), ("mgr_args0", mgr_args), ("sep_args", sep_args)):
     print(f"{key}=(" + " ".join(shlex.quote(v) for v in values) + ")")
 EOF
 setup="$("$py" -c "$setup_code" "$robot" "$urdf" "$waypoints" "$config" "$mass_scale" "$friction" "$damping" \
@@ -221,6 +233,11 @@ csmc_start description constrained_smc_ros.ros.description_publisher --ros-args 
 csmc_start_rt sim sim_node.ros.mujoco_sim_node "${ros_args[@]}" "${sim_args[@]}"
 csmc_start_rt controller constrained_smc_ros.ros.controller_node "${ros_args[@]}" "${ctrl_args[@]}"
 csmc_recorder_gate
+if [ -n "$people" ]; then  # the tracker's people and the monitor's bounds (docs/separation.md)
+  csmc_start people sim_node.ros.people_publisher --ros-args "${remap[@]}" -p "people_file:=$people"
+  csmc_start_rt separation constrained_smc_ros.ros.separation_monitor --ros-args "${remap[@]}" \
+    -p "joints:=$joints_json" "${sep_args[@]}"
+fi
 csmc_start_rt manager constrained_smc_ros.ros.manager_node "${ros_args[@]}" "${mgr_args0[@]}" -p "summary_path:=$summary" \
   "${mgr_args[@]}"
 csmc_wait_manager

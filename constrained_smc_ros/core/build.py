@@ -128,6 +128,7 @@ def build_arbiter(cfg: "ControllerConfig") -> BoundArbiter:
     of the position limits (a bound of the state, set every step)."""
     arbiter = BoundArbiter(len(cfg.joints), list(cfg.maxv), min(p.eta_dot_max for p in cfg.smc),
                            {"velocity_bounds": cfg.t_funnel, "velocity_bounds_override": cfg.t_override,
+                            "velocity_bounds_separation": cfg.t_separation,
                             POSITION_SOURCE: 0.0},
                            fallback=cfg.fallback)
     for name in cfg.required:

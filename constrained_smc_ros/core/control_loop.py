@@ -103,7 +103,7 @@ class ControlLoop:
         if self.predictor is not None:
             self.predictor.reset()
         if self.hold is not None:  # a stop is held from where the arm is when it comes
-            self.hold = StopHold(self.hold.floor)
+            self.hold = StopHold(self.hold.floor, self.hold.decel)
 
     def runtime_config(self, cfg: "ControllerConfig") -> "ControllerConfig":
         """``cfg`` with the gains derived and checked as at start-up (once a model is installed);
@@ -117,8 +117,9 @@ class ControlLoop:
         ``ValueError`` if the position limits refuse them (a deceleration above eta_dot_max)."""
         if self.model is not None:
             floor = law_floor(cfg.margin, [p.eta_min for p in cfg.smc])
-            if self.hold is None or self.hold.floor != tuple(floor):
-                self.hold = StopHold(floor)
+            decel = tuple(p.eta_dot_max for p in cfg.smc)
+            if self.hold is None or self.hold.floor != tuple(floor) or self.hold.decel != decel:
+                self.hold = StopHold(floor, decel)
             limits = build_position_limits(cfg.position_limits, cfg.position_margin, cfg.position_decel, self.model,
                                            cfg.smc, cfg.margin, cfg.position_range)
             if limits is not None and self.position_limits is not None:
@@ -175,7 +176,7 @@ class ControlLoop:
             b, r = limits.bounds(q, qd)
             self.arbiter.set_state_bounds(POSITION_SOURCE, now, b, r)
         # a joint whose bound is 0 (a stop) holds its position under the law's smallest bound
-        w, eff = self.hold.apply(self.arbiter.effective(now, t_bound), q, inp.w)
+        w, eff = self.hold.apply(self.arbiter.effective(now, t_bound), q, qd, inp.w)
         self.eff = eff
         up, lo, upd, lod = eff
         tau = ctrl.step(q, qd, w, up, lo, upd, lod)

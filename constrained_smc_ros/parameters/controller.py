@@ -37,7 +37,7 @@ from constrained_smc_ros.parameters.shared import (
 from constrained_smc_ros.parameters.spec import NodeSpec, Param, ParamPattern
 
 #: the bound topics the controller reads
-SOURCES = ("velocity_bounds", "velocity_bounds_override")
+SOURCES = ("velocity_bounds", "velocity_bounds_override", "velocity_bounds_separation")
 #: the parameters that a ``gains.<joint>.<name>`` override may set
 PER_JOINT = tuple(SMC_DEFAULTS) + ("bound_margin",)
 MODELS = ("two_link", "urdf")
@@ -106,6 +106,9 @@ CONTROLLER = NodeSpec("constrained_smc_controller", "constrained_smc_ros.control
     Param("required_bound_sources", "string_array", ["velocity_bounds"],
           "bound topics that must deliver a first bound: until then each counts as fallback_velocity_bound "
           "(a topic with a publisher is waited for too); [] = none", rule=f"names of {list(SOURCES)}"),
+    Param("velocity_bounds_separation_timeout", "double", 0.25,
+          "timeout of velocity_bounds_separation, the separation monitor's bounds (s); 0 = holds",
+          unit="s", check=NON_NEGATIVE),
     Param("velocity_bounds_override_timeout", "double", 0.0, "timeout of velocity_bounds_override (s); 0 = holds",
           unit="s", check=NON_NEGATIVE),
     Param("state_timeout", "double", 0.05, "no valid joint state for this long (s) -> safe hold", unit="s",
@@ -204,6 +207,7 @@ class ControllerConfig:
     max_horizon: float
     actuation_delay_min: float
     validity_cap: float
+    t_separation: float = 0.25
     position_limits: bool = True
     position_margin: float = 0.005
     position_decel: float = 0.0
@@ -308,6 +312,7 @@ def controller_config(values: Mapping[str, Any], override_names: Sequence[str] =
         trigger_state=trigger_state, timer_period=watchdog, stale_steps=stale_steps, smc=tuple(smc),
         margin=tuple(margin), maxv=tuple(maxv), fallback=v["fallback_velocity_bound"],
         t_funnel=v["velocity_bounds_timeout"], t_override=v["velocity_bounds_override_timeout"],
+        t_separation=v["velocity_bounds_separation_timeout"],
         state_timeout=state_timeout, diag_period=v["diagnostics_period"], limits=limits,
         divider=v["state_publish_divider"], two_link=two_link, armature=tuple(armature), payload_link=payload_link,
         description=str(v["robot_description"]), compensate=bool(v["compensate_urdf_friction"]),

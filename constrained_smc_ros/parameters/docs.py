@@ -24,9 +24,11 @@ def all_specs() -> List[NodeSpec]:
     from constrained_smc_ros.parameters.manager import MANAGER
     from constrained_smc_ros.parameters.mujoco_sim import MUJOCO_SIM
     from constrained_smc_ros.parameters.recorder import DESCRIPTION_PUBLISHER, RECORDER
+    from constrained_smc_ros.parameters.separation_monitor import PEOPLE_PUBLISHER, SEPARATION_MONITOR
     from constrained_smc_ros.parameters.two_link_sim import TWO_LINK_SIM
 
-    return [CONTROLLER, MANAGER, RECORDER, DESCRIPTION_PUBLISHER, TWO_LINK_SIM, MUJOCO_SIM, LIVE_VIEW]
+    return [CONTROLLER, MANAGER, RECORDER, DESCRIPTION_PUBLISHER, TWO_LINK_SIM, MUJOCO_SIM, LIVE_VIEW,
+            SEPARATION_MONITOR, PEOPLE_PUBLISHER]
 
 
 def _value(v) -> str:

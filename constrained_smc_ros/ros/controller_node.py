@@ -1,7 +1,8 @@
 """``controller_node``: Algorithm 1 with computed torque, as a ROS 2 lifecycle node.
 
 Node name ``constrained_smc_controller``.  Subscribes ``joint_states``, ``joint_reference``,
-``velocity_bounds`` and ``velocity_bounds_override``; publishes torques on
+``velocity_bounds``, ``velocity_bounds_override`` and ``velocity_bounds_separation`` (the
+separation monitor's); publishes torques on
 ``effort_controller/commands`` (Float64MultiArray in ``joints`` order, as ros2_control's effort
 forward controllers expect) from a timer at ``rate_hz`` using the newest state, its internal
 state on ``controller_state`` and health on ``/diagnostics``.
@@ -86,8 +87,8 @@ class ConstrainedSmcController(LifecycleNode):
         self._inp = JointInputs(joints)  # newest accepted state and set-point
         self._t_state = -math.inf  # monotonic time of the newest accepted state (s)
         self._state_reader = JointStateReader(derive=self._inp.index)  # joint_states from its bytes
-        self._reject = Rejections(self.get_logger(), ("joint_states", "joint_reference", "velocity_bounds",
-                                                      "velocity_bounds_override", "robot_description", "payload"))
+        self._reject = Rejections(self.get_logger(), ("joint_states", "joint_reference", *SOURCES,
+                                                      "robot_description", "payload"))
         self.rejected = self._reject.counts
         self._inputs: Dict[str, InputTopic] = {}
         self._first_pending = False  # the first command of an activation: read the graph, log the bounds
@@ -166,6 +167,9 @@ class ConstrainedSmcController(LifecycleNode):
                                           partial(self._on_bounds, "velocity_bounds"), latched=True, incidents=inc),
             "velocity_bounds_override": InputTopic(self, Float64MultiArray, "velocity_bounds_override",
                                                    partial(self._on_bounds, "velocity_bounds_override"), **state),
+            "velocity_bounds_separation": InputTopic(self, Float64MultiArray, "velocity_bounds_separation",
+                                                     partial(self._on_bounds, "velocity_bounds_separation"),
+                                                     latched=True, incidents=inc),
         }
         if loop.model is None:
             self._inputs["robot_description"] = InputTopic(self, String, "robot_description", self._on_description,

@@ -60,6 +60,9 @@ RECORDED_TOPICS: List[RecordedTopic] = [
     RecordedTopic("joint_reference", "sensor_msgs/msg/JointState", True, 1),
     RecordedTopic("velocity_bounds", "std_msgs/msg/Float64MultiArray", False, 10000),
     RecordedTopic("velocity_bounds_override", "std_msgs/msg/Float64MultiArray", True, 1),
+    # the separation monitor's bounds (100 Hz) and the people it reads (docs/separation.md)
+    RecordedTopic("velocity_bounds_separation", "std_msgs/msg/Float64MultiArray", False, 1000),
+    RecordedTopic("people", "geometry_msgs/msg/PoseArray", False, 1000),
     RecordedTopic("effort_controller/commands", "std_msgs/msg/Float64MultiArray", False, 10000),
     RecordedTopic("controller_state", "std_msgs/msg/Float64MultiArray", False, 10000),
     RecordedTopic("payload", "geometry_msgs/msg/Wrench", True, 1),

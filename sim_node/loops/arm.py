@@ -190,7 +190,8 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
                          [sc.task.payload.link] if sc.task.payload is not None and sc.task.payload.link else []
                          ) if sc.people else None
     cut = sc.bound_cut
-    hold = StopHold(floor)  # a joint told to stop (a bound 0) holds its position, as in the controller node
+    # a joint told to stop (a bound 0) comes to rest and holds, as in the controller node
+    hold = StopHold(floor, [p.eta_dot_max for p in ctrl.params])
     margins = [math.inf] * n  # least distance of each joint to its limits (rad)
     pos_steps = [0] * n  # control steps in which a position limit's bound was in force, per joint
     payload = sc.task.payload
@@ -247,7 +248,7 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
                     pos_steps[j] += 1
             if trace is not None:
                 trace.position_limited.append(tuple(flags))
-        w_law, (up, lo, upd, lod) = hold.apply((up, lo, upd, lod), q, w)
+        w_law, (up, lo, upd, lod) = hold.apply((up, lo, upd, lod), q, qd, w)
         tau = control_step(ctrl.step, predictor, t, q, qd, w_law, up, lo, upd, lod)
         if not math.isfinite(math.fsum(tau)):
             raise FloatingPointError(f"non-finite torque at t={t:.4f} s: {tau}")

@@ -11,6 +11,7 @@ errors exit 2 with one line.
 
 from __future__ import annotations
 
+import bisect
 import signal
 import sys
 import time
@@ -370,3 +371,53 @@ def test_argument_errors_exit_2_with_one_line(tmp_path, args, message):
     args = [named.get(a, a) for a in args]
     lines = script_error_lines(LAUNCH, args, tmp_path)
     assert len(lines) == 1 and lines[0].startswith(message), lines
+
+
+def test_panda_with_a_person_slows_stops_and_completes_outside_the_protective_distance(node_env, domain_id,
+                                                                                      tmp_path):
+    """--people: the simulated tracker and the separation monitor run beside the arm.  Judged from
+    the bag alone: its joint states and its people (interpolated between detection stamps), with
+    the test's own forward kinematics and S_p (test/support/separation_check.py)."""
+    from rosbags.highlevel import AnyReader
+
+    from separation_check import least_margin
+
+    bag = tmp_path / "bag"
+    proc = launch(node_env, tmp_path, "--robot", "panda", "--people", str(CONFIG / "people_example.yaml"),
+                  "--bag", str(bag))
+    try:
+        rc = proc.wait(timeout=120)
+        out = proc.output()
+        assert rc == 0, out[-4000:]
+    finally:
+        proc.stop(signal.SIGINT, timeout=10)
+        proc.close()
+    s = read_summary(tmp_path / "run" / "summary.json")
+    assert s["completed"] and s["reached"]["B"] > 5.0, s  # B waited for the visitor (3.97 s without)
+    assert "[separation]" in out and "separation monitor: 7 joints" in out
+    names = PRESET_JOINTS["panda"]
+    states, people = [], []
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic in ("/joint_states", "/people")]
+        for c, t_ns, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, c.msgtype)
+            if c.topic == "/people":  # at its detection time (system clock)
+                stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+                people.append((stamp, [(p.position.x, p.position.y) for p in msg.poses]))
+            else:  # at its receive time (system clock: a lock-step simulator stamps simulated time)
+                idx = [list(msg.name).index(j) for j in names]
+                states.append((1e-9 * t_ns, [float(msg.position[i]) for i in idx]))
+    assert len(states) > 10_000 and len(people) > 200, (len(states), len(people))
+    stamps = [t for t, _ in people]
+
+    def people_at(t: float):  # the visitor where the tracker saw them, linear between detections
+        k = max(0, min(len(people) - 2, bisect.bisect_right(stamps, t) - 1))
+        (t0, a), (t1, b) = people[k], people[k + 1]
+        if not a or not b or len(a) != len(b):
+            return [(x, y, 0.25, 1.8) for x, y in (a or b)]
+        f = min(1.0, max(0.0, (t - t0) / (t1 - t0)))
+        return [(xa + f * (xb - xa), ya + f * (yb - ya), 0.25, 1.8) for (xa, ya), (xb, yb) in zip(a, b)]
+
+    margin = least_margin([t for t, _ in states], [q for _, q in states], people_at, step=10)
+    print(f"least S - S_p from the bag: {margin:.4f} m; reached {s['reached']}")
+    assert margin >= -2e-3, margin  # the bag's people are the tracker's 30 Hz samples: mm

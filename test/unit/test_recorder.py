@@ -195,7 +195,7 @@ def test_recorder_writes_what_was_published(domain_id: int, node_env, tmp_path: 
     # the bag: counts as sent, zero on the other recorded topics, payloads intact
     counts = topic_counts(bag)
     for topic in ("/velocity_bounds", "/velocity_bounds_override", "/effort_controller/commands", "/brake",
-                  "/robot_description", "/sim_status"):
+                  "/robot_description", "/sim_status", "/velocity_bounds_separation", "/people"):
         assert counts.pop(topic) == 0
     assert counts == sent
     ts = get_typestore(Stores.ROS2_JAZZY)
@@ -285,7 +285,7 @@ def test_recorder_sigterm_finalizes_an_empty_bag(domain_id: int, node_env, tmp_p
         probe.close()
     assert (bag / "metadata.yaml").is_file()
     counts = topic_counts(bag)
-    assert len(counts) == len(RECORDED_TOPICS) == 12 and set(counts.values()) == {0}
+    assert len(counts) == len(RECORDED_TOPICS) == 14 and set(counts.values()) == {0}
 
 
 def test_recorder_refuses_an_existing_bag_path(node_env, tmp_path: Path) -> None:

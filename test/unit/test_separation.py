@@ -11,8 +11,6 @@ import random
 from pathlib import Path
 from typing import List
 
-import numpy as np
-import pinocchio as pin
 import pytest
 import yaml
 from hypothesis import given, settings
@@ -28,7 +26,7 @@ from constrained_smc_ros.core.separation import (
 )
 from constrained_smc_ros.core.stop_hold import StopHold
 from constrained_smc_ros.formats.people_file import load_people, parse_people
-from constrained_smc_ros.models.presets import preset_urdf
+from separation_check import least_margin
 from sim_node.loops import arm
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
@@ -110,15 +108,17 @@ def test_stale_people_or_a_person_inside_stop_every_joint_and_small_shares_stop_
 
 
 def test_a_stopped_joint_holds_where_it_was_and_is_released_at_the_floor() -> None:
-    hold = StopHold([0.2, 0.2])
+    hold = StopHold([0.2, 0.2], [6.0, 6.0])
     bounds = ([1.0, 1.0], [1.0, 1.0], [0.0, 0.0], [0.0, 0.0])
-    w, b = hold.apply(bounds, [0.1, 0.2], [1.0, 2.0])
+    w, b = hold.apply(bounds, [0.1, 0.2], [0.0, 0.0], [1.0, 2.0])
     assert w == [1.0, 2.0] and b is bounds  # nothing held: the same objects
-    w, b = hold.apply(([0.0, 1.0], [1.0, 1.0], [-5.0, 0.0], [0.0, 0.0]), [0.1, 0.2], [1.0, 2.0])
-    assert list(w) == [0.1, 2.0] and b[0] == [0.2, 1.0] and b[2] == [0.0, 0.0] and hold.stops == 1
-    w, b = hold.apply(([0.1, 1.0], [1.0, 1.0], [6.0, 0.0], [0.0, 0.0]), [0.15, 0.3], [1.0, 2.0])
-    assert list(w) == [0.1, 2.0] and b[0][0] == 0.2  # rising, still below l_f: held where it stopped
-    w, b = hold.apply(([0.2, 1.0], [1.0, 1.0], [6.0, 0.0], [0.0, 0.0]), [0.15, 0.3], [1.0, 2.0])
+    # stopped moving at 0.12 rad/s: held where 6 rad/s^2 brings it to rest, 0.0012 rad on
+    w, b = hold.apply(([0.0, 1.0], [1.0, 1.0], [-5.0, 0.0], [0.0, 0.0]), [0.1, 0.2], [0.12, 0.3], [1.0, 2.0])
+    assert list(w) == [pytest.approx(0.1012), 2.0] and b[0] == [0.2, 1.0] and b[2] == [0.0, 0.0]
+    assert hold.stops == 1
+    w, b = hold.apply(([0.1, 1.0], [1.0, 1.0], [6.0, 0.0], [0.0, 0.0]), [0.15, 0.3], [0.0, 0.0], [1.0, 2.0])
+    assert list(w)[0] == pytest.approx(0.1012) and b[0][0] == 0.2  # rising, still below l_f: held
+    w, b = hold.apply(([0.2, 1.0], [1.0, 1.0], [6.0, 0.0], [0.0, 0.0]), [0.15, 0.3], [0.0, 0.0], [1.0, 2.0])
     assert list(w) == [1.0, 2.0] and hold.holding() == ()
 
 
@@ -170,35 +170,11 @@ def _run(people: Path = None, monitor: bool = True, duration_s: float = 30.0):
 
 
 def _independent_margin(trace, people_path: Path) -> float:
-    """Least S - S_p(v_r) over the run, from the recorded joint states: Pinocchio forward
-    kinematics of the link origins and their midpoints, each point's velocity by finite
-    differences, the capsule and ISO/TS 15066's S_p written out here."""
-    model = pin.buildModelFromXML(preset_urdf("panda"))
-    data = model.createData()
-    frames = [model.getFrameId(f"panda_link{i}") for i in range(1, 9)]
-    doc = yaml.safe_load(people_path.read_text())
+    """Least S - S_p over the run from the recorded joint states (test/support/separation_check.py)."""
     track = load_people(people_path)
-    v_h, t_r, a, z = 1.6, P.reaction_time_s, P.deceleration_m_s2, P.uncertainty_m + P.intrusion_m
-    q_full = pin.neutral(model)
-    least, prev = math.inf, None
-    for k in range(0, len(trace), 5):
-        q_full[:7] = trace.q[k]
-        pin.framesForwardKinematics(model, data, q_full)
-        origins = [np.array(data.oMf[f].translation) for f in frames]
-        pts = np.array(origins + [(x + y) / 2 for x, y in zip(origins, origins[1:])])
-        if prev is not None:
-            vel = (pts - prev[1]) / (trace.t[k] - prev[0])
-            for person in track.at(trace.t[k]):
-                for p, v in zip(pts, vel):
-                    axis = np.array([person.x, person.y, min(max(p[2], 0.0), person.height_m)])
-                    gap = axis - p
-                    s = np.linalg.norm(gap) - person.radius_m - P.link_radius_m
-                    v_r = max(0.0, float(v @ gap / np.linalg.norm(gap)))
-                    s_p = v_h * (t_r + v_r / a) + v_r * t_r + v_r ** 2 / (2 * a) + z
-                    least = min(least, s - s_p)
-        prev = (trace.t[k], pts)
-    assert doc["people"]
-    return least
+    return least_margin(trace.t, trace.q, lambda t: [tuple(p) for p in track.at(t)],
+                        reaction_time=P.reaction_time_s, uncertainty=P.uncertainty_m + P.intrusion_m,
+                        link_radius=P.link_radius_m, deceleration=P.deceleration_m_s2)
 
 
 def test_a_person_walking_toward_the_arm_slows_and_stops_it_outside_the_protective_distance() -> None:

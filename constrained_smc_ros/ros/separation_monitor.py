@@ -1,0 +1,136 @@
+"""``separation_monitor``: velocity bounds from the distance of the arm to each person.
+
+Reads ``joint_states`` (the controlled ``joints`` by name), ``people`` (geometry_msgs/PoseArray:
+one pose per tracked person, positions in the robot's base frame) and the URDF (the
+``robot_description`` parameter or the latched topic).  Every ``1/rate_hz`` s it runs
+:func:`~constrained_smc_ros.core.separation.separation_bounds` on the newest of each and publishes
+the 2N bounds (rad/s, 0 = stop) on ``velocity_bounds_separation``, a bound source of its own for
+the controller.  No people message for ``stale_timeout_s`` (or none yet): every bound 0 and ERROR
+in ``/diagnostics``; an empty PoseArray means nobody is there.  The law: docs/separation.md.
+
+Run: ``python -m constrained_smc_ros.separation_monitor --ros-args -p joints:='[...]'``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import List, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseArray
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+
+from constrained_smc_ros.core.checks import per_joint_values
+from constrained_smc_ros.core.separation import Person, protective_distance, separation_bounds
+from constrained_smc_ros.parameters.separation_monitor import SEPARATION_MONITOR, separation_monitor_config
+from constrained_smc_ros.ros.inputs import InputTopic
+from constrained_smc_ros.ros.params import declare_params
+from constrained_smc_ros.ros.qos import QOS_LATCHED, QOS_STREAM
+from constrained_smc_ros.ros.spin import run_node
+
+OK, WARN, ERROR = 0, 1, 2
+
+
+class SeparationMonitor(Node):
+    """The monitor: inputs kept newest-only, one update per timer tick."""
+
+    def __init__(self) -> None:
+        super().__init__("separation_monitor")
+        cfg = separation_monitor_config(declare_params(self, SEPARATION_MONITOR.params))
+        self.cfg = cfg
+        self.joints = list(cfg.joints)
+        self._model = None
+        self._frames = ()
+        self._ceiling: List[float] = []
+        self._q: Optional[List[float]] = None
+        self._people: Optional[List[Person]] = None
+        self._t_people = -math.inf  # monotonic time of the newest people message (s)
+        self._error = "waiting for robot_description"
+        self._last = None
+        self._updates = 0
+        self._pub = self.create_publisher(Float64MultiArray, "velocity_bounds_separation", QOS_STREAM)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        InputTopic(self, JointState, "joint_states", self._on_state)
+        InputTopic(self, PoseArray, "people", self._on_people)
+        if cfg.description:
+            self._build(cfg.description)
+        else:
+            self.create_subscription(String, "robot_description", lambda m: self._build(m.data), QOS_LATCHED)
+        self.create_timer(1.0 / cfg.rate_hz, self._update)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+    def _build(self, urdf: str) -> None:
+        if self._model is not None:
+            return
+        from constrained_smc_ros.models.urdf import UrdfModel
+
+        try:
+            model = UrdfModel(urdf, self.joints)
+            frames = model.control_frames(self.cfg.control_links)
+        except ValueError as exc:
+            self._error = f"robot_description rejected: {exc}"
+            self.get_logger().error(self._error)
+            return
+        maxv = per_joint_values("max_velocity", list(self.cfg.max_velocity), len(self.joints))
+        ceiling = [min(m, lim) for m, lim in zip(maxv, model.velocity_limits)]
+        self._model, self._frames, self._ceiling = model, frames, ceiling + ceiling
+        self._error = ""
+        self.get_logger().info(f"separation monitor: {len(self.joints)} joints, control points on "
+                               f"{len(frames)} links and their midpoints, S_p(0) "
+                               f"{protective_distance(0.0, self.cfg.law):.3f} m")
+
+    def _on_state(self, msg: JointState) -> None:
+        try:
+            self._q = [msg.position[list(msg.name).index(j)] for j in self.joints]
+        except (ValueError, IndexError):
+            pass  # a state without every controlled joint says nothing about the arm
+
+    def _on_people(self, msg: PoseArray) -> None:
+        c = self.cfg
+        self._people = [Person(p.position.x, p.position.y, c.person_radius_m, c.person_height_m) for p in msg.poses]
+        self._t_people = time.monotonic()
+
+    def _update(self) -> None:
+        if self._model is None or self._q is None:
+            return
+        fresh = time.monotonic() - self._t_people <= self.cfg.law.stale_timeout_s
+        points, jacs = self._model.frame_points(self._q, self._frames)
+        floor = [self.cfg.floor] * len(self.joints)
+        res = separation_bounds(points, jacs, self._people if fresh else None, self._ceiling, floor, self.cfg.law)
+        self._last = res
+        self._updates += 1
+        self._pub.publish(Float64MultiArray(data=res.bounds))
+
+    def _publish_diagnostics(self) -> None:
+        res = self._last
+        stale = time.monotonic() - self._t_people > self.cfg.law.stale_timeout_s
+        if self._error:
+            level, message = WARN, self._error
+        elif stale:
+            level, message = ERROR, "people stale or missing: every joint stopped"
+        elif res is not None and res.stopped:
+            level, message = WARN, "a person inside the protective distance: every joint stopped"
+        else:
+            level, message = OK, "ok"
+        values = [KeyValue(key="updates", value=str(self._updates))]
+        if res is not None:
+            values += [KeyValue(key="min_separation_m", value=f"{res.min_separation_m:.4f}"),
+                       KeyValue(key="allowed_speed_m_s", value=f"{res.allowed_m_s:.4f}"),
+                       KeyValue(key="people", value=str(len(self._people or [])))]
+        status = DiagnosticStatus(level=bytes([level]), name=f"{self.get_name()}: separation", message=message,
+                                  hardware_id=self.get_namespace(), values=values)
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the monitor until SIGINT/SIGTERM; exit 2 on a bad parameter."""
+    return run_node(SeparationMonitor, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
