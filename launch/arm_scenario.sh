@@ -210,6 +210,14 @@ EOF
 setup="$("$py" -c "$setup_code" "$robot" "$urdf" "$waypoints" "$config" "$mass_scale" "$friction" "$damping" \
   "$rate")" || exit 2
 eval "$setup"
+if [ -n "$people" ]; then  # a bad people file: one line, before any node starts
+  "$py" -c 'import sys
+from constrained_smc_ros.formats.people_file import load_people
+try:
+    load_people(sys.argv[1])
+except (OSError, ValueError) as exc:
+    sys.exit(f"error: {exc}")' "$people" || exit 2
+fi
 
 csmc_environment
 ros_args=(--ros-args --params-file "$config")

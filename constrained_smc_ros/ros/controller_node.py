@@ -34,7 +34,7 @@ from array import array
 from functools import partial
 from typing import Dict, List, Optional
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Wrench
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
@@ -51,7 +51,14 @@ from constrained_smc_ros.core.joint_inputs import JointInputs, StateWatchdog
 from constrained_smc_ros.formats.cdr import JointStateReader, MalformedMessage
 from constrained_smc_ros.parameters.checks import ParameterError
 from constrained_smc_ros.parameters.controller import CONTROLLER, GAINS, SOURCES, ControllerConfig, controller_config
-from constrained_smc_ros.ros.inputs import InputTopic, Rejections, WrongTypes, destroy_entities, log_lines
+from constrained_smc_ros.ros.inputs import (
+    InputTopic,
+    Rejections,
+    WrongTypes,
+    destroy_entities,
+    diagnostic_array,
+    log_lines,
+)
 from constrained_smc_ros.ros.params import declare_params, parameter_overrides
 from constrained_smc_ros.ros.qos import (
     QOS_COMMAND,
@@ -389,12 +396,8 @@ class ConstrainedSmcController(LifecycleNode):
         if snap.prediction is not None:
             loop.stale_logged = snap.prediction.stale_age_count
         log_lines(self.get_logger(), health.log)
-        status = DiagnosticStatus(level=bytes([health.level]), name=f"{self.get_name()}: constrained SMC",
-                                  hardware_id=self.get_namespace(), message=health.message,
-                                  values=[KeyValue(key=k, value=v) for k, v in health.values])
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(msg)
+        self._diag_pub.publish(diagnostic_array(self, health.level, f"{self.get_name()}: constrained SMC",
+                                                health.message, health.values))
 
 
 def main(args: Optional[List[str]] = None) -> int:

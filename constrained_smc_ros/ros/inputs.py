@@ -178,3 +178,15 @@ def destroy_entities(node: Node, entities: Sequence[Any]) -> None:
             node.destroy_publisher(entity)
         else:
             node.destroy_subscription(entity)
+
+
+def diagnostic_array(node: Node, level: int, name: str, message: str, values: Sequence[Tuple[str, str]]):
+    """A diagnostic_msgs/DiagnosticArray of one status of ``node`` (hardware_id: its namespace),
+    stamped now; ``level`` 0 OK, 1 WARN, 2 ERROR; ``values`` (key, value) pairs."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    status = DiagnosticStatus(level=bytes([level]), name=name, hardware_id=node.get_namespace(), message=message,
+                              values=[KeyValue(key=k, value=v) for k, v in values])
+    msg = DiagnosticArray(status=[status])
+    msg.header.stamp = node.get_clock().now().to_msg()
+    return msg

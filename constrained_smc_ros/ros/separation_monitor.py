@@ -17,7 +17,7 @@ import math
 import time
 from typing import List, Optional
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -26,7 +26,7 @@ from std_msgs.msg import Float64MultiArray, String
 from constrained_smc_ros.core.checks import per_joint_values
 from constrained_smc_ros.core.separation import Person, protective_distance, separation_bounds
 from constrained_smc_ros.parameters.separation_monitor import SEPARATION_MONITOR, separation_monitor_config
-from constrained_smc_ros.ros.inputs import InputTopic
+from constrained_smc_ros.ros.inputs import InputTopic, diagnostic_array
 from constrained_smc_ros.ros.params import declare_params
 from constrained_smc_ros.ros.qos import QOS_LATCHED, QOS_STREAM
 from constrained_smc_ros.ros.spin import run_node
@@ -115,16 +115,11 @@ class SeparationMonitor(Node):
             level, message = WARN, "a person inside the protective distance: every joint stopped"
         else:
             level, message = OK, "ok"
-        values = [KeyValue(key="updates", value=str(self._updates))]
+        values = [("updates", str(self._updates))]
         if res is not None:
-            values += [KeyValue(key="min_separation_m", value=f"{res.min_separation_m:.4f}"),
-                       KeyValue(key="allowed_speed_m_s", value=f"{res.allowed_m_s:.4f}"),
-                       KeyValue(key="people", value=str(len(self._people or [])))]
-        status = DiagnosticStatus(level=bytes([level]), name=f"{self.get_name()}: separation", message=message,
-                                  hardware_id=self.get_namespace(), values=values)
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(msg)
+            values += [("min_separation_m", f"{res.min_separation_m:.4f}"),
+                       ("allowed_speed_m_s", f"{res.allowed_m_s:.4f}"), ("people", str(len(self._people or [])))]
+        self._diag_pub.publish(diagnostic_array(self, level, f"{self.get_name()}: separation", message, values))
 
 
 def main(args: Optional[List[str]] = None) -> int:

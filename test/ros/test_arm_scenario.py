@@ -355,6 +355,8 @@ def test_panda_override_on_all_joints_is_obeyed_within_0_5_s_and_released(node_e
             "error: --jitter-ms must be a number of milliseconds >= 0, got '-1'",
         ),
         (["--robot", "panda", "--sensor-delay-ms"], "error: --sensor-delay-ms needs a value"),
+        (["--robot", "panda", "--people", "/nonexistent/people.yaml"], "error: people file /nonexistent/people.yaml"),
+        (["--robot", "panda", "--people", "BADPEOPLE"], "error: bad_people.yaml: person 'v': path[0] must be"),
         (
             ["--urdf", "PANDA", "--waypoints", "OUTSIDE", "--params", "config/panda.yaml"],
             "error: OUTSIDE: waypoint B: panda_joint4 = 0.5 rad is outside its range [-3.0718, -0.0698] rad less "
@@ -366,7 +368,10 @@ def test_argument_errors_exit_2_with_one_line(tmp_path, args, message):
     outside = tmp_path / "outside.yaml"  # B's panda_joint4 past the URDF's upper limit
     outside.write_text((CONFIG / "panda_waypoints.yaml").read_text(encoding="utf-8").replace(
         "positions: [0.6, -0.3, 0.4, -1.8, 0.5, 2.1, 0.2]", "positions: [0.6, -0.3, 0.4, 0.5, 0.5, 2.1, 0.2]"))
-    named = {"UR5": str(preset_urdf_path("ur5")), "PANDA": str(preset_urdf_path("panda")), "OUTSIDE": str(outside)}
+    bad_people = tmp_path / "bad_people.yaml"
+    bad_people.write_text("people:\n  - {name: v, path: [{t: 0, x: 1}]}\n")
+    named = {"UR5": str(preset_urdf_path("ur5")), "PANDA": str(preset_urdf_path("panda")), "OUTSIDE": str(outside),
+             "BADPEOPLE": str(bad_people)}
     message = message.replace("OUTSIDE", str(outside))
     args = [named.get(a, a) for a in args]
     lines = script_error_lines(LAUNCH, args, tmp_path)

@@ -100,6 +100,18 @@ def test_live_view_declares_its_spec(domain_id):
     check(declared(LiveView, domain_id, ["port:=0"]), list(LIVE_VIEW.params), given=["port"])
 
 
+def test_separation_monitor_and_people_publisher_declare_their_specs(domain_id, tmp_path):
+    from constrained_smc_ros.parameters.separation_monitor import PEOPLE_PUBLISHER, SEPARATION_MONITOR
+    from constrained_smc_ros.ros.separation_monitor import SeparationMonitor
+    from sim_node.ros.people_publisher import PeoplePublisher
+
+    got = declared(SeparationMonitor, domain_id, ["joints:=[panda_joint1]"])
+    check(got, list(SEPARATION_MONITOR.params), given=["joints"])
+    people = REPO / "config" / "people_example.yaml"
+    check(declared(PeoplePublisher, domain_id, [f"people_file:={people}"]), list(PEOPLE_PUBLISHER.params),
+          given=["people_file"])
+
+
 def test_simulators_declare_their_specs(domain_id):
     from sim_node.ros.two_link_sim_node import TwoLinkSimNode
 
