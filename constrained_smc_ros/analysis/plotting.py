@@ -442,3 +442,30 @@ def plotted_lines(fig: Figure) -> List[Tuple[str, np.ndarray, np.ndarray]]:
             x, y = line.get_data()
             out.append((ax.get_title(), np.asarray(x, dtype=float), np.asarray(y, dtype=float)))
     return out
+
+
+def make_separation(series: Mapping[str, Sequence[float]], title: Optional[str] = None) -> Figure:
+    """The separation figure of a run with people (docs/separation.md), from the per-step series
+    of :class:`sim_node.loops.separation.SeparationLoop`: above, the least separation S and the
+    protective distance S_p at that point's approach speed (m); below, that approach speed and the
+    speed the law allows at S (m/s)."""
+    t = np.asarray(series["t_s"], dtype=float)
+    fig = Figure(figsize=(11.0, 6.0), layout="constrained")
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    if title:
+        fig.suptitle(title)
+    top.plot(t, series["separation_m"], color="tab:blue", label="least separation S")
+    top.plot(t, series["protective_m"], "--", color="tab:red", label=r"$S_p(v_r)$ (ISO/TS 15066)")
+    top.set_ylabel("m")
+    top.legend(loc="upper right", fontsize="small")
+    top.grid(True, alpha=0.3)
+    bottom.plot(t, series["approach_m_s"], color="tab:blue", label=r"approach speed $v_r$ of that point")
+    bottom.plot(t, series["allowed_m_s"], "--", color="tab:orange", label="allowed speed at S")
+    bottom.set_ylabel("m/s")
+    bottom.set_xlabel("t (s)")
+    top_v = np.nanmax(np.abs(np.asarray(series["approach_m_s"], dtype=float))) if len(t) else 1.0
+    if math.isfinite(top_v) and top_v > 0.0:
+        bottom.set_ylim(-1.2 * top_v, 1.5 * top_v)
+    bottom.legend(loc="upper right", fontsize="small")
+    bottom.grid(True, alpha=0.3)
+    return fig

@@ -103,6 +103,7 @@ class ArmScenario:
     people: Optional[PeopleTrack] = None  # people around the arm (a people file)
     separation_monitor: bool = True  # with people: bound the joints by their separation (core/separation.py)
     separation: SeparationParams = field(default_factory=SeparationParams)
+    separation_series: bool = False  # keep the separation's per-step series (metrics["separation_series"])
 
 
 def build_controller(sc: ArmScenario, locked: Mapping[str, float]):
@@ -189,6 +190,8 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
     sep = SeparationLoop(sc.people, sc.separation, model, ceiling, floor, sc.separation_monitor,
                          [sc.task.payload.link] if sc.task.payload is not None and sc.task.payload.link else []
                          ) if sc.people else None
+    if sep is not None and sc.separation_series:
+        sep.record()
     cut = sc.bound_cut
     # a joint told to stop (a bound 0) comes to rest and holds, as in the controller node
     hold = StopHold(floor, [p.eta_dot_max for p in ctrl.params])
@@ -314,6 +317,7 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
         "min_position_margin_rad": [round(m, 6) if math.isfinite(m) else None for m in margins],
         "position_limited_steps": pos_steps,
         "separation": sep.metrics() if sep is not None else None,
+        **({"separation_series": sep.series} if sep is not None and sep.series is not None else {}),
         "peak_torque_nm": [round(v, 3) for v in ctrl.peak_torque],
         "effort_limits_nm": [v for v in model.effort_limits],
         "saturation_steps": ctrl.saturation_count,
@@ -378,11 +382,12 @@ def scenario_from_args(args: argparse.Namespace) -> ArmScenario:
         if not (all(math.isfinite(x) for x in values) and t_cut >= 0.0 and b_cut > 0.0 and r_cut >= 0.0):
             raise ValueError(f"--bound-cut needs T >= 0 s, BOUND > 0 rad/s, RATE >= 0 rad/s^2, got {args.bound_cut!r}")
         bound_cut = (t_cut, b_cut, r_cut)
-    if args.no_separation_monitor and not args.people:
-        raise ValueError("--no-separation-monitor needs --people FILE")
+    if (args.no_separation_monitor or args.separation_plot) and not args.people:
+        raise ValueError("--no-separation-monitor and --separation-plot need --people FILE")
     people = load_people(args.people) if args.people else None
     return ArmScenario(urdf=urdf, task=task, controller=controller, sim=sim, duration_s=args.duration_s,
                        bound_cut=bound_cut, people=people, separation_monitor=not args.no_separation_monitor,
+                       separation_series=bool(args.separation_plot),
                        record=bool(args.plot), announce_payload=not args.unannounced_payload,
                        delay=delay_from_args(args))
 
@@ -414,6 +419,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_delay_arguments(ap)
     ap.add_argument("--people", metavar="FILE", help="people around the arm (YAML, docs/separation.md): the "
                     "separation monitor bounds the joints")
+    ap.add_argument("--separation-plot", metavar="FILE", help="with --people: write the separation figure "
+                    "(S and S_p, the approach speed and the allowed speed; PNG, SVG, PDF)")
     ap.add_argument("--no-separation-monitor", action="store_true", help="with --people: the people move, "
                     "nothing bounds the arm by them (the separation figures are still reported)")
     ap.add_argument("--json", action="store_true", help="print the metrics as one JSON line (last line)")
@@ -435,6 +442,12 @@ def main(argv: Optional[List[str]] = None) -> int:
 
         model_limits = plotting.velocity_limits_from_urdf(sc.urdf)
         plotting.plot_joints(trace, args.plot, velocity_limits=model_limits)
+    series = metrics.pop("separation_series", None)
+    if series is not None:
+        from constrained_smc_ros.analysis import plotting
+
+        title = f"{Path(sc.task.source).name}: people {metrics['separation']['people']}"
+        plotting.save_figure(plotting.make_separation(series, title), args.separation_plot)
     ratio = metrics["max_velocity_ratio"]
     sep = metrics["separation"]
     people = "" if sep is None else (

@@ -16,6 +16,7 @@ from typing import Dict, List, Optional, Sequence
 
 from constrained_smc_ros.core.separation import (
     SeparationParams,
+    allowed_speed,
     capsule_distance,
     protective_distance,
     separation_bounds,
@@ -44,6 +45,9 @@ class SeparationLoop:
         self.time_stopped_s = 0.0
         self.time_joint_stopped_s = 0.0
         self.control_points = 0
+        #: per control step, with ``record``: t (s), the least separation S (m), S_p at that point's
+        #: approach speed (m), that approach speed and the allowed speed at S (m/s)
+        self.series: Optional[Dict[str, List[float]]] = None
 
     def step(self, t_s: float, q: Sequence[float], qd: Sequence[float], period_s: float) -> Optional[List[float]]:
         """One control step at motion time ``t_s`` (s); the monitor's 2N bound, or None without it."""
@@ -51,15 +55,24 @@ class SeparationLoop:
         self.control_points = len(points)
         p = self.params
         inside_moving = False
+        nearest = (math.inf, math.nan, math.nan)  # S, S_p, v_r of the least margin this step
         for person in self.track.at(t_s):
             for point, jac in zip(points, jacs):
                 dist, u = capsule_distance(point, p.link_radius_m, person)
                 approach = sum((u[0] * jac[0][j] + u[1] * jac[1][j] + u[2] * jac[2][j]) * v for j, v in enumerate(qd))
-                margin = dist - protective_distance(max(approach, 0.0), p)
+                s_p = protective_distance(max(approach, 0.0), p)
+                margin = dist - s_p
                 self.min_distance = min(self.min_distance, dist)
                 self.min_margin = min(self.min_margin, margin)
+                if margin < nearest[0] - nearest[1] or not math.isfinite(nearest[0]):
+                    nearest = (dist, s_p, approach)
                 if dist < self.s_p0 and approach > MOVING_TOL_M_S:
                     inside_moving = True
+        if self.series is not None:
+            d, s_p, v_r = nearest
+            for key, value in zip(("t_s", "separation_m", "protective_m", "approach_m_s", "allowed_m_s"),
+                                  (t_s, d, s_p, v_r, allowed_speed(d, p) if math.isfinite(d) else math.nan)):
+                self.series[key].append(value)
         if inside_moving:
             self.moving_inside_s += period_s
         if not self.monitor:
@@ -74,6 +87,10 @@ class SeparationLoop:
             self.time_joint_stopped_s += period_s
         self.bound = res.bounds
         return res.bounds
+
+    def record(self) -> None:
+        """Keep the per-step series (:attr:`series`) from now on."""
+        self.series = {k: [] for k in ("t_s", "separation_m", "protective_m", "approach_m_s", "allowed_m_s")}
 
     def note_limiting(self, limiting: Sequence[str], period_s: float) -> None:
         """The arbiter's ``limiting`` of this step: time the separation set a bound."""

@@ -16,6 +16,7 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from constrained_smc_ros.analysis import plotting
 from constrained_smc_ros.core.separation import (
     Person,
     SeparationParams,
@@ -163,10 +164,10 @@ def _people_file(tmp_path: Path, people: List[dict], **tracker) -> Path:
     return path
 
 
-def _run(people: Path = None, monitor: bool = True, duration_s: float = 30.0):
+def _run(people: Path = None, monitor: bool = True, duration_s: float = 30.0, series: bool = False):
     argv = ["--robot", "panda", "--duration-s", str(duration_s)] + (["--people", str(people)] if people else [])
     sc = arm.scenario_from_args(arm.build_parser().parse_args(argv + ([] if monitor else ["--no-separation-monitor"])))
-    return arm.run_arm(dataclasses.replace(sc, record=True))
+    return arm.run_arm(dataclasses.replace(sc, record=True, separation_series=series))
 
 
 def _independent_margin(trace, people_path: Path) -> float:
@@ -179,8 +180,13 @@ def _independent_margin(trace, people_path: Path) -> float:
 
 def test_a_person_walking_toward_the_arm_slows_and_stops_it_outside_the_protective_distance() -> None:
     path = CONFIG / "people_example.yaml"
-    m, trace = _run(path)
+    m, trace = _run(path, series=True)
     s = m["separation"]
+    series = m["separation_series"]
+    assert len(series["t_s"]) == len(trace) and min(
+        a - b for a, b in zip(series["separation_m"], series["protective_m"])) == pytest.approx(s["min_margin_m"], abs=1e-6)
+    fig = plotting.make_separation(series)
+    assert [len(ax.get_lines()) for ax in fig.axes] == [2, 2]
     assert m["reached"] == ["B", "C"] and m["violation_plant_steps"] == 0, m
     assert s["min_margin_m"] >= 0.0 and s["moving_inside_s"] == 0.0 and s["time_slowed_s"] > 1.0, s
     assert s["time_joint_stopped_s"] > 1.0, s  # the approaching joints stopped while the visitor stood
