@@ -79,7 +79,8 @@ def start_offset(start: Sequence[float], q: Sequence[float], joints: Sequence[st
 def status_document(state: str, seq: Sequencer, monitor: RunMonitor, *, joints: Sequence[str], distance: float,
                     t_s: float, t0_stamp_s: Optional[float], waypoints_file: str, rejected: int,
                     simulator: Optional[Mapping[str, object]], bounds_sent: Dict[str, int],
-                    bounds_per_s: Optional[float]) -> Dict[str, object]:
+                    bounds_per_s: Optional[float], separation: Optional[Mapping[str, object]] = None
+                    ) -> Dict[str, object]:
     """The manager's status (units s, m, rad, rad/s, N m; ``distance`` nan before the first state)."""
     cartesian = seq.distance_unit == "m"
     dist = None if math.isnan(distance) else round(distance, 5)
@@ -110,6 +111,7 @@ def status_document(state: str, seq: Sequencer, monitor: RunMonitor, *, joints: 
         "payload_link": None if payload is None else payload.link,
         "rejected_joint_states": rejected,
         "simulator": simulator,
+        "separation": None if separation is None else dict(separation),
         "velocity_bounds_sent": dict(bounds_sent),
         "velocity_bounds_per_s": bounds_per_s,
     }

@@ -41,7 +41,8 @@ Cartesian), ``max_velocity_ratio`` (per joint, max |qdot_j| / l_j, with l_j lowe
 effort is seen), ``t_s``, ``t0_stamp_s``, ``completed``, ``joints``, ``waypoint_space``
 (cartesian or joint), ``waypoints_file``, ``payload_at``, ``payload_link``,
 ``velocity_limits_rad_s``, ``min_position_margin_rad`` (per joint, None without position ranges),
-``rejected_joint_states``, ``simulator``: the newest
+``rejected_joint_states``, ``separation`` (the separation monitor's newest ``separation_status``:
+docs/separation.md; None without one), ``simulator``: the newest
 ``sim_status`` of the simulator (its sync mode, fieldbus delays, ``real_time_factor`` and
 ``paused_s`` since its first command, command expiries: :meth:`sim_node.drive.drive.Drive.stats`;
 published every 0.1 s, so at most that old; None without a simulator that publishes it);
@@ -117,6 +118,9 @@ class WaypointManager(Node):
         InputTopic(self, JointState, "joint_states", self._on_state, raw=True, incidents=incidents)
         InputTopic(self, Bool, "brake", self._on_brake, latched=True, reliable=True, incidents=incidents)
         InputTopic(self, String, "sim_status", self._on_sim_status, latched=True, reliable=True, incidents=incidents)
+        InputTopic(self, String, "separation_status", self._on_separation_status, latched=True, reliable=True,
+                   incidents=incidents)
+        self._separation: Optional[Dict[str, object]] = None
         self._sim_status: Optional[Dict[str, object]] = None
         self._braked: Optional[bool] = None
         self._t0: Optional[float] = None
@@ -186,7 +190,8 @@ class WaypointManager(Node):
         return status_document(state, self.seq, self.monitor, joints=self.joints, distance=self._distance,
                                t_s=self._t_now, t0_stamp_s=self._t0, waypoints_file=self.waypoints_file,
                                rejected=self.rejected_states, simulator=self._sim_status,
-                               bounds_sent=self._funnel.sent, bounds_per_s=self._bounds_per_s())
+                               bounds_sent=self._funnel.sent, bounds_per_s=self._bounds_per_s(),
+                               separation=self._separation)
 
     def _bounds_per_s(self) -> Optional[float]:
         """``velocity_bounds`` messages per second of wall time since the motion started."""
@@ -204,15 +209,23 @@ class WaypointManager(Node):
     def _on_brake(self, msg: Bool) -> None:
         self._braked = bool(msg.data)
 
-    def _on_sim_status(self, msg: String) -> None:
+    def _json_object(self, topic: str, msg: String) -> Optional[Dict[str, object]]:
+        """A status topic's JSON object, or None (WARNed) when it is not one."""
         try:
             doc = json.loads(msg.data)
         except ValueError:
             doc = None
         if not isinstance(doc, dict):
-            self.get_logger().warn("ignored sim_status: not a JSON object", throttle_duration_sec=10.0)
-            return
-        self._sim_status = doc
+            self.get_logger().warn(f"ignored {topic}: not a JSON object", throttle_duration_sec=10.0)
+            return None
+        return doc
+
+    def _on_separation_status(self, msg: String) -> None:
+        """The separation monitor's figures (docs/separation.md), carried in the summary."""
+        self._separation = self._json_object("separation_status", msg) or self._separation
+
+    def _on_sim_status(self, msg: String) -> None:
+        self._sim_status = self._json_object("sim_status", msg) or self._sim_status
 
     def _reject(self, why: str) -> None:
         """Count a rejected joint state; one WARN per second at most."""

@@ -6,13 +6,17 @@ one pose per tracked person, positions in the robot's base frame) and the URDF (
 :func:`~constrained_smc_ros.core.separation.separation_bounds` on the newest of each and publishes
 the 2N bounds (rad/s, 0 = stop) on ``velocity_bounds_separation``, a bound source of its own for
 the controller.  No people message for ``stale_timeout_s`` (or none yet): every bound 0 and ERROR
-in ``/diagnostics``; an empty PoseArray means nobody is there.  The law: docs/separation.md.
+in ``/diagnostics``; an empty PoseArray means nobody is there.  Once a second it publishes the
+run's figures as it saw them (least separation and margin, time moving inside S_p(0), time
+slowed and stopped) as JSON on ``separation_status`` (latched), which the manager's summary
+carries.  The law: docs/separation.md.
 
 Run: ``python -m constrained_smc_ros.separation_monitor --ros-args -p joints:='[...]'``.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from typing import List, Optional
@@ -25,6 +29,7 @@ from std_msgs.msg import Float64MultiArray, String
 
 from constrained_smc_ros.core.checks import per_joint_values
 from constrained_smc_ros.core.separation import Person, protective_distance, separation_bounds
+from constrained_smc_ros.core.separation_figures import SeparationFigures, slowed_by
 from constrained_smc_ros.parameters.separation_monitor import SEPARATION_MONITOR, separation_monitor_config
 from constrained_smc_ros.ros.inputs import InputTopic, diagnostic_array
 from constrained_smc_ros.ros.params import declare_params
@@ -51,7 +56,10 @@ class SeparationMonitor(Node):
         self._error = "waiting for robot_description"
         self._last = None
         self._updates = 0
+        self._qd: List[float] = []
+        self.figures = SeparationFigures(cfg.law)
         self._pub = self.create_publisher(Float64MultiArray, "velocity_bounds_separation", QOS_STREAM)
+        self._status_pub = self.create_publisher(String, "separation_status", QOS_LATCHED)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         InputTopic(self, JointState, "joint_states", self._on_state)
         InputTopic(self, PoseArray, "people", self._on_people)
@@ -84,7 +92,9 @@ class SeparationMonitor(Node):
 
     def _on_state(self, msg: JointState) -> None:
         try:
-            self._q = [msg.position[list(msg.name).index(j)] for j in self.joints]
+            idx = [list(msg.name).index(j) for j in self.joints]
+            self._q = [msg.position[i] for i in idx]
+            self._qd = [msg.velocity[i] for i in idx] if len(msg.velocity) == len(msg.name) else [0.0] * len(idx)
         except (ValueError, IndexError):
             pass  # a state without every controlled joint says nothing about the arm
 
@@ -103,8 +113,21 @@ class SeparationMonitor(Node):
         self._last = res
         self._updates += 1
         self._pub.publish(Float64MultiArray(data=res.bounds))
+        period = 1.0 / self.cfg.rate_hz  # the figures, where the tracker saw the people
+        self.figures.observe(points, jacs, self._qd, self._people if fresh else [], period)
+        self.figures.note_bounds(res.bounds, res.stopped, slowed_by(res.bounds, self._ceiling), period)
+
+    def publish_status(self) -> None:
+        """``separation_status`` (latched JSON): the run's figures from this node's view
+        (:meth:`~constrained_smc_ros.core.separation_figures.SeparationFigures.metrics`)."""
+        names = [f"person{k + 1}" for k in range(len(self._people or []))]
+        self._status_pub.publish(String(data=json.dumps(self.figures.metrics(names, True), sort_keys=True)))
+
+    def on_exit(self) -> None:
+        self.publish_status()
 
     def _publish_diagnostics(self) -> None:
+        self.publish_status()
         res = self._last
         stale = time.monotonic() - self._t_people > self.cfg.law.stale_timeout_s
         if self._error:

@@ -400,6 +400,9 @@ def test_panda_with_a_person_slows_stops_and_completes_outside_the_protective_di
     s = read_summary(tmp_path / "run" / "summary.json")
     assert s["completed"] and s["reached"]["B"] > 5.0, s  # B waited for the visitor (3.97 s without)
     assert "[separation]" in out and "separation monitor: 7 joints" in out
+    sep = s["separation"]  # the monitor's own figures, where its tracker saw the visitor
+    assert sep["monitor"] and sep["moving_inside_s"] == 0.0 and sep["time_joint_stopped_s"] > 1.0, sep
+    assert sep["min_margin_m"] > -0.1 and sep["time_slowed_s"] > 1.0, sep
     names = PRESET_JOINTS["panda"]
     states, people = [], []
     with AnyReader([bag]) as reader:

@@ -183,8 +183,8 @@ def test_a_person_walking_toward_the_arm_slows_and_stops_it_outside_the_protecti
     m, trace = _run(path, series=True)
     s = m["separation"]
     series = m["separation_series"]
-    assert len(series["t_s"]) == len(trace) and min(
-        a - b for a, b in zip(series["separation_m"], series["protective_m"])) == pytest.approx(s["min_margin_m"], abs=1e-6)
+    least = min(a - b for a, b in zip(series["separation_m"], series["protective_m"]))
+    assert len(series["t_s"]) == len(trace) and least == pytest.approx(s["min_margin_m"], abs=1e-6)
     fig = plotting.make_separation(series)
     assert [len(ax.get_lines()) for ax in fig.axes] == [2, 2]
     assert m["reached"] == ["B", "C"] and m["violation_plant_steps"] == 0, m
