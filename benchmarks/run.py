@@ -40,6 +40,8 @@ runs the sections in order; each section is a module ``benchmarks/section_*.py``
 4. ``latency`` (``section_latency``): joint state published -> command built from it received back,
    decomposed into transport, wait for the controller's tick, compute; timer design vs a
    state-triggered variant.
+12. ``bound_sources`` (``section_bound_sources``): the cost of the position limits' bound per
+   control step and of one separation-monitor update.
 
 Sections 3, 3b, 4 and 8 start ROS processes (``benchmarks/node_timing.py`` helpers, the simulator and the
 manager), section 9 the launch script ``launch/paper_scenario.sh``, each run in its own ``ROS_DOMAIN_ID``
@@ -68,6 +70,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from benchmarks import (  # noqa: E402
     section_arm,
     section_baselines,
+    section_bound_sources,
     section_compare,
     section_control_law,
     section_delay,
@@ -103,6 +106,7 @@ SECTIONS: List[Tuple[Union[int, str], Callable[[RunOptions], Section]]] = [
         section_delay,
         section_realtime,
         section_realtime_load,
+        section_bound_sources,
     )
 ]
 

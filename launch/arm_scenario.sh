@@ -29,7 +29,8 @@
 # and the kernel throttles real-time processes, else normal scheduling; the run's third line
 # says which and why.  on: exit 2 where it cannot; off: normal scheduling.
 # --people FILE: people around the arm (docs/separation.md): a simulated tracker publishes them and
-#   the separation monitor bounds the joints by their distance (velocity_bounds_separation).
+#   the separation monitor bounds the joints by their distance (velocity_bounds_separation);
+#   --no-separation-monitor: the people only (to see what the arm does without it).
 # --live [PORT]: also run the live view (a Foxglove WebSocket server on ws://localhost:PORT,
 # default 8765; docs/plots.md) at normal priority; the run's fourth line says where to connect.
 # The URDF reaches the nodes on the latched robot_description topic (description_publisher, as
@@ -51,6 +52,7 @@ mass_scale=""
 friction=""
 damping=""
 people=""
+separation=1
 
 usage() { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "${BASH_SOURCE[0]}"; }
 fail() { echo "error: $*" >&2; exit 2; }
@@ -74,6 +76,7 @@ while [ $# -gt 0 ]; do
     --live) csmc_live_option "$@"; shift "$live_shift" ;;
     --timeout) value "$@"; timeout_s="$2"; shift 2 ;;
     --people) value "$@"; people="$2"; shift 2 ;;
+    --no-separation-monitor) separation=0; shift ;;
     -h|--help) usage; exit 0 ;;
     *) fail "unknown argument '$1' (see --help)" ;;
   esac
@@ -99,6 +102,7 @@ fi
 [ -f "$waypoints" ] || fail "waypoint file $waypoints not found"
 [ -f "$config" ] || fail "parameter file $config not found"
 [ -z "$people" ] || [ -f "$people" ] || fail "people file $people not found"
+[ "$separation" = 1 ] || [ -n "$people" ] || fail "--no-separation-monitor needs --people FILE"
 case "$domain" in ''|*[!0-9]*) fail "--domain-id must be a number 0..232, got '$domain'" ;; esac
 case "$timeout_s" in ''|*[!0-9]*) fail "--timeout must be whole seconds, got '$timeout_s'" ;; esac
 csmc_bus_args
@@ -243,8 +247,10 @@ csmc_start_rt controller constrained_smc_ros.ros.controller_node "${ros_args[@]}
 csmc_recorder_gate
 if [ -n "$people" ]; then  # the tracker's people and the monitor's bounds (docs/separation.md)
   csmc_start people sim_node.ros.people_publisher --ros-args "${remap[@]}" -p "people_file:=$people"
-  csmc_start_rt separation constrained_smc_ros.ros.separation_monitor --ros-args "${remap[@]}" \
-    -p "joints:=$joints_json" "${sep_args[@]}"
+  if [ "$separation" = 1 ]; then
+    csmc_start_rt separation constrained_smc_ros.ros.separation_monitor --ros-args "${remap[@]}" \
+      -p "joints:=$joints_json" "${sep_args[@]}"
+  fi
 fi
 csmc_start_rt manager constrained_smc_ros.ros.manager_node "${ros_args[@]}" "${mgr_args0[@]}" -p "summary_path:=$summary" \
   "${mgr_args[@]}"

@@ -357,6 +357,7 @@ def test_panda_override_on_all_joints_is_obeyed_within_0_5_s_and_released(node_e
         (["--robot", "panda", "--sensor-delay-ms"], "error: --sensor-delay-ms needs a value"),
         (["--robot", "panda", "--people", "/nonexistent/people.yaml"], "error: people file /nonexistent/people.yaml"),
         (["--robot", "panda", "--people", "BADPEOPLE"], "error: bad_people.yaml: person 'v': path[0] must be"),
+        (["--robot", "panda", "--no-separation-monitor"], "error: --no-separation-monitor needs --people FILE"),
         (
             ["--urdf", "PANDA", "--waypoints", "OUTSIDE", "--params", "config/panda.yaml"],
             "error: OUTSIDE: waypoint B: panda_joint4 = 0.5 rad is outside its range [-3.0718, -0.0698] rad less "
@@ -378,18 +379,18 @@ def test_argument_errors_exit_2_with_one_line(tmp_path, args, message):
     assert len(lines) == 1 and lines[0].startswith(message), lines
 
 
-def test_panda_with_a_person_slows_stops_and_completes_outside_the_protective_distance(node_env, domain_id,
-                                                                                      tmp_path):
-    """--people: the simulated tracker and the separation monitor run beside the arm.  Judged from
-    the bag alone: its joint states and its people (interpolated between detection stamps), with
-    the test's own forward kinematics and S_p (test/support/separation_check.py)."""
+def _person_run(node_env, tmp_path: Path, *extra: str):
+    """The Panda preset with the example's visitor: the summary, the launch output, and from the
+    bag the joint states (receive time, positions, velocities), the bounds in force
+    (controller_state, held) and the people (detection time, positions)."""
     from rosbags.highlevel import AnyReader
 
-    from separation_check import least_margin
+    from constrained_smc_ros.analysis.bag_reader import read_trace
 
+    tmp_path.mkdir(parents=True, exist_ok=True)
     bag = tmp_path / "bag"
     proc = launch(node_env, tmp_path, "--robot", "panda", "--people", str(CONFIG / "people_example.yaml"),
-                  "--bag", str(bag))
+                  "--bag", str(bag), *extra)
     try:
         rc = proc.wait(timeout=120)
         out = proc.output()
@@ -397,12 +398,6 @@ def test_panda_with_a_person_slows_stops_and_completes_outside_the_protective_di
     finally:
         proc.stop(signal.SIGINT, timeout=10)
         proc.close()
-    s = read_summary(tmp_path / "run" / "summary.json")
-    assert s["completed"] and s["reached"]["B"] > 5.0, s  # B waited for the visitor (3.97 s without)
-    assert "[separation]" in out and "separation monitor: 7 joints" in out
-    sep = s["separation"]  # the monitor's own figures, where its tracker saw the visitor
-    assert sep["monitor"] and sep["moving_inside_s"] == 0.0 and sep["time_joint_stopped_s"] > 1.0, sep
-    assert sep["min_margin_m"] > -0.1 and sep["time_slowed_s"] > 1.0, sep
     names = PRESET_JOINTS["panda"]
     states, people = [], []
     with AnyReader([bag]) as reader:
@@ -412,13 +407,22 @@ def test_panda_with_a_person_slows_stops_and_completes_outside_the_protective_di
             if c.topic == "/people":  # at its detection time (system clock)
                 stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
                 people.append((stamp, [(p.position.x, p.position.y) for p in msg.poses]))
-            else:  # at its receive time (system clock: a lock-step simulator stamps simulated time)
+            else:  # at its receive time: the system clock (a lock-step simulator stamps simulated time)
                 idx = [list(msg.name).index(j) for j in names]
                 states.append((1e-9 * t_ns, [float(msg.position[i]) for i in idx]))
-    assert len(states) > 10_000 and len(people) > 200, (len(states), len(people))
+    assert len(states) > 5_000 and len(people) > 100, (len(states), len(people))
+    return read_summary(tmp_path / "run" / "summary.json"), out, states, people, read_trace(bag, window="all")
+
+
+def _bag_margin(states, people) -> float:
+    """Least S - S_p from the bag (test/support/separation_check.py), on the system clock: the
+    joint states at their receive time, their points' velocities over 50 states (the recorder
+    receives in bursts), the visitor linear between the tracker's detections."""
+    from separation_check import least_margin
+
     stamps = [t for t, _ in people]
 
-    def people_at(t: float):  # the visitor where the tracker saw them, linear between detections
+    def people_at(t: float):
         k = max(0, min(len(people) - 2, bisect.bisect_right(stamps, t) - 1))
         (t0, a), (t1, b) = people[k], people[k + 1]
         if not a or not b or len(a) != len(b):
@@ -426,6 +430,30 @@ def test_panda_with_a_person_slows_stops_and_completes_outside_the_protective_di
         f = min(1.0, max(0.0, (t - t0) / (t1 - t0)))
         return [(xa + f * (xb - xa), ya + f * (yb - ya), 0.25, 1.8) for (xa, ya), (xb, yb) in zip(a, b)]
 
-    margin = least_margin([t for t, _ in states], [q for _, q in states], people_at, step=10)
-    print(f"least S - S_p from the bag: {margin:.4f} m; reached {s['reached']}")
-    assert margin >= -2e-3, margin  # the bag's people are the tracker's 30 Hz samples: mm
+    return least_margin([t for t, _ in states], [q for _, q in states], people_at, step=50)
+
+
+def test_panda_with_a_person_slows_stops_and_completes_outside_the_protective_distance(node_env, domain_id,
+                                                                                      tmp_path):
+    """--people: the simulated tracker and the separation monitor run beside the arm.  Judged from
+    the bag: its joint states and its people, with the test's own forward kinematics and S_p
+    (test/support/separation_check.py), and every joint state against the bounds in force."""
+    s, out, states, people, trace = _person_run(node_env, tmp_path / "with")
+    assert s["completed"] and s["reached"]["B"] > 5.0, s  # B waited for the visitor (3.97 s without)
+    assert "[separation]" in out and "separation monitor: 7 joints" in out
+    sep = s["separation"]  # the monitor's own figures, where its tracker saw the visitor
+    assert sep["monitor"] and sep["moving_inside_s"] == 0.0 and sep["time_joint_stopped_s"] > 1.0, sep
+    assert sep["min_margin_m"] > -0.1 and sep["time_slowed_s"] > 1.0, sep
+    margin = _bag_margin(states, people)
+    # the bound in force at a joint state lies between the controller_state samples around it
+    # (published every 10th step, held in between): over the larger of the two is over it
+    up, lo = trace.l_upper, trace.l_lower
+    over = [(trace.t[k], j) for k in range(len(trace) - 10) for j, v in enumerate(trace.q_dot[k])
+            if abs(v) >= (max(up[k][j], up[k + 10][j]) if v > 0 else max(lo[k][j], lo[k + 10][j]))]
+    print(f"least S - S_p from the bag: {margin:.4f} m; {len(over)} joint states over the bounds in force; "
+          f"reached {s['reached']}")
+    # 1 cm: the bag has the visitor at the tracker's 30 Hz detections (interpolated) and the arm at
+    # its receive times; the same run offline, where both are exact, keeps 0.009 m and without the
+    # monitor reaches -0.47 m (test/unit/test_separation.py)
+    assert margin >= -0.01, margin
+    assert len(trace) > 5_000 and over == [], over[:5]

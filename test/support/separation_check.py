@@ -19,8 +19,12 @@ PeopleAt = Callable[[float], List[Tuple[float, float, float, float]]]
 
 def least_margin(times: Sequence[float], qs: Sequence[Sequence[float]], people_at: PeopleAt, *,
                  person_speed: float = 1.6, reaction_time: float = 0.15, deceleration: float = 1.0,
-                 uncertainty: float = 0.1, link_radius: float = 0.08, step: int = 5) -> float:
-    """min over samples, points and people of S - S_p(v_r) (m), every ``step``-th sample."""
+                 uncertainty: float = 0.1, link_radius: float = 0.08, step: int = 5,
+                 stamps: Sequence[float] = ()) -> float:
+    """min over samples, points and people of S - S_p(v_r) (m), every ``step``-th sample.
+    ``times`` place the samples against the people; ``stamps`` (default ``times``), on the arm's
+    own clock, give the points' velocities (a recorder's receive times come in bursts)."""
+    stamps = stamps or times
     model = pin.buildModelFromXML(preset_urdf("panda"))
     data = model.createData()
     frames = [model.getFrameId(f"panda_link{i}") for i in range(1, 9)]
@@ -31,8 +35,8 @@ def least_margin(times: Sequence[float], qs: Sequence[Sequence[float]], people_a
         pin.framesForwardKinematics(model, data, q_full)
         origins = [np.array(data.oMf[f].translation) for f in frames]
         pts = np.array(origins + [(x + y) / 2 for x, y in zip(origins, origins[1:])])
-        if prev is not None and times[k] > prev[0]:
-            vel = (pts - prev[1]) / (times[k] - prev[0])
+        if prev is not None and stamps[k] > prev[0]:
+            vel = (pts - prev[1]) / (stamps[k] - prev[0])
             for x, y, radius, height in people_at(times[k]):
                 for p, v in zip(pts, vel):
                     gap = np.array([x, y, min(max(p[2], 0.0), height)]) - p
@@ -41,5 +45,5 @@ def least_margin(times: Sequence[float], qs: Sequence[Sequence[float]], people_a
                     s_p = (person_speed * (reaction_time + v_r / deceleration) + v_r * reaction_time
                            + v_r ** 2 / (2 * deceleration) + uncertainty)
                     least = min(least, s - s_p)
-        prev = (times[k], pts)
+        prev = (stamps[k], pts)
     return least

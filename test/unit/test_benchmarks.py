@@ -16,7 +16,7 @@ from typing import Any, Iterator
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 SECTIONS = ("host_floor", "control_law", "offline", "node_loop", "latency", "time_to_finish", "baselines",
-            "robustness", "delay")
+            "robustness", "delay", "bound_sources")
 
 
 def _numbers(obj: Any) -> Iterator[float]:
@@ -39,7 +39,7 @@ def test_quick_report_json(tmp_path: Any) -> None:
         # 7-joint ROS loop), 9 (scenario CPU per node: full launch runs) and 11 (free-running launch
         # runs); run them with `benchmarks/run.py --sections 3b,8,9,11`: the suite's time budget
         [sys.executable, os.path.join(ROOT, "benchmarks", "run.py"), "--quick", "--json", str(out),
-         "--sections", "0,1,2,3,4,5,6,7,10"],
+         "--sections", "0,1,2,3,4,5,6,7,10,12"],
         cwd=ROOT, capture_output=True, text=True, timeout=300,
     )
     assert proc.returncode == 0, proc.stderr
@@ -58,6 +58,7 @@ def test_quick_report_json(tmp_path: Any) -> None:
     tm = s["time_to_finish"]["t_min"]
     assert 0.0 < tm["t_min_switch_s"] <= tm["t_min_zero_s"]
     assert set(s["time_to_finish"]["runs"]) == {"paper", "tuned"}
+    assert s["bound_sources"]["separation_update_us"] > 0.0 and s["bound_sources"]["separation_control_points"] == 15
     assert len(s["baselines"]["rows"]) >= 3
     cells = s["robustness"]["cells"]
     assert cells and all("outside_assumptions" in c and 0.0 < c["max_abs_psi"] < math.inf for c in cells)
