@@ -201,11 +201,13 @@ out = {"urdf": urdf, "joints_json": names, "effort_json": json.dumps(effort), "r
                                                           f"{payload.at}" if link else "")}
 for key, value in out.items():
     print(f"{key}={shlex.quote(value)}")
-margin = float(ctrl.get("bound_margin", 0.06981317007977318))
-eta_min = float(ctrl.get("eta_min", 0.1))
+from constrained_smc_ros.core.position_limits import law_floor
+from constrained_smc_ros.parameters.shared import ARM_DEFAULTS, SMC_DEFAULTS
+floor = law_floor([float(ctrl.get("bound_margin", ARM_DEFAULTS["bound_margin"]))],
+                  [float(ctrl.get("eta_min", SMC_DEFAULTS["eta_min"]))])[0]
 maxv = ctrl.get("max_velocity", [3.141592653589793])
 maxv = [float(x) for x in (maxv if isinstance(maxv, list) else [maxv])]
-sep_args = ["-p", f"floor_bound:={margin + 1.02 * eta_min!r}", "-p", f"max_velocity:={maxv!r}"]
+sep_args = ["-p", f"floor_bound:={floor!r}", "-p", f"max_velocity:={maxv!r}"]
 if link:
     sep_args += ["-p", f"control_links:={json.dumps([link])}"]
 for key, values in (("ctrl_args", ctrl_args), ("sim_args", sim_args), ("mgr_args0", mgr_args), ("sep_args", sep_args)):

@@ -63,6 +63,7 @@ class ControlLoop:
         self.stale_logged = 0  # the predictor's stale stamps already reported
         self.position_limits: Optional[PositionLimitBounds] = None  # after install_model, if any joint has limits
         self.hold: Optional[StopHold] = None  # after install_model: stopped joints hold their position
+        self.clamped: Tuple[int, ...] = ()  # joints of the set-point in force clamped to their position range
 
     def install_model(self, model: RobotModel) -> List[LogLine]:
         """Derive and check the gains on ``model``, build the controller and its predictor; the
@@ -103,7 +104,7 @@ class ControlLoop:
         if self.predictor is not None:
             self.predictor.reset()
         if self.hold is not None:  # a stop is held from where the arm is when it comes
-            self.hold = StopHold(self.hold.floor, self.hold.decel)
+            self.hold.reset()
 
     def runtime_config(self, cfg: "ControllerConfig") -> "ControllerConfig":
         """``cfg`` with the gains derived and checked as at start-up (once a model is installed);
@@ -128,12 +129,13 @@ class ControlLoop:
         self.psi = apply_runtime(cfg, self.ctrl, self.arbiter, self.model)
         self.cfg = cfg
 
-    def clamp_reference(self) -> List[int]:
-        """Clamp the newest set-point to the position ranges less the margin (in place); the
-        joints clamped."""
+    def clamp_reference(self) -> None:
+        """Clamp the newest set-point to the position ranges less the margin (in place);
+        :attr:`clamped` says which joints were."""
         if self.position_limits is None or self.inputs.w is None:
-            return []
-        return self.position_limits.clamp(self.inputs.w)
+            self.clamped = ()
+        else:
+            self.clamped = tuple(self.position_limits.clamp(self.inputs.w))
 
     def lock_joints(self, names: Sequence[str], positions: Sequence[float]) -> LogLine:
         """Once: lock the uncontrolled joints at the positions of the first joint state."""

@@ -28,6 +28,8 @@ from __future__ import annotations
 import math
 from typing import List, Optional, Sequence, Tuple
 
+from constrained_smc_ros.core.checks import positive
+
 INF = math.inf
 
 
@@ -126,15 +128,12 @@ class PositionLimitBounds(PositionRange):
         n = len(names)
         if not (len(deceleration) == len(floor_rad_s) == n):
             raise ValueError(f"position limits need {n} decelerations and floor bounds")
-        for name, a, f in zip(names, deceleration, floor_rad_s):
-            if not (math.isfinite(a) and a > 0.0):
-                raise ValueError(f"joint {name}: position limit deceleration must be > 0 rad/s^2, got {a!r}")
-            if not (math.isfinite(f) and f > 0.0):
-                raise ValueError(f"joint {name}: position limit floor bound must be > 0 rad/s, got {f!r}")
-        self.two_a = tuple(2.0 * float(a) for a in deceleration)
-        self.a = tuple(float(a) for a in deceleration)
-        self.floor_sq = tuple(float(f) * float(f) for f in floor_rad_s)
-        self.floor = tuple(float(f) for f in floor_rad_s)
+        self.a = tuple(positive(f"joint {name}: position limit deceleration (rad/s^2)", a)
+                       for name, a in zip(names, deceleration))
+        self.floor = tuple(positive(f"joint {name}: position limit floor bound (rad/s)", f)
+                           for name, f in zip(names, floor_rad_s))
+        self.two_a = tuple(2.0 * a for a in self.a)
+        self.floor_sq = tuple(f * f for f in self.floor)
         n2 = 2 * n
         self._bounds = [INF] * n2  # upper then lower, rad/s
         self._rates = [0.0] * n2  # their time derivatives, rad/s^2

@@ -10,8 +10,9 @@ status the manager publishes on ``manager_status`` and writes as its summary (ke
 from __future__ import annotations
 
 import math
-from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Dict, List, Mapping, Optional, Sequence
 
+from constrained_smc_ros.core.position_limits import PositionRange
 from constrained_smc_ros.core.sequencers import Sequencer
 
 
@@ -25,22 +26,17 @@ class RunMonitor:
         self.peak_torque: Optional[List[float]] = None
         #: least distance of each joint to its position range's limits (rad; None without ranges)
         self.min_position_margin: Optional[List[float]] = None
-        self._range: Optional[Tuple[Sequence[float], Sequence[float]]] = None
+        self._range: Optional[PositionRange] = None
 
-    def watch_positions(self, lower: Sequence[float], upper: Sequence[float]) -> None:
-        """Track each joint's least distance to ``lower``/``upper`` (rad; -inf/inf = none)."""
-        self._range = (list(lower), list(upper))
-        self.min_position_margin = [math.inf] * len(lower)
+    def watch_positions(self, position_range: PositionRange) -> None:
+        """Track each joint's least distance to the limits of ``position_range``."""
+        self._range = position_range
+        self.min_position_margin = [math.inf] * len(position_range.lower)
 
     def update_positions(self, q: Sequence[float]) -> None:
         """One joint state's positions (rad), if ranges are watched."""
-        if self._range is None:
-            return
-        m = self.min_position_margin
-        for j, (x, lo, hi) in enumerate(zip(q, *self._range)):
-            d = x - lo if x - lo < hi - x else hi - x
-            if d < m[j]:
-                m[j] = d
+        if self._range is not None:
+            self.min_position_margin = [min(a, b) for a, b in zip(self.min_position_margin, self._range.margins(q))]
 
     def update(self, bounds: Sequence[float], qd: Sequence[float], eff: Optional[Sequence[float]]) -> None:
         """One joint state: velocities ``qd`` (rad/s) against ``bounds`` (rad/s), efforts ``eff``

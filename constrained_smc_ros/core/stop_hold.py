@@ -78,6 +78,10 @@ class StopHold:
                 bud[j] = bld[j] = 0.0
         return out_w, (bu, bl, bud, bld)
 
+    def reset(self) -> None:
+        """Hold nothing: the next stop is held from where the arm is then."""
+        self.held = [None] * len(self.floor)
+
     def holding(self) -> Tuple[int, ...]:
         """The joints held now."""
         return tuple(j for j, h in enumerate(self.held) if h is not None)

@@ -105,7 +105,6 @@ class ConstrainedSmcController(LifecycleNode):
         self._ticks = array("d", [0.0] * 4096)
         self._pending_params: Optional[ControllerConfig] = None
         self._diag_prev = (0, 0, 0)  # (tick, saturation, clamp) counts at the previous report
-        self._clamped: List[int] = []  # joints of the set-point in force clamped to their position range
         self._io = []  # publishers and subscriptions made by configure, destroyed by cleanup
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._starting = bool(d["autostart"])
@@ -271,7 +270,7 @@ class ConstrainedSmcController(LifecycleNode):
         if why:
             self._reject("joint_reference", why)
         else:
-            self._clamped = self.loop.clamp_reference()
+            self.loop.clamp_reference()
 
     def _on_bounds(self, source: str, msg: Float64MultiArray) -> None:
         try:
@@ -390,7 +389,7 @@ class ConstrainedSmcController(LifecycleNode):
             clamps=ctrl.clamp_count if ctrl else 0, prev=self._diag_prev,
             loop=loop_periods(self._ticks, self._tick_count),
             prediction=loop.prediction_health(), rejected=tuple(self.rejected.items()),
-            position_clamps=loop.position_clamps(), clamped_now=tuple(self.joints[j] for j in self._clamped))
+            position_clamps=loop.position_clamps(), clamped_now=tuple(self.joints[j] for j in loop.clamped))
         health = controller_health(snap)
         self._diag_prev = (snap.ticks, snap.saturations, snap.clamps)
         if snap.prediction is not None:

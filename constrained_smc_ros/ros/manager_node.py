@@ -128,7 +128,7 @@ class WaypointManager(Node):
         self.monitor = RunMonitor(n, self.velocity_limits)
         position_range = manager_position_range(cfg, self.joints, self.seq)  # goals checked at load
         if position_range is not None:
-            self.monitor.watch_positions(position_range.lower, position_range.upper)
+            self.monitor.watch_positions(position_range)
         self._distance = math.nan
         self._bounds = Float64MultiArray()
         self._funnel = FunnelStream(self.seq, cfg.send, enabled=cfg.send_on_delta)

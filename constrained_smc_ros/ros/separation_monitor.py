@@ -27,10 +27,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from constrained_smc_ros.core.checks import per_joint_values
 from constrained_smc_ros.core.separation import Person, protective_distance, separation_bounds
 from constrained_smc_ros.core.separation_figures import SeparationFigures, slowed_by
 from constrained_smc_ros.parameters.separation_monitor import SEPARATION_MONITOR, separation_monitor_config
+from constrained_smc_ros.parameters.shared import velocity_ceiling
 from constrained_smc_ros.ros.inputs import InputTopic, diagnostic_array
 from constrained_smc_ros.ros.params import declare_params
 from constrained_smc_ros.ros.qos import QOS_LATCHED, QOS_STREAM
@@ -82,8 +82,7 @@ class SeparationMonitor(Node):
             self._error = f"robot_description rejected: {exc}"
             self.get_logger().error(self._error)
             return
-        maxv = per_joint_values("max_velocity", list(self.cfg.max_velocity), len(self.joints))
-        ceiling = [min(m, lim) for m, lim in zip(maxv, model.velocity_limits)]
+        ceiling, _ = velocity_ceiling(self.cfg.max_velocity, model)  # as the controller's
         self._model, self._frames, self._ceiling = model, frames, ceiling + ceiling
         self._error = ""
         self.get_logger().info(f"separation monitor: {len(self.joints)} joints, control points on "

@@ -56,7 +56,7 @@ from sim_node.loops.delay import (
     delay_metrics,
 )
 from sim_node.loops.report import finish, progress_metrics, timing_metrics
-from sim_node.loops.separation import SeparationLoop
+from sim_node.loops.separation import SEPARATION_SOURCE, SeparationLoop
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 CONTROLLER_NODE = "constrained_smc_controller"
@@ -185,7 +185,7 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
     seq = JointSpaceSequencer(sc.task)
     eta_dot_max = min(p.eta_dot_max for p in ctrl.params)
     arbiter = BoundArbiter(n, ceiling, eta_dot_max, {"velocity_bounds": 0.0, "velocity_bounds_override": 0.0,
-                                                     POSITION_SOURCE: 0.0, "separation": 0.0}, fallback=0.2)
+                                                     POSITION_SOURCE: 0.0, SEPARATION_SOURCE: 0.0}, fallback=0.2)
     floor = law_floor([float(margin) for margin in ctrl.margin], [p.eta_min for p in ctrl.params])
     sep = SeparationLoop(sc.people, sc.separation, model, ceiling, floor, sc.separation_monitor,
                          [sc.task.payload.link] if sc.task.payload is not None and sc.task.payload.link else []
@@ -236,7 +236,7 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
         if sep is not None:  # the separation monitor's bound (and the run's separation figures)
             sep_bound = sep.step(t, q, qd, period)
             if sep_bound is not None:
-                arbiter.update("separation", t, sep_bound)
+                arbiter.update(SEPARATION_SOURCE, t, sep_bound)
         if limits is not None:  # as the controller node: a bound of the state, the set-point clamped
             limits.clamp(w)
             arbiter.set_state_bounds(POSITION_SOURCE, t, *limits.bounds(q, qd))
@@ -277,7 +277,10 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
                 # on the side it moves to), l_j of the active waypoint (eq. 61)
                 bad = False
                 q, qd = plant.command_state()  # the state of the next control step too
-                pos_b = limits.bounds(q, qd)[0] if limits is not None else None
+                pos_b = None
+                if limits is not None:
+                    pos_b = limits.bounds(q, qd)[0]
+                    margins = [min(a, b) for a, b in zip(margins, limits.margins(q))]
                 for j, (x, v, wj, lj) in enumerate(zip(q, qd, w, vel_limits)):
                     e = wj - x
                     lim = (a_c * e * e + b_c) * DEG
@@ -293,9 +296,6 @@ def run_arm(sc: ArmScenario) -> "tuple[Dict[str, object], Optional[Trace]]":
                         lp = pos_b[j] if v > 0.0 else pos_b[n + j]
                         if lp < lim:
                             lim = lp
-                        d = x - limits.lower[j] if x - limits.lower[j] < limits.upper[j] - x else limits.upper[j] - x
-                        if d < margins[j]:
-                            margins[j] = d
                     if v < 0.0:
                         v = -v
                     if v > ratio[j] * lim:

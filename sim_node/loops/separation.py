@@ -16,6 +16,9 @@ from constrained_smc_ros.core.separation import SeparationParams, allowed_speed,
 from constrained_smc_ros.core.separation_figures import SeparationFigures
 from constrained_smc_ros.formats.people_file import PeopleTrack
 
+#: the arbiter's name of the monitor's bound: the controller node's topic
+SEPARATION_SOURCE = "velocity_bounds_separation"
+
 
 class SeparationLoop:
     """The monitor (``monitor``: bound the joints) and the figures for one run."""
@@ -56,7 +59,7 @@ class SeparationLoop:
 
     def note_limiting(self, limiting: Sequence[str], period_s: float) -> None:
         """The arbiter's ``limiting`` of this step: time the separation set a bound."""
-        if any(w.startswith("velocity_bounds_separation") or w.startswith("separation") for w in limiting):
+        if any(w.startswith(SEPARATION_SOURCE) for w in limiting):
             self.figures.time_slowed_s += period_s
 
     def metrics(self) -> Dict[str, object]:

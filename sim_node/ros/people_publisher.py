@@ -54,10 +54,13 @@ class PeoplePublisher(Node):
             self._t0 = time.monotonic()
 
     def _publish(self) -> None:
-        t = 0.0 if self._t0 is None else time.monotonic() - self._t0
-        t_k, people = self.track.sample(t + (self.track.latency_s if self._t0 is None else 0.0))
-        if not math.isfinite(t_k) or (self._t0 is not None and t - self.track.latency_s > self.track.silent_from_s):
-            return
+        if self._t0 is None:  # before the motion: where everyone is at t = 0
+            people = self.track.at(0.0)
+        else:
+            t = time.monotonic() - self._t0
+            t_k, people = self.track.sample(t)
+            if not math.isfinite(t_k) or t - self.track.latency_s > self.track.silent_from_s:
+                return  # no sample has arrived yet, or the tracker has fallen silent
         msg = PoseArray()
         stamp_ns = time.time_ns() - int(self.track.latency_s * 1e9)
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)

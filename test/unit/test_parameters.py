@@ -217,7 +217,7 @@ def test_manager_position_ranges_refuse_goals_outside_and_track_margins():
     rng = manager_position_range(cfg, joints, seq)
     assert rng.limited == (0, 1, 2, 3, 4, 5)
     monitor = RunMonitor(7)
-    monitor.watch_positions(rng.lower, rng.upper)
+    monitor.watch_positions(rng)
     monitor.update_positions(seq.waypoints[1].q)
     monitor.update_positions([0.0, 0.0, 0.0, -0.1, 0.0, 0.0, 5.0])
     doc = status_document("done", seq, monitor, joints=joints, distance=0.0, t_s=1.0, t0_stamp_s=0.0,
